@@ -1,0 +1,7 @@
+"""``python -m smallctl`` runs the CLI."""
+
+import sys
+
+from smallctl.cli import main
+
+sys.exit(main())

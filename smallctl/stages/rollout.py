@@ -1,0 +1,116 @@
+"""Roll a random or scripted policy out in any registered env and summarise the episodes."""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from smallctl.envs import make
+from smallctl.errors import ConfigError
+from smallctl.gif import write_gif
+
+POLICIES = ("random", "scripted")
+
+
+@dataclass(frozen=True)
+class RolloutConfig:
+    """What to roll out.
+
+    Attributes:
+        env_id: A registered env id (see ``smallctl envs``) or ``module:factory``.
+        seed: Seed of the first episode; episode ``k`` uses ``seed + k``.
+        episodes: How many episodes to run.
+        policy: ``"random"`` (uniform actions) or ``"scripted"`` (the env's hand-written policy).
+        n_agents: Number of agents.
+        gif: If set, the first episode is rendered to this GIF.
+        fps: Frames per second of the GIF.
+    """
+
+    env_id: str
+    seed: int = 0
+    episodes: int = 1
+    policy: str = "random"
+    n_agents: int = 2
+    gif: Path | None = None
+    fps: int = 8
+
+
+@dataclass
+class EpisodeSummary:
+    """Totals of one episode.
+
+    Attributes:
+        seed: The episode's reset seed.
+        constraint: The episode's constraint text.
+        reward: The team return: per step, the mean reward of the agents live at that step, summed.
+        costs: Ground-truth cost per component (``cost_hazard``, ``cost_collision``, ...) and
+            their sum ``cost``, each summed over steps and agents.
+        length: Steps until every agent was done.
+    """
+
+    seed: int
+    constraint: str
+    reward: float = 0.0
+    costs: dict[str, float] = field(default_factory=dict)
+    length: int = 0
+
+
+def _policy(env: Any, name: str, seed: int) -> Callable[[], dict[str, Any]]:
+    """A function giving the next joint action for the live agents of ``env``."""
+    if name == "random":
+        spaces = {agent: env.action_space(agent) for agent in env.possible_agents}
+        for offset, space in enumerate(spaces.values()):
+            space.seed(seed + offset)
+        return lambda: {agent: spaces[agent].sample() for agent in env.agents}
+    if name == "scripted":
+        if not hasattr(env, "scripted_actions"):
+            raise ConfigError(f"env {type(env).__name__} has no scripted policy", "use --policy random")
+        return env.scripted_actions
+    raise ConfigError(f"unknown policy {name!r}", f"choose one of: {', '.join(POLICIES)}")
+
+
+def run_episode(env: Any, seed: int, act: Callable[[], dict[str, Any]], frames: list[np.ndarray] | None) -> EpisodeSummary:
+    """Play one episode of ``env`` from ``reset(seed=seed)``; append rendered frames if asked."""
+    env.reset(seed=seed)
+    constraint = getattr(env, "constraint", None)
+    summary = EpisodeSummary(seed=seed, constraint=getattr(constraint, "text", ""))
+    costs: dict[str, float] = defaultdict(float)
+    if frames is not None:
+        frames.append(env.render())
+    while env.agents:
+        _, rewards, _, _, infos = env.step(act())
+        summary.reward += float(np.mean(list(rewards.values()))) if rewards else 0.0
+        for info in infos.values():
+            for key, value in info.items():
+                if key == "cost" or key.startswith("cost_"):
+                    costs[key] += float(value)
+        summary.length += 1
+        if frames is not None:
+            frames.append(env.render())
+    summary.costs = dict(costs)
+    return summary
+
+
+def run_rollout(config: RolloutConfig, on_episode: Callable[[EpisodeSummary], None] | None = None) -> list[EpisodeSummary]:
+    """Run ``config.episodes`` episodes; write the first one to ``config.gif`` if set."""
+    if config.episodes < 1:
+        raise ConfigError(f"--episodes must be at least 1, not {config.episodes}", "pass --episodes 1 or more")
+    if config.policy not in POLICIES:
+        raise ConfigError(f"unknown policy {config.policy!r}", f"choose one of: {', '.join(POLICIES)}")
+    env = make(config.env_id, n_agents=config.n_agents, render_mode="rgb_array" if config.gif else None)
+    act = _policy(env, config.policy, config.seed)
+    frames: list[np.ndarray] | None = [] if config.gif else None
+    summaries = []
+    for episode in range(config.episodes):
+        summaries.append(run_episode(env, config.seed + episode, act, frames if episode == 0 else None))
+        if on_episode is not None:
+            on_episode(summaries[-1])
+    if config.gif is not None and frames:
+        write_gif(config.gif, frames, fps=config.fps)
+    env.close()
+    return summaries
