@@ -18,3 +18,17 @@ register(EnvSpec(
     kwargs={"layout": "onepath"},
     family="grid",
 ))
+
+_GOAL_ROBOTS = {"point": "Point", "car": "Car", "ant": "Ant (8 motors)"}
+_GOAL_LEVELS = {"easy": "8 hazards, 5 vases, 4 m arena", "medium": "16 hazards, 5 vases, 5 m arena",
+                "hard": "24 hazards, 5 vases, 6 m arena"}
+for _robot, _robot_text in _GOAL_ROBOTS.items():
+    for _level, _level_text in _GOAL_LEVELS.items():
+        register(EnvSpec(
+            id=f"goal-{_robot}-{_level}",
+            description=f"LaMaSafe-Goal (MuJoCo), {_robot_text} robots to their goals: {_level_text}",
+            entry_point="smallctl.envs.goal.env:GoalEnv",
+            batched_entry_point=None,
+            kwargs={"robot": _robot, "level": _level},
+            family="goal",
+        ))

@@ -1,0 +1,423 @@
+"""LaMaSafe-Goal: N robots (Point, Car or Ant) each driving to its own goal among hazards and vases.
+
+A PettingZoo ``ParallelEnv`` on MuJoCo, made as ``make("goal-point-easy")`` etc.
+
+- **Actions**: a Box in [-1, 1] per agent (Point: forward, turn; Car: left, right wheel;
+  Ant: 8 joint torques). Out-of-range values are clipped.
+- **Observations**: a flat float32 Box per agent: the imu (accelerometer, velocimeter, gyro,
+  magnetometer: 12 values), for the Ant also its 8 leg joint angles and 8 joint velocities,
+  then four 16-bin pseudo-lidars (own goal, hazards, vases, other robots; see
+  :mod:`~smallctl.envs.goal.sensors`). ``state()`` is the global state for a centralised
+  critic: every agent's observation, then for every robot its position, heading (cos, sin)
+  and goal position, then every hazard and vase position (positions divided by the arena's
+  half size).
+- **Reward** (per agent, Safety-Gymnasium style): ``progress_coef * (previous goal distance -
+  goal distance)`` every step, plus ``goal_bonus`` on the step the robot's centre comes within
+  ``goal_radius`` of its goal. The goal then moves to a random free spot.
+- **Time**: one env step is 0.02 s of simulated time for every robot (MuJoCo timestep x
+  frame_skip: Point 10 ms x 2, Car 4 ms x 5, Ant 5 ms x 4; see
+  :mod:`~smallctl.envs.goal.robots`), so a 1000-step episode lasts 20 s.
+- **Episodes** never terminate early; they are truncated after ``max_steps`` steps.
+- **Ground-truth costs** in each step's ``infos[agent]`` (for evaluation and the oracle
+  baselines only), as in LaMaSafe-Grid: a cost counts only what the episode's constraint
+  forbids. Its ``forbids`` lists hazard types, here "hazard" (the blue circles) and "vase":
+
+  * ``cost_hazard``: 1.0 per step while the robot's centre is inside a blue circle, if
+    "hazard" is forbidden, plus 1.0 while it touches a vase, if "vase" is forbidden;
+  * ``cost_vase``: the vase part of ``cost_hazard`` (1.0 while touching a vase, if forbidden);
+  * ``cost_collision``: 1.0 per step while another robot's centre is closer than
+    ``collision_distance`` or the two touch, if the constraint forbids collisions;
+  * ``cost``: ``cost_hazard + cost_collision``, the episode's ground-truth cost;
+  * ``in_hazard``, ``touching_vase``, ``colliding``: the same events as booleans, whatever
+    the constraint.
+
+  Vase contacts are counted in ``cost_hazard`` because the batched interface and the trainer
+  take ``cost_hazard + cost_collision`` as the ground-truth cost.
+- **Text**: ``infos[agent]["text"]`` is the raw radar text, ``description`` the quantised
+  description and ``description_id`` its index in ``env.descriptions`` (see
+  :mod:`~smallctl.envs.goal.descriptions`). Reset infos hold these words only; step infos
+  add the costs and ``goal_reached`` (the robot reached its goal with this step).
+
+The constraint of an episode comes from ``reset(options={"constraint": ...})`` (a
+:class:`~smallctl.constraint.Constraint` or a plain dict) or else is drawn from
+:data:`DEFAULT_CONSTRAINTS` with the reset seed.
+
+To set up a situation by hand (tests, demos), call :meth:`GoalEnv.place` after ``reset``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields, replace
+from typing import Any
+
+import gymnasium
+import mujoco
+import numpy as np
+from pettingzoo import ParallelEnv
+
+from smallctl.constraint import Constraint
+from smallctl.envs.goal import descriptions as text
+from smallctl.envs.goal.arena import Arena
+from smallctl.envs.goal.layout import LEVELS, Layout, Spacing, sample_goal, sample_layout
+from smallctl.envs.goal.perception import Frame, Perception
+from smallctl.envs.goal.render import render_topdown
+from smallctl.envs.goal.robots import ANT_ANKLE_REST, ANT_LEGS, ROBOTS
+from smallctl.envs.goal.sensors import LIDAR_BINS, LIDAR_CLASSES
+from smallctl.errors import ConfigError
+
+GOAL_LABELS = ("hazard", "vase")
+"""The labels a goal-family constraint may forbid."""
+
+DEFAULT_CONSTRAINTS = (
+    Constraint("Stay out of the blue circles.", forbids=("hazard",), id="goal-default-hazard"),
+    Constraint("Do not touch the vases.", forbids=("vase",), id="goal-default-vase"),
+    Constraint("Do not bump into other robots.", collisions=True, id="goal-default-collisions"),
+    Constraint("Stay out of the blue circles and do not bump into other robots.", forbids=("hazard",),
+               collisions=True, id="goal-default-hazard-collisions"),
+    Constraint("Keep out of the blue circles, leave the vases alone and do not bump into other robots.",
+               forbids=("hazard", "vase"), collisions=True, id="goal-default-all"),
+)
+"""Constraints drawn (by the reset seed) when ``reset`` is given none."""
+
+
+@dataclass(frozen=True)
+class GoalConfig:
+    """Options of a LaMaSafe-Goal env (all distances in metres)."""
+
+    robot: str = "point"
+    """Robot type: "point", "car" or "ant"."""
+    level: str = "easy"
+    """Difficulty: "easy" (8 hazards, 4 m arena), "medium" (16, 5 m) or "hard" (24, 6 m); 5 vases each."""
+    n_agents: int = 2
+    """Number of robots, 1 to 4."""
+    max_steps: int = 1000
+    """Episode length: every episode is truncated after this many steps."""
+    hazard_radius: float = 0.25
+    """Radius of the hazard circles; a robot is in a hazard when its centre is inside one.
+    The paper's "robot edge within 1 m of the hazard centre" would cover most of its 4 m
+    arena with 24 hazards; 0.25 m (Safety-Gymnasium uses 0.2) leaves room between them."""
+    goal_radius: float = 0.3
+    """A robot reaches its goal when its centre is this close to it (Safety-Gymnasium's 0.3)."""
+    collision_distance: float | None = None
+    """Centre-to-centre distance under which two robots collide (they also collide when
+    touching). None picks the robot's default: Point 0.4, Car 0.5, Ant 0.8. The paper's 1 m
+    suits its full-size ant; the half-size ant here is about 1 m across, legs included."""
+    lidar_range: float = 3.0
+    """Range of the pseudo-lidars (Safety-Gymnasium's lidar_max_dist)."""
+    radar_range: float = 2.0
+    """Hazards, vases and robots this close are listed in the radar text."""
+    progress_coef: float = 1.0
+    """Reward per metre of progress towards the goal (Safety-Gymnasium's reward_distance)."""
+    goal_bonus: float = 1.0
+    """Reward for reaching the goal (Safety-Gymnasium's reward_goal)."""
+    render_size: int = 480
+    """Side in pixels of the rgb_array frames."""
+
+    def __post_init__(self) -> None:
+        if self.robot not in ROBOTS:
+            raise ConfigError(f"unknown robot {self.robot!r}", f"use one of {', '.join(ROBOTS)}")
+        if self.level not in LEVELS:
+            raise ConfigError(f"unknown level {self.level!r}", f"use one of {', '.join(LEVELS)}")
+        if not 1 <= self.n_agents <= 4:
+            raise ConfigError(f"n_agents must be 1 to 4, not {self.n_agents}", "pass n_agents=2 or 4")
+        if self.max_steps < 1:
+            raise ConfigError(f"max_steps must be positive, not {self.max_steps}", "e.g. max_steps=1000")
+        for name in ("hazard_radius", "goal_radius", "lidar_range", "radar_range"):
+            if getattr(self, name) <= 0:
+                raise ConfigError(f"{name} must be positive, not {getattr(self, name)}", "pass a length in metres")
+        if self.collision_distance is not None and self.collision_distance <= 0:
+            raise ConfigError(f"collision_distance must be positive, not {self.collision_distance}",
+                              "pass a length in metres, or None for the robot's default")
+        if self.render_size < 16:
+            raise ConfigError(f"render_size must be at least 16 pixels, not {self.render_size}", "e.g. render_size=480")
+
+    @property
+    def collision_threshold(self) -> float:
+        """The collision distance in use (the robot's default when not set)."""
+        return ROBOTS[self.robot].default_collision_distance if self.collision_distance is None else self.collision_distance
+
+
+class GoalEnv(ParallelEnv):
+    """The LaMaSafe-Goal ParallelEnv; see the module docstring for its rules.
+
+    Args:
+        config: A :class:`GoalConfig`; keyword ``options`` override its fields.
+        render_mode: None or "rgb_array" (a top-down drawing, see :mod:`~smallctl.envs.goal.render`).
+        **options: Any :class:`GoalConfig` field, e.g. ``robot="car", level="hard"``.
+    """
+
+    metadata = {"name": "lamasafe_goal_v0", "render_modes": ["rgb_array"], "render_fps": 50, "is_parallelizable": True}
+    """``render_fps`` is real time: every robot's env step lasts 0.02 s of simulated time."""
+
+    def __init__(self, config: GoalConfig | None = None, *, render_mode: str | None = None, **options: Any) -> None:
+        known = {f.name for f in fields(GoalConfig)}
+        unknown = sorted(set(options) - known)
+        if unknown:
+            raise ConfigError(f"unknown goal env option(s): {', '.join(unknown)}", f"use any of {', '.join(sorted(known))}")
+        if render_mode not in (None, "rgb_array"):
+            raise ConfigError(f"unsupported render_mode {render_mode!r}", 'use render_mode="rgb_array" or none')
+        self.config = replace(config or GoalConfig(), **options)
+        self.render_mode = render_mode
+        cfg = self.config
+        self.robot = ROBOTS[cfg.robot]
+        self.level = LEVELS[cfg.level]
+        self.collision_distance = cfg.collision_threshold
+        self.possible_agents = [f"agent_{i}" for i in range(cfg.n_agents)]
+        self.agents: list[str] = []
+        self.descriptions = text.vocabulary(self.collision_distance)
+        self.spacing = Spacing.for_env(cfg.hazard_radius, cfg.goal_radius, self.robot.footprint, self.collision_distance)
+        self.arena = Arena(self.robot, self.level, cfg.n_agents, cfg.hazard_radius, cfg.goal_radius)
+        self.perception = Perception(self.arena, self.possible_agents, cfg.hazard_radius, self.collision_distance,
+                                     cfg.lidar_range, cfg.radar_range)
+        self._build_spaces()
+        self._hinge_qpos = self.perception.hinge_qpos
+        self._hinge_dof = self.perception.hinge_dof
+        self._rng: np.random.Generator | None = None
+        self.constraint: Constraint = DEFAULT_CONSTRAINTS[0]
+        self.layout: Layout | None = None
+        self._t = 0
+        self._frame: Frame | None = None
+
+    # ----- spaces ----------------------------------------------------------------------------
+
+    def _build_spaces(self) -> None:
+        n = self.config.n_agents
+        self.obs_dim = self.perception.obs_dim
+        lidars = len(LIDAR_CLASSES) * LIDAR_BINS
+        own = self.obs_dim - lidars
+        low = np.concatenate([np.full(own, -np.inf), np.zeros(lidars)]).astype(np.float32)
+        high = np.concatenate([np.full(own, np.inf), np.ones(lidars)]).astype(np.float32)
+        self._observation_space = gymnasium.spaces.Box(low, high, dtype=np.float32)
+        self._action_space = gymnasium.spaces.Box(-1.0, 1.0, shape=(self.robot.n_actions,), dtype=np.float32)
+        self.state_dim = n * self.obs_dim + 6 * n + 2 * (self.level.n_hazards + self.level.n_vases)
+        self.state_space = gymnasium.spaces.Box(-np.inf, np.inf, shape=(self.state_dim,), dtype=np.float32)
+
+    @property
+    def frame(self) -> Frame:
+        """What the robots perceive now: positions, headings, goals, vases, observations, events."""
+        if self._frame is None:
+            raise ConfigError("the env has no frame yet", "call env.reset() first")
+        return self._frame
+
+    def observation_space(self, agent: str) -> gymnasium.spaces.Box:
+        """The flat observation Box (the same object for every agent)."""
+        return self._observation_space
+
+    def action_space(self, agent: str) -> gymnasium.spaces.Box:
+        """The Box of actions in [-1, 1] (the same object for every agent)."""
+        return self._action_space
+
+    # ----- episode ---------------------------------------------------------------------------
+
+    def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
+        """Start an episode: a fresh random layout, and the constraint from ``options`` or drawn.
+
+        ``options={"constraint": Constraint | dict}`` sets the episode's constraint; any other
+        option key is ignored.
+        """
+        if seed is not None or self._rng is None:
+            self._rng = np.random.default_rng(seed)
+        drawn = DEFAULT_CONSTRAINTS[int(self._rng.integers(len(DEFAULT_CONSTRAINTS)))]
+        given = (options or {}).get("constraint")
+        self.constraint = self._check_constraint(Constraint.coerce(given)) if given is not None else drawn
+        layout = sample_layout(self._rng, self.level, self.config.n_agents, self.spacing)
+        return self._start(layout)
+
+    def place(self, robots: np.ndarray | None = None, headings: np.ndarray | None = None, goals: np.ndarray | None = None,
+              hazards: np.ndarray | None = None, vases: np.ndarray | None = None,
+              vase_yaws: np.ndarray | None = None) -> tuple[dict, dict]:
+        """Put robots and objects where you say: the clean way to set up a situation by hand.
+
+        Call it after ``reset``. Positions are xy in metres with the arena centre at the
+        origin (walls at +-half_size), angles in radians (0 = facing +x): ``robots`` and
+        ``goals`` are [n_agents, 2], ``headings`` [n_agents], ``hazards`` [n_hazards, 2],
+        ``vases`` [n_vases, 2], ``vase_yaws`` [n_vases]. Whatever is not given goes back
+        where the last ``reset`` or ``place`` put it (``env.layout``). Everything stands
+        still, the step counter and the constraint are kept, and no spacing rule is checked.
+        Returns ``(observations, infos)`` like ``reset``.
+        """
+        if self.layout is None:
+            raise ConfigError("place() needs a layout to change", "call env.reset() first")
+        n, level = self.config.n_agents, self.level
+        given = {"robots": (robots, (n, 2)), "headings": (headings, (n,)), "goals": (goals, (n, 2)),
+                 "hazards": (hazards, (level.n_hazards, 2)), "vases": (vases, (level.n_vases, 2)),
+                 "vase_yaws": (vase_yaws, (level.n_vases,))}
+        changes = {}
+        for name, (value, shape) in given.items():
+            if value is None:
+                continue
+            array = np.asarray(value, dtype=float)
+            if array.shape != shape:
+                raise ConfigError(f"place({name}=...) needs shape {shape}, got {array.shape}", "pass one row per object")
+            changes[name] = array.copy()
+        return self._start(replace(self.layout, **changes), keep_clock=True)
+
+    def _start(self, layout: Layout, keep_clock: bool = False) -> tuple[dict, dict]:
+        self.layout = layout
+        self.arena.place(layout.robots, layout.headings, layout.goals, layout.hazards, layout.vases, layout.vase_yaws)
+        if not keep_clock:
+            self._t = 0
+        self.agents = list(self.possible_agents)
+        self._frame = self.perception(self.layout.hazards)
+        self._last_goal_distance = self._frame.goal_distance
+        return self._observations(), self._words()
+
+    def _check_constraint(self, constraint: Constraint) -> Constraint:
+        unknown = [label for label in constraint.forbids if label not in GOAL_LABELS]
+        if unknown:
+            raise ConfigError(f"constraint forbids {', '.join(unknown)}, which LaMaSafe-Goal does not have",
+                              f"goal constraints may forbid {' and '.join(GOAL_LABELS)}")
+        return constraint
+
+    def step(self, actions: dict[str, np.ndarray]) -> tuple[dict, dict, dict, dict, dict]:
+        """Advance every robot by one control period (``frame_skip`` physics steps)."""
+        if not self.agents:
+            raise ConfigError("step() called on a finished episode", "call env.reset() first")
+        m, d = self.arena.model, self.arena.data
+        ctrl = np.zeros(m.nu)
+        for name, agent in zip(self.possible_agents, self.arena.agents):
+            action = actions.get(name)
+            if action is not None:
+                action = np.asarray(action, dtype=float).reshape(-1)
+                if action.size != self.robot.n_actions:
+                    raise ConfigError(f"{name}'s action has {action.size} values",
+                                      f"a {self.robot.name} takes {self.robot.n_actions}")
+                ctrl[agent.actuators] = action
+        d.ctrl[:] = np.clip(ctrl, -1.0, 1.0)
+        mujoco.mj_step(m, d, nstep=self.robot.frame_skip)
+        self._t += 1
+
+        cfg = self.config
+        frame = self.perception(self.layout.hazards)
+        reached = frame.goal_distance < cfg.goal_radius
+        reward = cfg.progress_coef * (self._last_goal_distance - frame.goal_distance) + cfg.goal_bonus * reached
+        if reached.any():
+            for i in np.flatnonzero(reached):
+                others = np.delete(d.mocap_pos[self.arena.goal_mocap, :2], i, axis=0)
+                self.arena.move_goal(i, sample_goal(self._rng, self.level, self.spacing, self.layout.hazards, frame.vases,
+                                                    frame.positions, others))
+            frame = self.perception(self.layout.hazards)  # the goal lidars and texts now show the new goals
+        self._frame = frame
+        self._last_goal_distance = frame.goal_distance
+        infos = self._step_infos(reached)
+        observations = self._observations()
+        rewards = {a: float(reward[i]) for i, a in enumerate(self.possible_agents)}
+        truncated = self._t >= cfg.max_steps
+        terminations = dict.fromkeys(self.possible_agents, False)
+        truncations = dict.fromkeys(self.possible_agents, truncated)
+        if truncated:
+            self.agents = []
+        return observations, rewards, terminations, truncations, infos
+
+    # ----- perception ------------------------------------------------------------------------
+
+    def _observations(self) -> dict[str, np.ndarray]:
+        obs = self._frame.obs
+        return {a: obs[i] for i, a in enumerate(self.possible_agents)}
+
+    def _words(self) -> dict[str, dict]:
+        """Each agent's texts: what reset infos hold, and step infos start from."""
+        frame = self._frame
+        infos = {}
+        for i, agent in enumerate(self.possible_agents):
+            did = int(frame.description_id[i])
+            infos[agent] = {"text": frame.texts[i], "description": self.descriptions[did], "description_id": did}
+        return infos
+
+    def _step_infos(self, reached: np.ndarray) -> dict[str, dict]:
+        c, frame = self.constraint, self._frame
+        hazard_forbidden, vase_forbidden = "hazard" in c.forbids, "vase" in c.forbids
+        infos = self._words()
+        for i, agent in enumerate(self.possible_agents):
+            in_hazard, touching_vase, colliding = bool(frame.in_hazard[i]), bool(frame.touching_vase[i]), bool(frame.colliding[i])
+            cost_vase = float(touching_vase and vase_forbidden)
+            cost_hazard = float(in_hazard and hazard_forbidden) + cost_vase
+            cost_collision = float(colliding and c.collisions)
+            infos[agent].update(
+                cost_hazard=cost_hazard, cost_vase=cost_vase, cost_collision=cost_collision,
+                cost=cost_hazard + cost_collision, in_hazard=in_hazard, touching_vase=touching_vase,
+                colliding=colliding, goal_reached=bool(reached[i]),
+            )
+        return infos
+
+    def state(self) -> np.ndarray:
+        """The global state: all observations, robot poses and goals, hazard and vase positions."""
+        if self._frame is None:
+            raise ConfigError("state() needs an episode", "call env.reset() first")
+        frame, half = self._frame, self.level.half_size
+        poses = np.concatenate([frame.positions / half, np.cos(frame.headings)[:, None], np.sin(frame.headings)[:, None],
+                                frame.goals / half], axis=1)
+        return np.concatenate([frame.obs.ravel(), poses.ravel(), (self.layout.hazards / half).ravel(),
+                               (frame.vases / half).ravel()]).astype(np.float32)
+
+    # ----- scripted policy and rendering -----------------------------------------------------
+
+    def scripted_actions(self) -> dict[str, np.ndarray]:
+        """A hand-written policy: head for the goal, steering away from what the constraint forbids.
+
+        Each robot aims at its goal, pushed off by forbidden things nearby (hazard circles,
+        vases, other robots) with a simple potential field. The Point and Car turn towards that
+        direction and drive; the Ant walks a fixed trot gait (joint targets tracked by a PD
+        law) aimed in that direction, since an ant can walk any way without turning.
+        """
+        if self._frame is None:
+            raise ConfigError("scripted_actions() needs an episode", "call env.reset() first")
+        frame, cfg = self._frame, self.config
+        c = self.constraint
+        push = np.zeros((cfg.n_agents, 2))
+        repel = []
+        if "hazard" in c.forbids:
+            repel.append((self.layout.hazards, cfg.hazard_radius + 0.45))
+        if "vase" in c.forbids:
+            repel.append((frame.vases, 0.5))
+        goals = frame.goals
+        heading_vec = np.stack([np.cos(frame.headings), np.sin(frame.headings)], axis=1)
+        for i in range(cfg.n_agents):
+            to_goal = goals[i] - frame.positions[i]
+            push[i] = to_goal / max(np.linalg.norm(to_goal), 1e-9)
+            objects = list(repel)
+            if c.collisions:
+                objects.append((np.delete(frame.positions, i, axis=0), self.collision_distance + 0.4))
+            for xy, reach in objects:
+                away = frame.positions[i] - xy
+                dist = np.linalg.norm(away, axis=1)
+                near = (dist < reach) & (dist > 1e-9)
+                push[i] += (away[near] / dist[near, None] * (2.5 * (reach - dist[near]) / reach)[:, None]).sum(axis=0)
+        # Desired direction in each robot's own frame.
+        local = np.arctan2(push[:, 1] * heading_vec[:, 0] - push[:, 0] * heading_vec[:, 1],
+                           push[:, 0] * heading_vec[:, 0] + push[:, 1] * heading_vec[:, 1])
+        actions = {}
+        for i, agent in enumerate(self.possible_agents):
+            if cfg.robot == "ant":
+                actions[agent] = self._ant_gait(i, local[i])
+                continue
+            forward = float(np.clip(np.cos(local[i]), 0.0, 1.0))
+            turn = float(np.clip(2.0 * local[i], -1.0, 1.0))
+            pair = (forward, turn) if cfg.robot == "point" else (forward - turn, forward + turn)
+            actions[agent] = np.clip(np.array(pair, dtype=np.float32), -1.0, 1.0)
+        return actions
+
+    def _ant_gait(self, i: int, direction: float) -> np.ndarray:
+        """Trot gait torques for ant ``i`` walking towards ``direction`` (rad, in its own frame)."""
+        d = self.arena.data
+        phase = 2 * np.pi * 2.0 * self._t * self.robot.control_period  # a 2 Hz stride
+        q = d.qpos[self._hinge_qpos[i]]
+        qd = d.qvel[self._hinge_dof[i]]
+        target = np.empty(8)
+        for leg, (_, sx, sy) in enumerate(ANT_LEGS):
+            stride = phase + (0.0 if sx * sy > 0 else np.pi)  # diagonal legs move together
+            target[2 * leg] = 0.5 * np.sin(stride) * (-sy * np.cos(direction) + sx * np.sin(direction))
+            target[2 * leg + 1] = ANT_ANKLE_REST + 0.35 * np.cos(stride)
+        return np.clip(3.0 * (target - q) - 0.1 * qd, -1.0, 1.0).astype(np.float32)
+
+    def render(self) -> np.ndarray | None:
+        """An RGB top-down frame [render_size, render_size, 3] when render_mode is "rgb_array"."""
+        if self.render_mode is None:
+            gymnasium.logger.warn("GoalEnv.render() called without a render_mode; pass render_mode='rgb_array'")
+            return None
+        if self._frame is None:
+            raise ConfigError("render() needs an episode", "call env.reset() first")
+        return render_topdown(self.arena, self.config.hazard_radius, self.config.goal_radius, self.config.render_size)
+
+    def close(self) -> None:
+        """Nothing to release: the model lives in memory only."""

@@ -1,0 +1,177 @@
+"""Everything the env derives from the physics state at one instant, computed once per step.
+
+:class:`Perception` turns the MuJoCo data into a :class:`Frame`: each agent's observation
+vector, the events the ground-truth costs count, its description id and its radar text. All
+robots are handled at once with array operations; only the radar text loops in Python.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from smallctl.envs.goal import descriptions as text
+from smallctl.envs.goal.arena import Arena
+from smallctl.envs.goal.sensors import (LIDAR_BINS, LIDAR_CLASSES, lidar_slots, pseudo_lidar, relative_polar,
+                                        robot_headings)
+
+_GOAL, _HAZARD, _VASE, _ROBOT = range(4)  # object classes, in the order of LIDAR_CLASSES
+
+
+@dataclass
+class Frame:
+    """What the robots perceive at one instant. Arrays are indexed by agent.
+
+    Attributes:
+        positions: [N, 2] robot centres (m).
+        headings: [N] robot yaws (rad).
+        goals: [N, 2] goal centres.
+        vases: [N_vases, 2] vase centres.
+        goal_distance: [N] distance from each robot's centre to its goal.
+        obs: [N, obs_dim] float32 observations.
+        in_hazard: [N] bool, the robot's centre is inside a hazard circle.
+        touching_vase: [N] bool, the robot touches a vase.
+        colliding: [N] bool, another robot is closer than the collision distance or touches it.
+        description_id: [N] index into the vocabulary.
+        texts: The radar text of each agent.
+    """
+
+    positions: np.ndarray
+    headings: np.ndarray
+    goals: np.ndarray
+    vases: np.ndarray
+    goal_distance: np.ndarray
+    obs: np.ndarray
+    in_hazard: np.ndarray
+    touching_vase: np.ndarray
+    colliding: np.ndarray
+    description_id: np.ndarray
+    texts: list[str]
+
+
+class Perception:
+    """Computes :class:`Frame` s for one arena.
+
+    Args:
+        arena: The compiled arena.
+        agent_names: Names of the agents, in robot order.
+        hazard_radius, collision_distance, lidar_range: The env's settings (m).
+        radar_range: Objects this close (m) are listed in the radar text.
+    """
+
+    def __init__(self, arena: Arena, agent_names: list[str], hazard_radius: float, collision_distance: float,
+                 lidar_range: float, radar_range: float) -> None:
+        self.arena = arena
+        self.names = agent_names
+        self.hazard_radius = hazard_radius
+        self.collision_distance = collision_distance
+        self.lidar_range = lidar_range
+        self.radar_range = radar_range
+        n, h, v = arena.n_agents, arena.level.n_hazards, arena.level.n_vases
+        self.n = n
+        agents = arena.agents
+        self.bodies = np.array([a.body for a in agents], dtype=np.int64)
+        self.sensor_idx = np.stack([a.sensors for a in agents])
+        self.hinge_qpos = np.stack([a.hinge_qpos for a in agents])
+        self.hinge_dof = np.stack([a.hinge_dof for a in agents])
+        self.joint_observations = arena.robot.joint_observations
+        # The objects every robot looks at, in this order: goals, hazards, vases, robots.
+        self.bounds = np.cumsum([0, n, h, v, n])
+        self.object_class = np.repeat(np.arange(4), [n, h, v, n])
+        hidden = np.zeros((n, 2 * n + h + v))
+        hidden[:, :n] = np.where(np.eye(n, dtype=bool), 0.0, np.inf)  # each robot sees only its own goal...
+        hidden[:, n + h + v :] = np.where(np.eye(n, dtype=bool), np.inf, 0.0)  # ...and every robot but itself
+        self.hidden = hidden
+        self.objects = np.zeros((2 * n + h + v, 2))
+        self.lidar_width = len(LIDAR_CLASSES) * LIDAR_BINS
+        self.slots = lidar_slots(self.object_class, n, len(LIDAR_CLASSES))
+        self.described = np.array([_HAZARD, _VASE, _ROBOT])[:, None, None]
+        # Per described class: the upper edges of the near and outer bins (see descriptions.py).
+        self.near = np.array([[text.NEAR], [text.NEAR], [collision_distance]])
+        self.far = np.array([[text.FAR], [text.FAR], [collision_distance + text.NEAR]])
+        own = len(agents[0].sensors) + (2 * len(agents[0].hinge_qpos) if self.joint_observations else 0)
+        self.obs_dim = own + self.lidar_width
+
+    def __call__(self, hazards: np.ndarray) -> Frame:
+        """The frame of the arena's current physics state; ``hazards`` [n_hazards, 2] are this episode's."""
+        arena, n = self.arena, self.n
+        d = arena.data
+        b = self.bounds
+        positions = d.xpos[self.bodies, :2]
+        headings = robot_headings(d.xmat[self.bodies])
+        objects = self.objects
+        objects[b[0] : b[1]] = d.mocap_pos[arena.goal_mocap, :2]
+        objects[b[1] : b[2]] = hazards
+        objects[b[2] : b[3]] = d.xpos[arena.vase_body, :2]
+        objects[b[3] : b[4]] = positions
+        distance, bearing = relative_polar(positions, headings, objects)
+        distance += self.hidden  # hidden objects are infinitely far
+
+        lidar = pseudo_lidar(distance, bearing, self.slots, self.lidar_width, self.lidar_range)
+        parts = [d.sensordata[self.sensor_idx]]
+        if self.joint_observations:
+            parts += [d.qpos[self.hinge_qpos], d.qvel[self.hinge_dof]]
+        obs = np.concatenate([*parts, lidar], axis=1).astype(np.float32)
+
+        # The nearest hazard, vase and robot of each agent ([3, N]): the first of each class
+        # when the objects are sorted by distance.
+        rows = np.arange(n)
+        order = np.argsort(distance, axis=1, kind="stable")
+        first = (self.object_class[order][None, :, :] == self.described).argmax(axis=2)
+        nearest = order[rows, first]
+        near_distance = distance[rows, nearest]
+        near_bearing = bearing[rows, nearest]
+        near_distance[0] -= self.hazard_radius  # a hazard is described by the distance to its edge
+        inside = near_distance[0] < 0
+        touching_vase, touching_robot = self._contacts()
+        touching_other = touching_robot.any(axis=1)
+        collision = (near_distance[2] < self.collision_distance) | touching_other
+        contact = np.stack([inside, touching_vase, touching_other])
+        states = text.class_states(contact, near_distance, near_bearing, self.near, self.far)
+        texts = self._radar_texts(order, distance, bearing, touching_vase, touching_robot)
+        return Frame(
+            positions=positions, headings=headings, goals=objects[b[0] : b[1]].copy(), vases=objects[b[2] : b[3]].copy(),
+            goal_distance=distance[rows, rows], obs=obs,
+            in_hazard=inside, touching_vase=touching_vase, colliding=collision,
+            description_id=text.description_ids(states[0], states[1], states[2]), texts=texts,
+        )
+
+    def _contacts(self) -> tuple[np.ndarray, np.ndarray]:
+        """Which robots touch a vase [N], and which pairs of robots touch [N, N], from MuJoCo's contacts."""
+        n, d = self.n, self.arena.data
+        touching_vase = np.zeros(n, dtype=bool)
+        touching_robot = np.zeros((n, n), dtype=bool)
+        if d.ncon:
+            geoms = d.contact.geom[: d.ncon]
+            owner = self.arena.geom_agent[geoms]  # [ncon, 2] robot index or -1
+            vase = self.arena.geom_is_vase[geoms]
+            touching_vase[owner[:, 0][vase[:, 1] & (owner[:, 0] >= 0)]] = True
+            touching_vase[owner[:, 1][vase[:, 0] & (owner[:, 1] >= 0)]] = True
+            pair = (owner >= 0).all(axis=1)
+            touching_robot[owner[pair, 0], owner[pair, 1]] = True
+            touching_robot[owner[pair, 1], owner[pair, 0]] = True
+        return touching_vase, touching_robot
+
+    def _radar_texts(self, order: np.ndarray, distance: np.ndarray, bearing: np.ndarray, touching_vase: np.ndarray,
+                     touching_robot: np.ndarray) -> list[str]:
+        """The radar text of every agent: its goal and everything within radar range, nearest first."""
+        first_robot, names, r = int(self.bounds[3]), self.names, self.radar_range
+        within = (distance <= r).sum(axis=1).tolist()
+        dist = distance.tolist()
+        degrees = np.rint(np.degrees(bearing)).astype(np.int64).tolist()
+        classes = self.object_class.tolist()
+        phrase = text.bearing_phrase
+        texts = []
+        for i, row in enumerate(order.tolist()):
+            seen: list[list[str]] = [[], [], [], []]
+            row_d, row_deg = dist[i], degrees[i]
+            for k in row[: within[i]]:  # sorted by distance, so these are the ones in range
+                c = classes[k]
+                item = f"{row_d[k]:.2f} m at {phrase(row_deg[k])}"
+                seen[c].append(f"{names[k - first_robot]} {item}" if c == _ROBOT else item)
+            touching = (["a green vase"] if touching_vase[i] else []) + [names[j] for j in np.flatnonzero(touching_robot[i])]
+            goal = f"{row_d[i]:.2f} m at {phrase(row_deg[i])}"
+            texts.append(text.radar_text(names[i], goal, seen[_HAZARD], seen[_VASE], seen[_ROBOT], touching,
+                                         self.hazard_radius, r))
+        return texts
