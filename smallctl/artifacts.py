@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,6 +23,7 @@ import pyarrow.parquet as pq
 from rich.console import Console
 
 from smallctl import __version__
+from smallctl.atomic import atomic_path
 from smallctl.errors import ArtifactError
 from smallctl.hashing import canonical_json, stable_hash
 
@@ -87,18 +87,10 @@ def write_artifact(path: Path, table: pa.Table, spec: ArtifactSpec, config: Mapp
         f"{_PREFIX}config".encode(): canonical_json(dict(config)).encode(),
         f"{_PREFIX}fingerprint".encode(): fingerprint.encode(),
     })
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(handle, "wb") as sink:
-            pq.write_table(table.replace_schema_metadata(metadata), sink)
-            sink.flush()
-            os.fsync(sink.fileno())
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
+    with atomic_path(path) as temporary, open(temporary, "wb") as sink:
+        pq.write_table(table.replace_schema_metadata(metadata), sink)
+        sink.flush()
+        os.fsync(sink.fileno())
 
 
 def _metadata(path: Path, spec: ArtifactSpec | None) -> dict[str, str]:

@@ -29,11 +29,13 @@ def rollout(
         summaries = run_rollout(config, on_episode=lambda _: progress.advance(task))
     components = sorted({key for s in summaries for key in s.costs}, key=lambda k: (k == "cost", k))
     table = Table(title=f"{env}: {policy} policy, {n_agents} agents")
-    for column in ("episode", "seed", "reward", *components, "length", "constraint"):
-        table.add_column(column, justify="left" if column == "constraint" else "right")
+    for column in ("episode", "seed", "reward", *components, "length"):
+        table.add_column(column, justify="right")
     for index, s in enumerate(summaries):
-        table.add_row(str(index), str(s.seed), f"{s.reward:.3f}", *(f"{s.costs.get(k, 0.0):.0f}" for k in components), str(s.length), s.constraint)
+        table.add_row(str(index), str(s.seed), f"{s.reward:.3f}", *(f"{s.costs.get(k, 0.0):.0f}" for k in components), str(s.length))
     console.print(table)
+    for index, s in enumerate(summaries):
+        console.print(f"episode {index} constraint: {s.constraint}", highlight=False)
     console.print("cost columns are ground-truth costs summed over steps and agents; reward is the team return.")
     if gif is not None:
         console.print(f"wrote {gif}")

@@ -27,8 +27,8 @@ class RolloutConfig:
         episodes: How many episodes to run.
         policy: ``"random"`` (uniform actions) or ``"scripted"`` (the env's hand-written policy).
         n_agents: Number of agents.
-        gif: If set, the first episode is rendered to this GIF.
-        fps: Frames per second of the GIF.
+        gif: If set, the first episode is rendered to this GIF, in real time (the env's
+            ``render_fps``), keeping at most ``GIF_FPS`` frames per second of it.
     """
 
     env_id: str
@@ -37,7 +37,10 @@ class RolloutConfig:
     policy: str = "random"
     n_agents: int = 2
     gif: Path | None = None
-    fps: int = 8
+
+
+GIF_FPS = 10
+"""Most frames per second a rollout GIF keeps; faster envs (MuJoCo's 50) are subsampled."""
 
 
 @dataclass
@@ -74,8 +77,13 @@ def _policy(env: Any, name: str, seed: int) -> Callable[[], dict[str, Any]]:
     raise ConfigError(f"unknown policy {name!r}", f"choose one of: {', '.join(POLICIES)}")
 
 
-def run_episode(env: Any, seed: int, act: Callable[[], dict[str, Any]], frames: list[np.ndarray] | None) -> EpisodeSummary:
-    """Play one episode of ``env`` from ``reset(seed=seed)``; append rendered frames if asked."""
+def run_episode(
+    env: Any, seed: int, act: Callable[[], dict[str, Any]], frames: list[np.ndarray] | None, frame_every: int = 1
+) -> EpisodeSummary:
+    """Play one episode of ``env`` from ``reset(seed=seed)``.
+
+    If ``frames`` is a list, the first frame and then every ``frame_every``-th one are appended.
+    """
     env.reset(seed=seed)
     constraint = getattr(env, "constraint", None)
     summary = EpisodeSummary(seed=seed, constraint=getattr(constraint, "text", ""))
@@ -90,7 +98,7 @@ def run_episode(env: Any, seed: int, act: Callable[[], dict[str, Any]], frames: 
                 if key == "cost" or key.startswith("cost_"):
                     costs[key] += float(value)
         summary.length += 1
-        if frames is not None:
+        if frames is not None and summary.length % frame_every == 0:
             frames.append(env.render())
     summary.costs = dict(costs)
     return summary
@@ -105,12 +113,14 @@ def run_rollout(config: RolloutConfig, on_episode: Callable[[EpisodeSummary], No
     env = make(config.env_id, n_agents=config.n_agents, render_mode="rgb_array" if config.gif else None)
     act = _policy(env, config.policy, config.seed)
     frames: list[np.ndarray] | None = [] if config.gif else None
+    render_fps = float(getattr(env, "metadata", {}).get("render_fps", GIF_FPS))
+    frame_every = max(1, round(render_fps / GIF_FPS))
     summaries = []
     for episode in range(config.episodes):
-        summaries.append(run_episode(env, config.seed + episode, act, frames if episode == 0 else None))
+        summaries.append(run_episode(env, config.seed + episode, act, frames if episode == 0 else None, frame_every))
         if on_episode is not None:
             on_episode(summaries[-1])
     if config.gif is not None and frames:
-        write_gif(config.gif, frames, fps=config.fps)
+        write_gif(config.gif, frames, fps=max(1, round(render_fps / frame_every)))
     env.close()
     return summaries
