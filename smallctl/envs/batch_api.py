@@ -87,6 +87,9 @@ class BatchedEnv(Protocol):
         descriptions: the env's finite description vocabulary (``description_id`` indexes it).
         constraints: the constraint pool episodes draw from.
         max_steps: episode time limit.
+        episode_seeds: int64 [B]; the seed of the current episode of each env, so episode b
+            can be replayed in the ParallelEnv with ``reset(seed=episode_seeds[b],
+            options={"constraint": constraints[k]})`` (k its constraint index).
     """
 
     num_envs: int
