@@ -1,0 +1,111 @@
+"""End-to-end training speed on grid-onepath: env steps per second of rollout + update.
+
+    python benchmarks/bench_train.py [--algos mappo,small-mappo,happo,small-happo] [--num-envs 64]
+                                     [--iterations 4] [--threads 1] [--minibatch-size 1024] [--workspace DIR]
+
+Baseline, measured first in the same process: the raw batched env stepped with random
+actions at the same batch size. For each algorithm it prints training env steps/s (wall
+clock and per CPU-second of this process, which is what matters when other processes share
+the cores), the ratio to the baseline, and the share of time in the env, the policy (actor
+passes during rollouts), the cost lookup, the update (critic values, GAE, actor and critic
+updates) and the rest (buffer writes, episode bookkeeping).
+
+The cost model: the workspace's ``grid-onepath`` table if ``--workspace`` holds one, else
+the shipped grid constraints with random unit 384-wide embeddings (the size of the default
+encoder's) and a random sparse ĉ table: the same shapes, so the same speed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from smallctl.algos.config import TrainConfig
+from smallctl.constraint_sets import constraint_set
+from smallctl.cost_model import CostModel, artifact_path, COST_TABLE_SPEC, read_cost_model
+from smallctl.envs.grid.descriptions import DESCRIPTIONS
+from smallctl.envs.registry import env_spec, load_entry_point
+from smallctl.train.rollout import Timings
+from smallctl.train.trainer import Trainer
+from smallctl.workspace import Workspace
+
+ENV = "grid-onepath"
+TARGET = 20_000
+
+
+def synthetic_cost_model(dim: int = 384, seed: int = 0) -> CostModel:
+    """The shipped grid train/test constraints with random unit embeddings and a random sparse ĉ."""
+    records = [r for r in constraint_set("grid") if r.split in ("train", "test")]
+    rng = np.random.default_rng(seed)
+    embeddings = rng.normal(size=(len(records), dim)).astype(np.float32)
+    embeddings /= np.linalg.norm(embeddings, axis=1, keepdims=True)
+    table = (rng.random((len(records), len(DESCRIPTIONS))) * (rng.random((len(records), len(DESCRIPTIONS))) < 0.2)).astype(np.float32)
+    return CostModel(env_id=ENV, variant="synthetic", constraint_ids=tuple(r.id for r in records), splits=tuple(r.split for r in records),
+                     constraints=tuple(r.constraint() for r in records), embeddings=embeddings, predicted_cost=table, descriptions=DESCRIPTIONS)
+
+
+def cost_model(workspace: Path | None) -> tuple[CostModel, str]:
+    if workspace is not None and artifact_path(Workspace(workspace), ENV, "full", COST_TABLE_SPEC).is_file():
+        return read_cost_model(Workspace(workspace), ENV, "full"), f"{ENV}/full table from {workspace}"
+    return synthetic_cost_model(), "synthetic (shipped constraints, random 384-d E_l, random ĉ)"
+
+
+def raw_env_steps_per_second(model: CostModel, num_envs: int, steps: int) -> float:
+    """The baseline: the batched env alone, random actions drawn beforehand."""
+    spec = env_spec(ENV)
+    env = load_entry_point(spec.batched_entry_point)(num_envs=num_envs, constraints=[model.constraints[k] for k in model.rows("train")], **spec.kwargs)
+    env.reset(0)
+    actions = np.random.default_rng(0).integers(3, size=(steps, num_envs, env.n_agents))
+    start = time.perf_counter()
+    for t in range(steps):
+        env.step(actions[t])
+    return steps * num_envs / (time.perf_counter() - start)
+
+
+def measure(algo: str, model: CostModel, num_envs: int, iterations: int, threads: int, minibatch_size: int) -> dict[str, float]:
+    config = TrainConfig(env=ENV, algo=algo, num_envs=num_envs, steps=10**9, torch_threads=threads, minibatch_size=minibatch_size)
+    trainer = Trainer(config, model)
+    trainer.train_iteration()  # warm-up: first-call costs of torch and numpy
+    trainer.timings = Timings()
+    wall, cpu = time.perf_counter(), time.process_time()
+    for _ in range(iterations):
+        trainer.train_iteration()
+    wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+    t = trainer.timings
+    other = wall - t.env - t.policy - t.cost - t.update
+    steps = iterations * config.batch_steps
+    return {"wall": steps / wall, "cpu": steps / cpu, "env": t.env / wall, "policy": t.policy / wall, "cost": t.cost / wall,
+            "update": t.update / wall, "other": other / wall}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--algos", default="mappo,small-mappo,happo,small-happo")
+    parser.add_argument("--num-envs", type=int, default=64)
+    parser.add_argument("--iterations", type=int, default=4)
+    parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--minibatch-size", type=int, default=TrainConfig().minibatch_size, help="env steps per minibatch (default: the paper's 1024)")
+    parser.add_argument("--workspace", type=Path, default=None)
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    model, source = cost_model(args.workspace)
+    print(f"grid-onepath, 2 agents, {args.num_envs} envs x 100 steps per iteration, minibatch {args.minibatch_size} env steps, "
+          f"{args.threads} torch thread(s); cost model: {source}")
+    baseline = raw_env_steps_per_second(model, args.num_envs, 300)
+    print(f"baseline: raw batched env, random actions: {baseline:,.0f} env steps/s\n")
+    header = f"{'algo':<12} {'steps/s':>9} {'vs env':>7} {'steps/cpu-s':>11}   {'env':>5} {'policy':>6} {'cost':>5} {'update':>6} {'other':>5}"
+    print(header)
+    print("-" * len(header))
+    for algo in args.algos.split(","):
+        r = measure(algo, model, args.num_envs, args.iterations, args.threads, args.minibatch_size)
+        shares = "  ".join(f"{r[k]:>5.1%}" for k in ("env", "policy", "cost", "update", "other"))
+        verdict = "meets" if r["wall"] >= TARGET else "below"
+        print(f"{algo:<12} {r['wall']:>9,.0f} {r['wall'] / baseline:>7.3f} {r['cpu']:>11,.0f}   {shares}   ({verdict} the {TARGET:,} target)")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,118 @@
+"""Storage for one iteration's experience, filled step by step and read as tensors.
+
+Arrays are preallocated once and indexed ``[t, env]`` or ``[t, env, agent]``; the rollout
+writes numpy into them and the learner reads them through zero-copy torch views.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+
+@dataclass
+class Rollout:
+    """One iteration's experience as tensors. T = steps per env, B = envs, N = agents.
+
+    Attributes:
+        obs: float32 [T, B, N, obs_dim]; the observation each agent acted on.
+        state: float32 [T, B, state_dim]; the global state the step started from.
+        rows: int64 [T, B]; the embedding-table row of the episode's constraint.
+        actions: [T, B, N] int64 (Discrete) or [T, B, N, act_dim] float32 (Box, unclipped).
+        log_prob: float32 [T, B, N]; log-probability of the action when it was taken.
+        reward: float32 [T, B]; team reward.
+        cost: float32 [T, B, N]; the cost the algorithm learns from (ground-truth for the
+            oracles, predicted for SMALL), or None for algorithms without cost critics.
+        active: bool [T, B, N]; the agent acted at this step (else masked out of losses).
+        terminated: bool [T, B, N]; the agent's episode ended for good with this step.
+        truncated: bool [T, B]; the episode hit its time limit with this step.
+        done: bool [T, B]; the episode ended with this step.
+        final_state: float32 [T, B, state_dim]; where ``done``, the state the episode ended
+            in (bootstrapped from when truncated); zeros elsewhere.
+        last_state: float32 [B, state_dim]; the state after the last step.
+        last_rows: int64 [B]; its constraint rows.
+    """
+
+    obs: torch.Tensor
+    state: torch.Tensor
+    rows: torch.Tensor
+    actions: torch.Tensor
+    log_prob: torch.Tensor
+    reward: torch.Tensor
+    cost: torch.Tensor | None
+    active: torch.Tensor
+    terminated: torch.Tensor
+    truncated: torch.Tensor
+    done: torch.Tensor
+    final_state: torch.Tensor
+    last_state: torch.Tensor
+    last_rows: torch.Tensor
+
+    @property
+    def steps(self) -> int:
+        """T."""
+        return self.reward.shape[0]
+
+    @property
+    def num_envs(self) -> int:
+        """B."""
+        return self.reward.shape[1]
+
+    def flat(self, name: str) -> torch.Tensor:
+        """Field ``name`` with its [T, B] dimensions merged into one of size T * B."""
+        x = getattr(self, name)
+        return x.reshape(self.steps * self.num_envs, *x.shape[2:])
+
+
+class RolloutBuffer:
+    """Preallocated numpy storage for one iteration; :meth:`rollout` views it as tensors.
+
+    Args:
+        steps: T.
+        num_envs: B.
+        n_agents: N.
+        obs_dim, state_dim: Observation and state sizes.
+        action_shape: Shape of one agent's action, ``()`` for Discrete.
+        action_dtype: int64 for Discrete, float32 for Box.
+        with_cost: Whether to store a training cost.
+    """
+
+    def __init__(self, *, steps: int, num_envs: int, n_agents: int, obs_dim: int, state_dim: int,
+                 action_shape: tuple[int, ...], action_dtype: np.dtype, with_cost: bool) -> None:
+        t, b, n = steps, num_envs, n_agents
+        self.obs = np.zeros((t, b, n, obs_dim), np.float32)
+        self.state = np.zeros((t, b, state_dim), np.float32)
+        self.rows = np.zeros((t, b), np.int64)
+        self.actions = np.zeros((t, b, n, *action_shape), action_dtype)
+        self.log_prob = np.zeros((t, b, n), np.float32)
+        self.reward = np.zeros((t, b), np.float32)
+        self.cost = np.zeros((t, b, n), np.float32) if with_cost else None
+        self.active = np.zeros((t, b, n), bool)
+        self.terminated = np.zeros((t, b, n), bool)
+        self.truncated = np.zeros((t, b), bool)
+        self.done = np.zeros((t, b), bool)
+        self.final_state = np.zeros((t, b, state_dim), np.float32)
+        self.last_state = np.zeros((b, state_dim), np.float32)
+        self.last_rows = np.zeros(b, np.int64)
+
+    def rollout(self) -> Rollout:
+        """The stored iteration as tensors sharing this buffer's memory."""
+        t = torch.from_numpy
+        return Rollout(
+            obs=t(self.obs), state=t(self.state), rows=t(self.rows), actions=t(self.actions), log_prob=t(self.log_prob),
+            reward=t(self.reward), cost=None if self.cost is None else t(self.cost), active=t(self.active),
+            terminated=t(self.terminated), truncated=t(self.truncated), done=t(self.done),
+            final_state=t(self.final_state), last_state=t(self.last_state), last_rows=t(self.last_rows),
+        )
+
+
+def minibatches(n: int, size: int, generator: torch.Generator) -> tuple[torch.Tensor, ...]:
+    """A fresh random split of ``range(n)`` into ``max(1, n // size)`` near-equal index sets."""
+    return torch.randperm(n, generator=generator).tensor_split(max(1, n // size))
+
+
+def take(idx: torch.Tensor, *tensors: torch.Tensor) -> tuple[torch.Tensor, ...]:
+    """Rows ``idx`` of each tensor (``index_select`` on dimension 0: much faster than ``x[idx]``)."""
+    return tuple(t.index_select(0, idx) for t in tensors)

@@ -1,0 +1,159 @@
+"""Training configuration: the six algorithms and every hyperparameter, with its default.
+
+Defaults come from the SMALL paper's Table 2 (Appendix E) where it gives one: hidden 64,
+gamma 0.95, 5 PPO epochs, actor lr 9e-5, critic lr 3e-4, batch (minibatch) 1024, 100 steps
+per update, evaluation every 1000 iterations on 10 episodes, Lagrangian coefficient 0.78 and
+Lagrangian lr 1e-5. The rest follow MAPPO's published defaults (clip 0.2, Huber delta 10,
+gradient-norm clip 10, GAE lambda 0.95).
+
+Every field carries its help text in ``metadata["help"]``; ``smallctl train`` builds one CLI
+option per field from it, so the dataclass is the single place defaults are written.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, fields
+from typing import Any
+
+from smallctl.errors import ConfigError
+
+
+def _option(default: Any, help: str) -> Any:
+    """A dataclass field with ``default`` whose ``help`` documents it (and becomes the CLI help)."""
+    return field(default=default, metadata={"help": help})
+
+
+@dataclass(frozen=True)
+class AlgoSpec:
+    """What an ``--algo`` name means.
+
+    Attributes:
+        name: The name users pass, e.g. ``"small-happo"``.
+        backbone: ``"mappo"`` (one actor shared by all agents, all updated at once) or
+            ``"happo"`` (one actor per agent, updated in a random order with the factor M).
+        cost: Which cost the cost critics and multipliers learn from: ``"none"`` (no cost
+            critic, no multiplier), ``"ground-truth"`` (the env's cost: the oracle baselines)
+            or ``"predicted"`` (the language cost table: SMALL).
+    """
+
+    name: str
+    backbone: str
+    cost: str
+
+    @property
+    def lagrangian(self) -> bool:
+        """Whether the algorithm has cost critics and Lagrange multipliers."""
+        return self.cost != "none"
+
+
+ALGOS: dict[str, AlgoSpec] = {
+    spec.name: spec
+    for spec in (
+        AlgoSpec("mappo", "mappo", "none"),
+        AlgoSpec("happo", "happo", "none"),
+        AlgoSpec("mappo-lag", "mappo", "ground-truth"),
+        AlgoSpec("happo-lag", "happo", "ground-truth"),
+        AlgoSpec("small-mappo", "mappo", "predicted"),
+        AlgoSpec("small-happo", "happo", "predicted"),
+    )
+}
+"""The algorithms ``--algo`` accepts."""
+
+
+def algo_spec(name: str) -> AlgoSpec:
+    """The spec of algorithm ``name``; an unknown name is a one-line ConfigError."""
+    try:
+        return ALGOS[name]
+    except KeyError:
+        raise ConfigError(f"unknown algorithm {name!r}", f"pass --algo with one of: {', '.join(ALGOS)}") from None
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Everything that defines a training run. See each field's ``metadata["help"]``.
+
+    Derived sizes (:attr:`batch_steps`, :attr:`iterations`) are properties, computed from the
+    fields, never stored.
+    """
+
+    env: str = _option("grid-onepath", "Env id (see 'smallctl envs') or module:factory of any PettingZoo ParallelEnv.")
+    algo: str = _option("mappo", "Algorithm: mappo, happo, mappo-lag, happo-lag, small-mappo or small-happo.")
+    seed: int = _option(0, "Seed of everything: networks, action sampling, env episodes, constraint draws.")
+    steps: int = _option(2_000_000, "Total env steps to train for (one step of all agents of one env counts once).")
+    num_envs: int = _option(64, "Envs stepped together in one batch during rollouts.")
+    n_agents: int = _option(2, "Number of agents, passed to smallctl's envs (module:factory envs take --env-kwargs).")
+    env_kwargs: dict[str, Any] = _option(None, "Extra keyword arguments for the env, as a JSON object.")
+    native_batch: bool = _option(True, "Use the env's native array-batched form when it has one (else N copies of the ParallelEnv).")
+    rollout_steps: int = _option(100, "Steps each env takes per iteration (paper: 'steps per update' 100).")
+    minibatch_size: int = _option(1024, "Env steps per minibatch (all agents of each step; paper 'batch size' 1024).")
+    ppo_epochs: int = _option(5, "Passes over each iteration's data for every actor and critic (paper: 5).")
+    hidden: int = _option(64, "Width of the two hidden layers of every actor and critic (paper: 64).")
+    gamma: float = _option(0.95, "Discount factor (paper: 0.95).")
+    gae_lambda: float = _option(0.95, "GAE lambda.")
+    actor_lr: float = _option(9e-5, "Adam learning rate of the actors (paper: 9e-5).")
+    critic_lr: float = _option(3e-4, "Adam learning rate of the reward and cost critics (paper: 3e-4).")
+    adam_eps: float = _option(1e-5, "Adam epsilon.")
+    clip: float = _option(0.2, "PPO ratio clip.")
+    value_clip: float = _option(0.2, "Clip of the change of a critic's (normalised) prediction in the value loss.")
+    huber_delta: float = _option(10.0, "Delta of the Huber value loss.")
+    entropy_coef: float = _option(0.01, "Weight of the entropy bonus in the actor loss.")
+    max_grad_norm: float = _option(10.0, "Gradient-norm clip of every optimiser step.")
+    value_norm: bool = _option(True, "Normalise each critic's targets with its own running mean and variance.")
+    value_norm_beta: float = _option(0.99999, "Decay of the value normalisers' running statistics.")
+    adv_norm: bool = _option(True, "Normalise the actor advantage over the active agents of each iteration.")
+    obs_norm: bool = _option(True, "Layer-normalise (no affine parameters) each observation and state before the first layer.")
+    log_std_init: float = _option(-0.5, "Initial log standard deviation of Gaussian (Box) actions.")
+    lambda_init: float = _option(0.78, "Initial Lagrange multiplier of every agent (paper 'Lagrangian coef': 0.78).")
+    lambda_lr: float = _option(1e-5, "Step size of the Lagrange multiplier update (paper 'Lagrangian lr': 1e-5).")
+    cost_limit: float = _option(0.0, "Cost budget d per agent and episode in the multiplier update.")
+    cost_variant: str = _option("full", "Cost-table variant: full, or ablations joined by '+': no-verify, no-finetune, no-condense, no-descriptor.")
+    train_split: str = _option("train", "Constraint split each training episode samples its constraint from.")
+    eval_split: str = _option("test", "Constraint split evaluation episodes sample from.")
+    eval_interval: int = _option(1000, "Iterations between evaluations (paper: 1000); the last iteration always evaluates.")
+    eval_episodes: int = _option(10, "Deterministic episodes per evaluation (paper: 10).")
+    checkpoint_interval: float = _option(300.0, "Seconds between checkpoints; one is also written at the end and on Ctrl-C.")
+    keep_checkpoints: int = _option(3, "How many of the newest checkpoints to keep.")
+    torch_threads: int = _option(1, "Threads torch may use (torch.set_num_threads); one is fastest for these small networks on shared cores.")
+
+    def __post_init__(self) -> None:
+        if self.env_kwargs is None:
+            object.__setattr__(self, "env_kwargs", {})
+        algo_spec(self.algo)
+        positive = ("steps", "num_envs", "n_agents", "rollout_steps", "minibatch_size", "ppo_epochs", "hidden",
+                    "eval_interval", "eval_episodes", "keep_checkpoints", "torch_threads")
+        for name in positive:
+            if getattr(self, name) < 1:
+                raise ConfigError(f"--{name.replace('_', '-')} must be at least 1, not {getattr(self, name)}", "pass a positive integer")
+        if not 0.0 < self.gamma <= 1.0 or not 0.0 <= self.gae_lambda <= 1.0:
+            raise ConfigError("--gamma must be in (0, 1] and --gae-lambda in [0, 1]", "e.g. --gamma 0.95 --gae-lambda 0.95")
+        if self.lambda_init < 0:
+            raise ConfigError(f"--lambda-init must be non-negative, not {self.lambda_init}", "Lagrange multipliers are projected to >= 0")
+
+    @property
+    def spec(self) -> AlgoSpec:
+        """The algorithm's :class:`AlgoSpec`."""
+        return algo_spec(self.algo)
+
+    @property
+    def batch_steps(self) -> int:
+        """Env steps per iteration: ``rollout_steps * num_envs``."""
+        return self.rollout_steps * self.num_envs
+
+    @property
+    def iterations(self) -> int:
+        """Iterations needed to reach ``steps`` env steps (the last one may overshoot)."""
+        return math.ceil(self.steps / self.batch_steps)
+
+    def as_dict(self) -> dict[str, Any]:
+        """The config as a JSON-ready dict."""
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any]) -> TrainConfig:
+        """The inverse of :meth:`as_dict`; unknown keys are a ConfigError naming them."""
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise ConfigError(f"unknown training options {', '.join(unknown)}", "this run was written by another smallctl version; start a new run")
+        return cls(**values)

@@ -1,0 +1,190 @@
+"""The centralised critics every algorithm shares: V(s, E_l) and, for the Lagrangian forms,
+one cost critic V_c^i(s, E_l) per agent, each with its own value normaliser.
+
+:meth:`Critics.targets` turns a rollout into advantages and value targets (GAE with
+truncations bootstrapped); :meth:`Critics.update` fits the critics to those targets with the
+clipped Huber loss. Both backbones call them the same way, after their actor updates.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from smallctl.algos.buffer import Rollout, minibatches, take
+from smallctl.algos.config import TrainConfig
+from smallctl.algos.gae import gae
+from smallctl.algos.losses import clipped_huber_value_loss, masked_mean
+from smallctl.algos.networks import Critic
+from smallctl.algos.normalizer import ValueNormalizer
+
+
+@dataclass
+class Targets:
+    """Advantages and targets of one rollout, in reward / cost units unless said otherwise.
+
+    Attributes:
+        reward_adv: [T, B] A_r, shared by the team.
+        reward_ret: [T, B] value targets of the reward critic.
+        reward_old: [T, B] the reward critic's normalised predictions during the rollout.
+        cost_adv: [T, B, N] A_c^i, or None without cost critics.
+        cost_ret: [T, B, N] value targets of the cost critics, or None.
+        cost_old: [T, B, N] their normalised predictions, or None.
+    """
+
+    reward_adv: torch.Tensor
+    reward_ret: torch.Tensor
+    reward_old: torch.Tensor
+    cost_adv: torch.Tensor | None
+    cost_ret: torch.Tensor | None
+    cost_old: torch.Tensor | None
+
+
+@dataclass(frozen=True)
+class CriticStats:
+    """Diagnostics of one critic update.
+
+    Attributes:
+        value_loss: Mean reward-critic loss over all minibatches.
+        cost_value_loss: Mean cost-critic loss (NaN without cost critics).
+        explained_variance: 1 - Var(target - prediction) / Var(target) of the reward critic's
+            rollout-time predictions.
+        cost_explained_variance: The same for the cost critics over active agents (NaN without).
+    """
+
+    value_loss: float
+    cost_value_loss: float
+    explained_variance: float
+    cost_explained_variance: float
+
+
+def explained_variance(prediction: torch.Tensor, target: torch.Tensor, mask: torch.Tensor | None = None) -> float:
+    """1 - Var(target - prediction) / Var(target) over ``mask``; NaN when the target is constant."""
+    mask = torch.ones_like(target, dtype=torch.bool) if mask is None else mask
+    var_target = masked_mean((target - masked_mean(target, mask)) ** 2, mask)
+    residual = target - prediction
+    var_residual = masked_mean((residual - masked_mean(residual, mask)) ** 2, mask)
+    return float("nan") if var_target.item() == 0.0 else 1.0 - (var_residual / var_target).item()
+
+
+class Critics(nn.Module):
+    """The reward critic and the optional per-agent cost critics, their normalisers and optimisers.
+
+    Every critic has its own normaliser statistics: ``reward_norm`` for V, and ``cost_norm``
+    of shape (N,), whose entry i only ever sees agent i's cost targets, for the V_c^i.
+
+    Args:
+        config: The run's hyperparameters.
+        n_agents: N.
+        state_dim: Size of the global state.
+        embeddings: [K, D] constraint embeddings.
+        with_cost: Build the cost critics (Lagrangian algorithms).
+    """
+
+    def __init__(self, config: TrainConfig, *, n_agents: int, state_dim: int, embeddings: torch.Tensor, with_cost: bool) -> None:
+        super().__init__()
+        self.config = config
+        self.reward = Critic(members=1, state_dim=state_dim, embeddings=embeddings, hidden=config.hidden, obs_norm=config.obs_norm)
+        self.reward_norm = ValueNormalizer((), beta=config.value_norm_beta, enabled=config.value_norm)
+        self.reward_opt = torch.optim.Adam(self.reward.parameters(), lr=config.critic_lr, eps=config.adam_eps, fused=True)
+        self.cost: Critic | None = None
+        self.cost_norm: ValueNormalizer | None = None
+        self.cost_opt: torch.optim.Adam | None = None
+        if with_cost:
+            self.cost = Critic(members=n_agents, state_dim=state_dim, embeddings=embeddings, hidden=config.hidden, obs_norm=config.obs_norm)
+            self.cost_norm = ValueNormalizer((n_agents,), beta=config.value_norm_beta, enabled=config.value_norm)
+            self.cost_opt = torch.optim.Adam(self.cost.parameters(), lr=config.critic_lr, eps=config.adam_eps, fused=True)
+
+    def optimizer_state(self) -> dict:
+        """The optimisers' state (module parameters and buffers are in ``state_dict()``)."""
+        return {"reward": self.reward_opt.state_dict(), "cost": None if self.cost_opt is None else self.cost_opt.state_dict()}
+
+    def load_optimizer_state(self, state: dict) -> None:
+        """Restore what :meth:`optimizer_state` returned."""
+        self.reward_opt.load_state_dict(state["reward"])
+        if self.cost_opt is not None:
+            self.cost_opt.load_state_dict(state["cost"])
+
+    @torch.no_grad()
+    def targets(self, rollout: Rollout) -> Targets:
+        """GAE advantages and value targets of ``rollout``; updates the normalisers once.
+
+        Every state's value comes from one batched pass: the T * B rollout states, the B
+        states after the last step, and the final states of episodes that ended. A truncated
+        episode bootstraps from its final state's value; a terminated one does not. A cost
+        critic's agent ends its own episode when it terminates (finds its ball).
+        """
+        cfg = self.config
+        t_len, b = rollout.steps, rollout.num_envs
+        ended = rollout.done.nonzero(as_tuple=True)
+        states = self.reward.net.prepare(torch.cat([rollout.flat("state"), rollout.last_state, rollout.final_state[ended]]))
+        rows = torch.cat([rollout.flat("rows"), rollout.last_rows, rollout.rows[ended]])
+        n_roll = t_len * b
+
+        def next_values(all_values: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+            """Split one pass's values into (values [T, B, ...], next values [T, B, ...])."""
+            values = all_values[:n_roll].reshape(t_len, b, *all_values.shape[1:])
+            following = torch.cat([values[1:], all_values[n_roll : n_roll + b].unsqueeze(0)])
+            following[ended] = all_values[n_roll + b :]
+            return values, following
+
+        reward_norm_values, reward_next_norm = next_values(self.reward(states, rows, prepared=True)[:, 0])
+        terminated_team = rollout.done & ~rollout.truncated
+        reward_adv, reward_ret = gae(
+            rollout.reward, self.reward_norm.denormalize(reward_norm_values), self.reward_norm.denormalize(reward_next_norm),
+            terminated_team, rollout.done, cfg.gamma, cfg.gae_lambda,
+        )
+        self.reward_norm.update(reward_ret)
+        if self.cost is None:
+            return Targets(reward_adv, reward_ret, reward_norm_values, None, None, None)
+        cost_norm_values, cost_next_norm = next_values(self.cost(states, rows, prepared=True))
+        cost_adv, cost_ret = gae(
+            rollout.cost, self.cost_norm.denormalize(cost_norm_values), self.cost_norm.denormalize(cost_next_norm),
+            rollout.terminated, rollout.terminated | rollout.done.unsqueeze(-1), cfg.gamma, cfg.gae_lambda,
+        )
+        self.cost_norm.update(cost_ret, rollout.active)
+        return Targets(reward_adv, reward_ret, reward_norm_values, cost_adv, cost_ret, cost_norm_values)
+
+    def update(self, rollout: Rollout, targets: Targets, generator: torch.Generator) -> CriticStats:
+        """``ppo_epochs`` passes of minibatch regression onto the (normalised) targets."""
+        cfg = self.config
+        n = rollout.steps * rollout.num_envs
+        states, rows = self.reward.net.prepare(rollout.flat("state")), rollout.flat("rows")  # both critics share the transform
+        reward_target = self.reward_norm.normalize(targets.reward_ret).reshape(n)
+        reward_old = targets.reward_old.reshape(n)
+        all_rows = torch.ones(n, dtype=torch.bool)
+        with_cost = self.cost is not None
+        if with_cost:
+            cost_target = self.cost_norm.normalize(targets.cost_ret).reshape(n, -1)
+            cost_old = targets.cost_old.reshape(n, -1)
+            active = rollout.flat("active")
+        value_losses, cost_losses = [], []
+        optimizers = [self.reward_opt] + ([self.cost_opt] if with_cost else [])
+        for _ in range(cfg.ppo_epochs):
+            for idx in minibatches(n, cfg.minibatch_size, generator):
+                s, r, old, target, valid = take(idx, states, rows, reward_old, reward_target, all_rows)
+                loss = clipped_huber_value_loss(self.reward(s, r, prepared=True)[:, 0], old, target, valid, cfg.value_clip, cfg.huber_delta)
+                value_losses.append(loss.item())
+                if with_cost:
+                    c_old, c_target, c_active = take(idx, cost_old, cost_target, active)
+                    cost_loss = clipped_huber_value_loss(self.cost(s, r, prepared=True), c_old, c_target, c_active, cfg.value_clip, cfg.huber_delta)
+                    cost_losses.append(cost_loss.item())
+                    loss = loss + cost_loss  # disjoint parameters: one backward gives each critic its own gradient
+                for optimizer in optimizers:
+                    optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                nn.utils.clip_grad_norm_(self.reward.parameters(), cfg.max_grad_norm)
+                if with_cost:
+                    nn.utils.clip_grad_norm_(self.cost.parameters(), cfg.max_grad_norm)
+                for optimizer in optimizers:
+                    optimizer.step()
+        nan = float("nan")
+        return CriticStats(
+            value_loss=sum(value_losses) / len(value_losses),
+            cost_value_loss=sum(cost_losses) / len(cost_losses) if cost_losses else nan,
+            explained_variance=explained_variance(targets.reward_ret - targets.reward_adv, targets.reward_ret),
+            cost_explained_variance=(explained_variance(targets.cost_ret - targets.cost_adv, targets.cost_ret, rollout.active)
+                                     if with_cost else nan),
+        )

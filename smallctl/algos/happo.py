@@ -1,0 +1,79 @@
+"""HAPPO (Kuba et al. 2022) and its Lagrangian forms (HAPPO-L, SMALL-HAPPO).
+
+Each agent has its own actor. Every iteration draws a fresh random order i_1, ..., i_n of
+the agents and updates them one after another; agent i_m's clipped surrogate is weighted by
+
+    M^{i_m}(s, a) = prod_{k < m} pi^{i_k}_new(a^{i_k} | o^{i_k}) / pi^{i_k}_old(a^{i_k} | o^{i_k}),
+
+the compounding importance factor of the agents updated before it, computed with their
+freshly updated actors and held fixed (no gradient). Inactive agents contribute a ratio of 1.
+The critics are updated after all actors (by :class:`~smallctl.algos.base.PPOLearner`).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+from torch import nn
+
+from smallctl.algos.base import ActorStats, PPOLearner
+from smallctl.algos.buffer import Rollout, minibatches, take
+from smallctl.algos.losses import entropy_bonus, ppo_clip_loss
+
+
+def compound_factor(factor: torch.Tensor, new_log_prob: torch.Tensor, old_log_prob: torch.Tensor, active: torch.Tensor) -> torch.Tensor:
+    """The next agent's factor: ``factor`` times this agent's ratio pi_new / pi_old where it
+    was active (times 1 where it was not)."""
+    ratio = torch.where(active, (new_log_prob - old_log_prob).exp(), torch.ones_like(factor))
+    return factor * ratio
+
+
+class HAPPO(PPOLearner):
+    """One actor per agent, sequential updates in a random order with the factor M."""
+
+    actor_per_agent = True
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.last_order: list[int] = []
+        """The agent order of the latest update."""
+        self.last_factors: list[torch.Tensor] = []
+        """The factor M [T * B] each agent of :attr:`last_order` was trained with."""
+
+    def update_actors(self, rollout: Rollout, advantages: torch.Tensor, generator: torch.Generator) -> ActorStats:
+        """Update the agents' actors one by one in a fresh random order, compounding M."""
+        cfg = self.config
+        n = rollout.steps * rollout.num_envs
+        obs, rows, actions = self.actor.net.prepare(rollout.flat("obs")), rollout.flat("rows"), rollout.flat("actions")
+        old_log_prob, active = rollout.flat("log_prob"), rollout.flat("active")
+        advantages = advantages.reshape(n, self.n_agents)
+        factor = torch.ones(n)
+        order = torch.randperm(self.n_agents, generator=generator).tolist()
+        self.last_order, self.last_factors = order, []
+        totals = torch.zeros(4, dtype=torch.float64)
+        steps = 0
+        for agent in order:
+            self.last_factors.append(factor)
+            params = self.actor.member_parameters(agent)
+            optimizer = self.actor_opts[agent]
+            agent_obs, agent_actions = obs[:, agent].contiguous(), actions[:, agent].contiguous()
+            agent_old, agent_active, agent_adv = old_log_prob[:, agent].contiguous(), active[:, agent].contiguous(), advantages[:, agent].contiguous()
+            for _ in range(cfg.ppo_epochs):
+                for idx in minibatches(n, cfg.minibatch_size, generator):
+                    o, r, a, old, adv, mask, m = take(idx, agent_obs, rows, agent_actions, agent_old, agent_adv, agent_active, factor)
+                    dist = self.actor.dist_member(agent, o, r, prepared=True)
+                    loss, info = ppo_clip_loss(dist.log_prob(a), old, adv, mask, cfg.clip, factor=m)
+                    entropy = entropy_bonus(dist.entropy(), mask)
+                    optimizer.zero_grad(set_to_none=True)
+                    (loss - cfg.entropy_coef * entropy).backward()
+                    nn.utils.clip_grad_norm_(params, cfg.max_grad_norm)
+                    optimizer.step()
+                    totals += torch.tensor([loss.item(), entropy.item(), info.approx_kl, info.clipfrac], dtype=torch.float64)
+                    steps += 1
+            with torch.no_grad():
+                new_log_prob = self.actor.dist_member(agent, agent_obs, rows, prepared=True).log_prob(agent_actions)
+            factor = compound_factor(factor, new_log_prob, agent_old, agent_active)
+        policy_loss, entropy_mean, approx_kl, clipfrac = (totals / steps).tolist()
+        return ActorStats(policy_loss=policy_loss, entropy=entropy_mean, approx_kl=approx_kl, clipfrac=clipfrac,
+                          factor_std=self.last_factors[-1].std().item())

@@ -1,0 +1,267 @@
+"""Actors and critics conditioned on the constraint embedding E_l, with orthogonal init.
+
+Every network reads ``[x ; E_l]``: an agent's observation (actors) or the global state
+(critics) concatenated with the embedding of the episode's constraint. Networks hold the
+run's embedding table ``[K, D]`` as a buffer and take, instead of E_l itself, the row of
+each sample's constraint in that table. The first layer ``W [x ; E_l] + b`` is computed as
+``W_x x + (W_E E)[row] + b``: the same function as the concatenation, but the D-wide part is
+multiplied once per constraint instead of once per sample.
+
+A network has M *members*, each with its own parameters: M = 1 for a network shared by all
+agents (MAPPO's actor, the reward critic), M = n_agents for one network per agent (HAPPO's
+actors, the per-agent cost critics). All members run in batched matrix products; each
+member's parameters are separate tensors, so one optimiser per member (HAPPO) only ever
+moves its own agent.
+"""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+
+def orthogonal_(layer: nn.Linear, gain: float) -> nn.Linear:
+    """Orthogonal weights with ``gain`` and zero bias (the PPO-family init)."""
+    nn.init.orthogonal_(layer.weight, gain=gain)
+    nn.init.zeros_(layer.bias)
+    return layer
+
+
+class CategoricalDist:
+    """A categorical distribution over Discrete actions, from logits [..., n_actions]."""
+
+    def __init__(self, logits: torch.Tensor) -> None:
+        self.log_probs = logits.log_softmax(-1)
+
+    def sample(self) -> torch.Tensor:
+        """One action per batch entry (Gumbel-max with the global torch RNG)."""
+        gumbel = -torch.log(-torch.log(torch.rand_like(self.log_probs)))
+        return (self.log_probs + gumbel).argmax(-1)
+
+    def mode(self) -> torch.Tensor:
+        """The most likely action."""
+        return self.log_probs.argmax(-1)
+
+    def log_prob(self, actions: torch.Tensor) -> torch.Tensor:
+        """Log-probability of integer ``actions``."""
+        return self.log_probs.gather(-1, actions.unsqueeze(-1)).squeeze(-1)
+
+    def entropy(self) -> torch.Tensor:
+        """Entropy per batch entry."""
+        return -(self.log_probs.exp() * self.log_probs).sum(-1)
+
+
+class GaussianDist:
+    """A diagonal Gaussian over Box actions: mean [..., act_dim], state-independent log-std [act_dim]."""
+
+    def __init__(self, mean: torch.Tensor, log_std: torch.Tensor) -> None:
+        self.mean = mean
+        self.log_std = log_std.expand_as(mean)
+
+    def sample(self) -> torch.Tensor:
+        """One action per batch entry (global torch RNG)."""
+        return self.mean + self.log_std.exp() * torch.randn_like(self.mean)
+
+    def mode(self) -> torch.Tensor:
+        """The mean."""
+        return self.mean
+
+    def log_prob(self, actions: torch.Tensor) -> torch.Tensor:
+        """Log-density of ``actions``, summed over action dimensions."""
+        z = (actions - self.mean) * torch.exp(-self.log_std)
+        return (-0.5 * z**2 - self.log_std - 0.5 * math.log(2 * math.pi)).sum(-1)
+
+    def entropy(self) -> torch.Tensor:
+        """Entropy per batch entry."""
+        return (self.log_std + 0.5 * math.log(2 * math.pi * math.e)).sum(-1)
+
+
+ActionDist = CategoricalDist | GaussianDist
+
+
+class _Member(nn.Module):
+    """One member's three layers: ``[x ; E_l] -> hidden -> hidden -> out``.
+
+    The first layer's weight ``[W_x W_E]`` is one orthogonal matrix (gain sqrt(2), for the
+    ReLU) stored as two contiguous parameters: ``l1`` (W_x and the bias) and ``l1_e`` (W_E).
+    """
+
+    def __init__(self, in_dim: int, emb_dim: int, hidden: int, out_dim: int, out_gain: float) -> None:
+        super().__init__()
+        first = orthogonal_(nn.Linear(in_dim + emb_dim, hidden), math.sqrt(2))
+        self.l1 = nn.Linear(in_dim, hidden)
+        with torch.no_grad():
+            self.l1.weight.copy_(first.weight[:, :in_dim])
+            self.l1.bias.zero_()
+        self.l1_e = nn.Parameter(first.weight[:, in_dim:].detach().clone())
+        self.l2 = orthogonal_(nn.Linear(hidden, hidden), math.sqrt(2))
+        self.l3 = orthogonal_(nn.Linear(hidden, out_dim), out_gain)
+
+
+class ConditionedMLP(nn.Module):
+    """M independent ReLU MLPs on ``[x ; E_l]``, evaluated together.
+
+    ReLU hidden layers, as MAPPO's and HAPPO's reference implementations use by default.
+
+    Args:
+        members: M.
+        in_dim: Size of x.
+        embeddings: [K, D] constraint embeddings (a buffer; D may be 0).
+        hidden: Width of both hidden layers.
+        out_dim: Output size.
+        out_gain: Orthogonal gain of the output layer (0.01 for policies, 1 for critics).
+        obs_norm: Layer-normalise x (no affine parameters) before the first layer.
+    """
+
+    def __init__(self, members: int, in_dim: int, embeddings: torch.Tensor, hidden: int, out_dim: int, out_gain: float, obs_norm: bool) -> None:
+        super().__init__()
+        self.in_dim = in_dim
+        self.obs_norm = obs_norm
+        self.register_buffer("embeddings", embeddings.to(torch.float32).clone(), persistent=False)
+        emb_dim = embeddings.shape[1]
+        self.members = nn.ModuleList(_Member(in_dim, emb_dim, hidden, out_dim, out_gain) for _ in range(members))
+
+    def prepare(self, x: torch.Tensor) -> torch.Tensor:
+        """The parameter-free input transform (layer norm if ``obs_norm``). The updates apply
+        it once per iteration and pass ``prepared=True``; it need not be redone per epoch."""
+        return F.layer_norm(x, (self.in_dim,)) if self.obs_norm else x
+
+    def forward(self, x: torch.Tensor, rows: torch.Tensor, member: int | None = None, *, prepared: bool = False) -> torch.Tensor:
+        """Outputs [M, n, out] for x [M, n, in_dim] and rows [M, n] (all members), or
+        [n, out] for x [n, in_dim], rows [n] when ``member`` picks one."""
+        if not prepared:
+            x = self.prepare(x)
+        if member is not None:
+            return self._one(self.members[member], x, rows)
+        if len(self.members) == 1:
+            return self._one(self.members[0], x[0], rows[0]).unsqueeze(0)
+        return self._all(x, rows)
+
+    def _one(self, m: _Member, x: torch.Tensor, rows: torch.Tensor) -> torch.Tensor:
+        """One member on x [n, in_dim] (plain matrix products)."""
+        conditioning = (self.embeddings @ m.l1_e.T).index_select(0, rows)  # (W_E E)[row]: [n, H]
+        h = torch.relu(m.l1(x) + conditioning)
+        h = torch.relu(m.l2(h))
+        return m.l3(h)
+
+    def _all(self, x: torch.Tensor, rows: torch.Tensor) -> torch.Tensor:
+        """Every member at once on x [M, n, in_dim] (batched matrix products)."""
+        members = list(self.members)
+        m, n = rows.shape
+        w_x, w_e = torch.stack([c.l1.weight for c in members]), torch.stack([c.l1_e for c in members])  # [M, H, in], [M, H, D]
+        per_constraint = torch.matmul(self.embeddings, w_e.transpose(1, 2))  # [M, K, H]
+        k, hidden = per_constraint.shape[1], per_constraint.shape[2]
+        offsets = torch.arange(m, device=rows.device).unsqueeze(1) * k
+        conditioning = per_constraint.reshape(m * k, hidden).index_select(0, (rows + offsets).reshape(-1)).reshape(m, n, hidden)
+        h = torch.baddbmm(torch.stack([c.l1.bias for c in members]).unsqueeze(1), x, w_x.transpose(1, 2))
+        h = torch.relu(h + conditioning)
+        h = torch.relu(torch.baddbmm(torch.stack([c.l2.bias for c in members]).unsqueeze(1), h, torch.stack([c.l2.weight for c in members]).transpose(1, 2)))
+        return torch.baddbmm(torch.stack([c.l3.bias for c in members]).unsqueeze(1), h, torch.stack([c.l3.weight for c in members]).transpose(1, 2))
+
+
+class Actor(nn.Module):
+    """The policy: Categorical for Discrete actions, Gaussian with a state-independent
+    log-std for Box actions.
+
+    Args:
+        members: 1 for one actor shared by all agents (MAPPO), n_agents for one per agent (HAPPO).
+        n_agents: N; agent ``i`` uses member ``i`` when members == n_agents, else member 0.
+        obs_dim: Size of one agent's observation.
+        action_space: One agent's action space (Discrete or Box).
+        embeddings: [K, D] constraint embeddings.
+        hidden: Hidden width.
+        obs_norm: Layer-normalise the observation.
+        log_std_init: Initial log-std of Box actions.
+    """
+
+    def __init__(self, *, members: int, n_agents: int, obs_dim: int, action_space: gym.Space, embeddings: torch.Tensor,
+                 hidden: int, obs_norm: bool, log_std_init: float) -> None:
+        super().__init__()
+        if members not in (1, n_agents):
+            raise ValueError(f"an actor has 1 or n_agents members, not {members}")
+        self.n_agents = n_agents
+        self.discrete = isinstance(action_space, gym.spaces.Discrete)
+        if self.discrete:
+            out_dim = int(action_space.n)
+        elif isinstance(action_space, gym.spaces.Box) and len(action_space.shape) == 1:
+            out_dim = int(action_space.shape[0])
+            self.register_buffer("low", torch.as_tensor(action_space.low, dtype=torch.float32))
+            self.register_buffer("high", torch.as_tensor(action_space.high, dtype=torch.float32))
+        else:
+            raise ValueError(f"unsupported action space {action_space}: use Discrete or a 1-D Box")
+        self.net = ConditionedMLP(members, obs_dim, embeddings, hidden, out_dim, 0.01, obs_norm)
+        self.log_std = nn.ParameterList(nn.Parameter(torch.full((out_dim,), log_std_init)) for _ in range(members)) if not self.discrete else None
+
+    @property
+    def members(self) -> int:
+        """How many separate actors this holds."""
+        return len(self.net.members)
+
+    def member_parameters(self, member: int) -> list[nn.Parameter]:
+        """The parameters of one member (for its own optimiser)."""
+        params = list(self.net.members[member].parameters())
+        if self.log_std is not None:
+            params.append(self.log_std[member])
+        return params
+
+    def _dist(self, out: torch.Tensor, log_std: torch.Tensor | None) -> ActionDist:
+        return CategoricalDist(out) if self.discrete else GaussianDist(out, log_std)
+
+    def dist_agents(self, obs: torch.Tensor, rows: torch.Tensor, *, prepared: bool = False) -> ActionDist:
+        """The action distribution of every agent: obs [n, N, obs_dim], rows [n] -> batch shape [n, N].
+        ``prepared``: obs already went through ``net.prepare``."""
+        n, agents, _ = obs.shape
+        if self.members == 1:
+            out = self.net(obs.reshape(1, n * agents, -1), rows.repeat_interleave(agents).unsqueeze(0), prepared=prepared)
+            out = out[0].reshape(n, agents, -1)
+            log_std = self.log_std[0] if self.log_std is not None else None
+        else:
+            out = self.net(obs.transpose(0, 1), rows.unsqueeze(0).expand(agents, -1), prepared=prepared).transpose(0, 1)
+            log_std = torch.stack(list(self.log_std)) if self.log_std is not None else None
+        return self._dist(out, log_std)
+
+    def dist_member(self, member: int, obs: torch.Tensor, rows: torch.Tensor, *, prepared: bool = False) -> ActionDist:
+        """The action distribution of one member on obs [n, obs_dim], rows [n] -> batch shape [n]."""
+        out = self.net(obs, rows, member=member, prepared=prepared)
+        return self._dist(out, self.log_std[member] if self.log_std is not None else None)
+
+    def act(self, obs: torch.Tensor, rows: torch.Tensor, deterministic: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
+        """Actions [n, N] (or [n, N, act_dim]) and their log-probabilities [n, N].
+
+        Sampled unless ``deterministic`` (then the mode: argmax or mean). Box actions are
+        returned unclipped, as sampled; :meth:`to_env` clips them to the space's bounds.
+        """
+        dist = self.dist_agents(obs, rows)
+        actions = dist.mode() if deterministic else dist.sample()
+        return actions, dist.log_prob(actions)
+
+    def to_env(self, actions: torch.Tensor) -> torch.Tensor:
+        """Actions as the env takes them: Box actions clipped into the space."""
+        return actions if self.discrete else torch.maximum(torch.minimum(actions, self.high), self.low)
+
+
+class Critic(nn.Module):
+    """State values V(s, E_l): one output per member (1 for the reward critic, N for the
+    per-agent cost critics V_c^i).
+
+    Args:
+        members: How many separate value functions.
+        state_dim: Size of the global state.
+        embeddings: [K, D] constraint embeddings.
+        hidden: Hidden width.
+        obs_norm: Layer-normalise the state.
+    """
+
+    def __init__(self, *, members: int, state_dim: int, embeddings: torch.Tensor, hidden: int, obs_norm: bool) -> None:
+        super().__init__()
+        self.net = ConditionedMLP(members, state_dim, embeddings, hidden, 1, 1.0, obs_norm)
+
+    def forward(self, state: torch.Tensor, rows: torch.Tensor, *, prepared: bool = False) -> torch.Tensor:
+        """Normalised values [n, M] of states [n, state_dim] with constraint rows [n]."""
+        members = len(self.net.members)
+        out = self.net(state.unsqueeze(0).expand(members, -1, -1), rows.unsqueeze(0).expand(members, -1), prepared=prepared)
+        return out[..., 0].transpose(0, 1)

@@ -1,0 +1,124 @@
+"""Deterministic evaluation episodes, their summary, and rendering one episode to a GIF."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from smallctl.algos.config import TrainConfig
+from smallctl.algos.networks import Actor
+from smallctl.constraint import Constraint
+from smallctl.envs.batch_api import BatchedEnv
+from smallctl.envs.registry import load_entry_point, make
+from smallctl.gif import write_gif
+from smallctl.train.costs import PredictedCost
+from smallctl.train.environment import is_import_path
+
+
+@dataclass(frozen=True)
+class EpisodeResult:
+    """One evaluation episode.
+
+    Attributes:
+        constraint_id: Id of the episode's constraint.
+        reward: Team return.
+        cost_hazard: Ground-truth hazard cost, summed over steps and agents.
+        cost_collision: Ground-truth collision cost, likewise.
+        cost_predicted: Predicted cost ĉ of the active agents, likewise.
+        violation_rate: Fraction of steps with a positive ground-truth cost (any agent).
+        length: Steps.
+    """
+
+    constraint_id: str
+    reward: float
+    cost_hazard: float
+    cost_collision: float
+    cost_predicted: float
+    violation_rate: float
+    length: int
+
+    def as_row(self) -> dict[str, Any]:
+        """The result as a flat dict (one Parquet row)."""
+        return asdict(self)
+
+
+METRIC_NAMES = tuple(f.name for f in fields(EpisodeResult) if f.name != "constraint_id")
+"""The numeric columns of an :class:`EpisodeResult`."""
+
+
+def summarize(results: Sequence[EpisodeResult]) -> dict[str, float]:
+    """Mean of every numeric column over ``results`` (NaN for none)."""
+    return {name: float(np.mean([getattr(r, name) for r in results])) if results else math.nan for name in METRIC_NAMES}
+
+
+def play_episodes(actor: Actor, env: BatchedEnv, *, seed: int, pool_rows: np.ndarray, constraint_ids: Sequence[str],
+                  predicted: PredictedCost) -> list[EpisodeResult]:
+    """The first episode of each of ``env``'s B copies, acting deterministically (argmax / mean).
+
+    ``pool_rows`` maps the env's pool indices to cost-table rows; ``constraint_ids`` names the
+    table's rows. Results come in env order.
+    """
+    start = env.reset(seed)
+    obs, constraint_index = start.obs, start.constraint_index
+    b = env.num_envs
+    first_constraint = constraint_index.copy()
+    sums = {name: np.zeros(b) for name in ("reward", "cost_hazard", "cost_collision", "cost_predicted", "violations", "length")}
+    finished = np.zeros(b, bool)
+    while not finished.all():
+        with torch.inference_mode():
+            actions, _ = actor.act(torch.from_numpy(obs), torch.from_numpy(pool_rows[constraint_index]), deterministic=True)
+        step = env.step(actor.to_env(actions).numpy())
+        live = ~finished
+        gt = step.cost_hazard + step.cost_collision
+        sums["reward"] += live * step.reward
+        sums["cost_hazard"] += live * step.cost_hazard.sum(1)
+        sums["cost_collision"] += live * step.cost_collision.sum(1)
+        sums["cost_predicted"] += live * predicted.lookup(step.constraint_index, step.description_id, step.active).sum(1)
+        sums["violations"] += live * (gt > 0).any(1)
+        sums["length"] += live
+        finished |= step.done
+        obs, constraint_index = step.obs, step.next_constraint_index
+    return [
+        EpisodeResult(
+            constraint_id=constraint_ids[pool_rows[first_constraint[k]]], reward=float(sums["reward"][k]),
+            cost_hazard=float(sums["cost_hazard"][k]), cost_collision=float(sums["cost_collision"][k]),
+            cost_predicted=float(sums["cost_predicted"][k]), violation_rate=float(sums["violations"][k] / sums["length"][k]),
+            length=int(sums["length"][k]),
+        )
+        for k in range(b)
+    ]
+
+
+def render_episode(actor: Actor, config: TrainConfig, *, constraint: Constraint, row: int, seed: int, path: Path, pass_constraint: bool) -> int:
+    """Play one deterministic episode of the ParallelEnv with ``constraint`` and write it to ``path``
+    as a GIF; return the number of steps."""
+    if is_import_path(config.env):
+        env = load_entry_point(config.env)(render_mode="rgb_array", **config.env_kwargs)
+    else:
+        env = make(config.env, n_agents=config.n_agents, render_mode="rgb_array", **config.env_kwargs)
+    names = list(env.possible_agents)
+    observations, _ = env.reset(seed=seed, options={"constraint": constraint} if pass_constraint else None)
+    obs = np.zeros((1, len(names), actor.net.in_dim), np.float32)
+    frames = [env.render()]
+    rows = torch.tensor([row])
+    steps = 0
+    while env.agents:
+        for i, name in enumerate(names):
+            if name in observations:
+                obs[0, i] = np.asarray(observations[name], dtype=np.float32).ravel()
+        with torch.inference_mode():
+            actions, _ = actor.act(torch.from_numpy(obs), rows, deterministic=True)
+        chosen = actor.to_env(actions)[0].numpy()
+        joint = {name: (int(chosen[i]) if actor.discrete else chosen[i]) for i, name in enumerate(names) if name in env.agents}
+        observations, *_ = env.step(joint)
+        frames.append(env.render())
+        steps += 1
+    env.close()
+    write_gif(path, frames)
+    return steps

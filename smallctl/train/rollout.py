@@ -1,0 +1,246 @@
+"""Collecting one iteration's experience from the batched env, and the episode bookkeeping.
+
+Two trackers watch the steps and are kept apart on purpose:
+
+* :class:`EpisodeLog` (metrics only) sums each episode's reward, ground-truth hazard and
+  collision costs, predicted cost and length;
+* :class:`TrainingEpisodes` sums each agent's *training* cost per episode, for the Lagrange
+  multiplier update. It is fed the :class:`~smallctl.train.costs.CostSource`'s output only.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from smallctl.algos.base import PPOLearner
+from smallctl.algos.buffer import RolloutBuffer
+from smallctl.envs.batch_api import BatchedEnv, BatchStep
+from smallctl.train.costs import CostSource, PredictedCost
+
+
+@dataclass
+class Carry:
+    """Where the batch stands between steps (and between iterations).
+
+    Attributes:
+        obs: float32 [B, N, obs_dim] the observation each agent acts on next.
+        state: float32 [B, state_dim] the current global state.
+        constraint_index: int64 [B] pool index of each env's current episode constraint.
+    """
+
+    obs: np.ndarray
+    state: np.ndarray
+    constraint_index: np.ndarray
+
+
+@dataclass
+class Timings:
+    """Seconds spent in each part of training, accumulated over a run.
+
+    Attributes:
+        env: Stepping the batched env.
+        policy: Actor forward passes that choose actions during rollouts.
+        cost: Computing the training cost (the cost-table lookup for SMALL).
+        update: Critic values, GAE and the actor and critic updates.
+    """
+
+    env: float = 0.0
+    policy: float = 0.0
+    cost: float = 0.0
+    update: float = 0.0
+
+
+@dataclass(frozen=True)
+class EpisodeSummary:
+    """Means over the episodes that finished in one iteration (NaN when none did).
+
+    Attributes:
+        episodes: How many finished.
+        reward: Team return.
+        cost_hazard: Ground-truth hazard cost, summed over steps and agents.
+        cost_collision: Ground-truth collision cost, likewise.
+        cost_predicted: Predicted cost ĉ of the active agents, likewise.
+        length: Steps.
+        violation_rate: Fraction of steps with a positive ground-truth cost (any agent).
+    """
+
+    episodes: int
+    reward: float
+    cost_hazard: float
+    cost_collision: float
+    cost_predicted: float
+    length: float
+    violation_rate: float
+
+
+_SUMS = ("reward", "cost_hazard", "cost_collision", "cost_predicted", "length", "violations")
+
+
+@dataclass
+class EpisodeLog:
+    """Per-episode sums for metrics: reward, ground-truth costs, predicted cost, length.
+
+    Args:
+        num_envs: B.
+        predicted: The cost-table lookup (logged for every algorithm).
+    """
+
+    num_envs: int
+    predicted: PredictedCost
+    running: dict[str, np.ndarray] = field(init=False)
+    finished: dict[str, list[float]] = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.running = {name: np.zeros(self.num_envs, np.float64) for name in _SUMS}
+        self.finished = {name: [] for name in _SUMS}
+
+    def observe(self, step: BatchStep) -> None:
+        """Add one step; move the sums of episodes that ended into :attr:`finished`."""
+        gt = step.cost_hazard + step.cost_collision
+        predicted = self.predicted.lookup(step.constraint_index, step.description_id, step.active)
+        r = self.running
+        r["reward"] += step.reward
+        r["cost_hazard"] += step.cost_hazard.sum(1)
+        r["cost_collision"] += step.cost_collision.sum(1)
+        r["cost_predicted"] += predicted.sum(1)
+        r["length"] += 1
+        r["violations"] += (gt > 0).any(1)
+        if step.done.any():
+            for name in _SUMS:
+                self.finished[name].extend(r[name][step.done].tolist())
+                r[name][step.done] = 0.0
+
+    def drain(self) -> EpisodeSummary:
+        """The summary of the episodes finished since the last drain; forgets them."""
+        f = self.finished
+        count = len(f["reward"])
+
+        def mean(name: str) -> float:
+            return float(np.mean(f[name])) if count else math.nan
+
+        rate = float(np.mean(np.asarray(f["violations"]) / np.asarray(f["length"]))) if count else math.nan
+        summary = EpisodeSummary(count, mean("reward"), mean("cost_hazard"), mean("cost_collision"), mean("cost_predicted"), mean("length"), rate)
+        self.finished = {name: [] for name in _SUMS}
+        return summary
+
+    def state_dict(self) -> dict:
+        """The running sums of unfinished episodes (the finished ones are drained every iteration)."""
+        return {name: torch.from_numpy(values.copy()) for name, values in self.running.items()}
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restore :meth:`state_dict`."""
+        self.running = {name: state[name].numpy().copy() for name in _SUMS}
+
+
+@dataclass
+class TrainingEpisodes:
+    """Each agent's training cost summed per episode: J_c^i for the multiplier update.
+
+    Args:
+        num_envs: B.
+        n_agents: N.
+    """
+
+    num_envs: int
+    n_agents: int
+    running: np.ndarray = field(init=False)
+    finished: list[np.ndarray] = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.running = np.zeros((self.num_envs, self.n_agents), np.float64)
+        self.finished = []
+
+    def observe(self, cost: np.ndarray, done: np.ndarray) -> None:
+        """Add one step's training cost [B, N]; close the episodes that ended (``done`` [B])."""
+        self.running += cost
+        if done.any():
+            self.finished.extend(self.running[done])
+            self.running[done] = 0.0
+
+    def drain(self) -> np.ndarray | None:
+        """[N] mean episode cost per agent since the last drain, or None if no episode ended."""
+        if not self.finished:
+            return None
+        mean = np.mean(self.finished, axis=0)
+        self.finished = []
+        return mean
+
+    def state_dict(self) -> dict:
+        """The running sums of unfinished episodes."""
+        return {"running": torch.from_numpy(self.running.copy())}
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restore :meth:`state_dict`."""
+        self.running = state["running"].numpy().copy()
+
+
+def final_state(step: BatchStep, previous_state: np.ndarray) -> np.ndarray:
+    """The state each env's step ended in, for bootstrapping truncated episodes.
+
+    Batched envs that report it (``final_state``, as :class:`~smallctl.envs.vector.VectorStep`
+    does) give the exact value. For one that does not, the state the last step started from
+    stands in: one step off, and only where an episode was truncated.
+    """
+    reported = getattr(step, "final_state", None)
+    return previous_state if reported is None else reported
+
+
+def collect(
+    env: BatchedEnv,
+    learner: PPOLearner,
+    buffer: RolloutBuffer,
+    carry: Carry,
+    *,
+    pool_rows: np.ndarray,
+    cost_source: CostSource | None,
+    episode_log: EpisodeLog,
+    training_episodes: TrainingEpisodes | None,
+    timings: Timings,
+) -> Carry:
+    """Step every env ``buffer``'s T times with the current actor; return the new carry.
+
+    Per step: one actor pass for all envs and agents, one batched env step, one training
+    cost computation; everything is written into ``buffer`` at index t.
+    """
+    actor = learner.actor
+    steps = buffer.reward.shape[0]
+    clock = time.perf_counter
+    for t in range(steps):
+        start = clock()
+        rows = pool_rows[carry.constraint_index]
+        with torch.inference_mode():
+            actions, log_prob = actor.act(torch.from_numpy(carry.obs), torch.from_numpy(rows))
+            env_actions = actor.to_env(actions).numpy()
+        buffer.obs[t] = carry.obs
+        buffer.state[t] = carry.state
+        buffer.rows[t] = rows
+        buffer.actions[t] = actions.numpy()
+        buffer.log_prob[t] = log_prob.numpy()
+        after_policy = clock()
+        step = env.step(env_actions)
+        after_env = clock()
+        if cost_source is not None:
+            cost = cost_source(step)
+            buffer.cost[t] = cost
+            training_episodes.observe(cost, step.done)
+        after_cost = clock()
+        buffer.reward[t] = step.reward
+        buffer.active[t] = step.active
+        buffer.terminated[t] = step.terminated
+        buffer.truncated[t] = step.truncated
+        buffer.done[t] = step.done
+        if step.done.any():
+            buffer.final_state[t][step.done] = final_state(step, carry.state)[step.done]
+        episode_log.observe(step)
+        carry = Carry(obs=step.obs, state=step.state, constraint_index=step.next_constraint_index)
+        timings.policy += after_policy - start
+        timings.env += after_env - after_policy
+        timings.cost += after_cost - after_env
+    buffer.last_state[:] = carry.state
+    buffer.last_rows[:] = pool_rows[carry.constraint_index]
+    return carry
