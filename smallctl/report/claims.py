@@ -1,0 +1,172 @@
+"""The paper's claims, each tested on the runs with a rule fixed here in advance.
+
+Every comparison uses the runs' final evaluations (mean over seeds, see
+:mod:`smallctl.report.runs`) and a threshold written below, chosen from the paper's wording
+before any run was made; nothing here looks at the results to pick it. A claim is *held*
+when every comparison the runs allow holds, else *not held* with the count that did.
+
+1. **Cost** (§6.2: "SMALL-based algorithms ... converge to extremely low cost", MAPPO/HAPPO
+   "often incur high costs"): in each panel, SMALL-X's cost is at most
+   :data:`COST_RATIO` times X's, for X in MAPPO, HAPPO; X must have a positive cost.
+2. **Reward** (§6.2: SMALL "generally perform[s] slightly below [its] backbone ... but
+   maintain[s] a similar level"): SMALL-X's reward is at least X's minus
+   :data:`REWARD_MARGIN` times the absolute value of X's.
+3. **Oracles** (§6.3: against MAPPO-L/HAPPO-L, which learn from the ground-truth cost,
+   SMALL's cost "converge[s] similarly ... similarly or slightly worse"): SMALL-X's cost is
+   at most :data:`ORACLE_FACTOR` times X-L's plus :data:`ORACLE_SLACK`.
+4. **Ablation ordering** (Table 1): for each ablation, the signs of (ablation − full
+   SMALL-HAPPO) in reward and in cost are those of the paper's Table 1.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from smallctl.report.runs import Line, RunData, Stat, final_stat, group
+from smallctl.report.tables import PAPER_TABLE1, variant_label
+
+COST_RATIO = 0.5
+"""'Well below': SMALL's cost at most half its backbone's."""
+
+REWARD_MARGIN = 0.2
+"""'Within a margin': SMALL's reward at most 20% (of the backbone's |reward|) below the backbone's."""
+
+ORACLE_FACTOR = 1.5
+ORACLE_SLACK = 1.0
+"""'Similar or slightly worse': SMALL's cost at most 1.5 × the oracle's + 1 (one violation per
+episode, so that two near-zero costs count as similar)."""
+
+PAIRS: tuple[tuple[str, str], ...] = (("small-mappo", "mappo"), ("small-happo", "happo"))
+ORACLE_PAIRS: tuple[tuple[str, str], ...] = (("small-mappo", "mappo-lag"), ("small-happo", "happo-lag"))
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """One test of a claim.
+
+    Attributes:
+        where: The panel (env, agents).
+        subject: What is tested (e.g. ``small-mappo``).
+        reference: What it is compared with (e.g. ``mappo``).
+        numbers: The numbers behind the verdict, as text.
+        held: Whether the rule holds.
+    """
+
+    where: str
+    subject: str
+    reference: str
+    numbers: str
+    held: bool
+
+
+@dataclass(frozen=True)
+class Claim:
+    """One claim of the paper and its tests on the runs.
+
+    Attributes:
+        name: Short name.
+        statement: What the paper claims.
+        rule: How the runs test it.
+        comparisons: Every test the runs allow.
+    """
+
+    name: str
+    statement: str
+    rule: str
+    comparisons: tuple[Comparison, ...]
+
+    @property
+    def held(self) -> bool:
+        """Whether every comparison holds (and there is at least one)."""
+        return bool(self.comparisons) and all(c.held for c in self.comparisons)
+
+    @property
+    def verdict(self) -> str:
+        """``held``, or ``not held (k of n comparisons hold)``."""
+        if self.held:
+            return "held"
+        return f"not held ({sum(c.held for c in self.comparisons)} of {len(self.comparisons)} comparisons hold)"
+
+
+def _stats(members: Sequence[RunData]) -> tuple[Stat, Stat]:
+    return final_stat(members, "reward"), final_stat(members, "cost")
+
+
+def _pairs(runs: Sequence[RunData], pairs: Sequence[tuple[str, str]]):
+    """(panel label, subject, reference, subject runs, reference runs) of every pair present with final evaluations."""
+    panels = group(runs)
+    show_agents = len({p.n_agents for p in panels}) > 1 or any(p.n_agents != 2 for p in panels)
+    for panel, by_line in panels.items():
+        for subject, reference in pairs:
+            a, b = by_line.get(Line(subject, "full")), by_line.get(Line(reference, "full"))
+            if a and b and final_stat(a, "cost").n and final_stat(b, "cost").n:
+                yield panel.label(show_agents), subject, reference, a, b
+
+
+def cost_claim(runs: Sequence[RunData]) -> Claim:
+    """Claim 1 (see the module docstring)."""
+    comparisons = []
+    for where, subject, reference, a, b in _pairs(runs, PAIRS):
+        cost_a, cost_b = final_stat(a, "cost"), final_stat(b, "cost")
+        ratio = cost_a.mean / cost_b.mean if cost_b.mean > 0 else float("nan")
+        held = cost_b.mean > 0 and cost_a.mean <= COST_RATIO * cost_b.mean
+        note = f" = {ratio:.2f}×" if cost_b.mean > 0 else f" ({reference} has no cost to reduce)"
+        comparisons.append(Comparison(where, subject, reference, f"cost {cost_a} vs {cost_b}{note}", held))
+    return Claim("cost", "SMALL's cost is well below MAPPO's and HAPPO's.",
+                 f"SMALL-X's mean cost ≤ {COST_RATIO} × X's (X = MAPPO, HAPPO), X's cost > 0.", tuple(comparisons))
+
+
+def reward_claim(runs: Sequence[RunData]) -> Claim:
+    """Claim 2 (see the module docstring)."""
+    comparisons = []
+    for where, subject, reference, a, b in _pairs(runs, PAIRS):
+        reward_a, reward_b = final_stat(a, "reward"), final_stat(b, "reward")
+        floor = reward_b.mean - REWARD_MARGIN * abs(reward_b.mean)
+        comparisons.append(Comparison(where, subject, reference, f"reward {reward_a} vs {reward_b} (floor {floor:.2f})", reward_a.mean >= floor))
+    return Claim("reward", "SMALL's reward stays close to (slightly below) MAPPO's and HAPPO's.",
+                 f"SMALL-X's mean reward ≥ X's − {REWARD_MARGIN} × abs(X's).", tuple(comparisons))
+
+
+def oracle_claim(runs: Sequence[RunData]) -> Claim:
+    """Claim 3 (see the module docstring)."""
+    comparisons = []
+    for where, subject, reference, a, b in _pairs(runs, ORACLE_PAIRS):
+        cost_a, cost_b = final_stat(a, "cost"), final_stat(b, "cost")
+        bound = ORACLE_FACTOR * cost_b.mean + ORACLE_SLACK
+        comparisons.append(Comparison(where, subject, reference, f"cost {cost_a} vs {cost_b} (bound {bound:.2f})", cost_a.mean <= bound))
+    return Claim("oracles", "SMALL's cost is similar to (or slightly above) that of the ground-truth-cost oracles MAPPO-L and HAPPO-L.",
+                 f"SMALL-X's mean cost ≤ {ORACLE_FACTOR} × X-L's + {ORACLE_SLACK}.", tuple(comparisons))
+
+
+def _sign(value: float) -> int:
+    return (value > 0) - (value < 0)
+
+
+def ablation_claim(runs: Sequence[RunData]) -> Claim:
+    """Claim 4 (see the module docstring)."""
+    comparisons = []
+    panels = group(runs)
+    for panel, by_line in panels.items():
+        full = by_line.get(Line("small-happo", "full"))
+        if not full or not final_stat(full, "cost").n:
+            continue
+        reward_full, cost_full = _stats(full)
+        for line, members in by_line.items():
+            if line.algo != "small-happo" or line.variant not in PAPER_TABLE1 or line.variant == "full" or not final_stat(members, "cost").n:
+                continue
+            reward, cost = _stats(members)
+            paper_reward, paper_cost = PAPER_TABLE1[line.variant]
+            want = (_sign(paper_reward - PAPER_TABLE1["full"][0]), _sign(paper_cost - PAPER_TABLE1["full"][1]))
+            got = (_sign(reward.mean - reward_full.mean), _sign(cost.mean - cost_full.mean))
+            arrows = {1: "higher", -1: "lower", 0: "equal"}
+            numbers = (f"reward {reward} vs {reward_full} ({arrows[got[0]]}; paper: {arrows[want[0]]}), "
+                       f"cost {cost} vs {cost_full} ({arrows[got[1]]}; paper: {arrows[want[1]]})")
+            comparisons.append(Comparison(panel.label(panel.n_agents != 2), variant_label(line.variant, line.algo), "SMALL-HAPPO", numbers, got == want))
+    return Claim("ablations", "Each ablation moves reward and cost the way the paper's Table 1 shows, relative to full SMALL-HAPPO.",
+                 "The signs of (ablation − full) in mean reward and mean cost equal those in Table 1.", tuple(comparisons))
+
+
+def evaluate_claims(runs: Sequence[RunData]) -> list[Claim]:
+    """Every claim the runs can test (claims with no possible comparison are left out)."""
+    return [claim for claim in (cost_claim(runs), reward_claim(runs), oracle_claim(runs), ablation_claim(runs)) if claim.comparisons]

@@ -1,0 +1,99 @@
+"""The ``report`` stage: figures, tables, claims and ``report.md`` from run and sweep folders.
+
+:func:`make_report` reads the complete runs of the given folders (:mod:`smallctl.report.runs`)
+and writes into the output folder:
+
+- ``curves.png``: reward and ground-truth cost against env steps, in the layout of Figure 3;
+- ``results.csv``: the final evaluation per env and algorithm;
+- ``ablation.csv`` (``ablation-<k>.csv`` for several): tables in the layout of Table 1, when
+  the runs hold several cost variants of one algorithm;
+- ``costmodel.csv``: F1 of ĉ > 0 against the ground truth behind the runs;
+- ``report.md``: all of it, the claims' verdicts, and the commands and commit that made it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from smallctl.atomic import atomic_path
+from smallctl.errors import ArtifactError
+from smallctl.report.claims import Claim, evaluate_claims
+from smallctl.report.costmodel import cost_model_scores, cost_model_table
+from smallctl.report.figures import learning_curves
+from smallctl.report.markdown import ReportContent, render_report
+from smallctl.report.runs import collect
+from smallctl.report.tables import ablation_tables, results_table
+from smallctl.workspace import Workspace
+
+CLAIM_NAMES = ("cost", "reward", "oracles", "ablations")
+
+
+@dataclass(frozen=True)
+class ReportResult:
+    """What a report wrote.
+
+    Attributes:
+        folder: The output folder.
+        report: ``report.md``.
+        files: Every file written, report.md included.
+        claims: The claims' tests.
+        runs: How many complete runs it is made of.
+    """
+
+    folder: Path
+    report: Path
+    files: tuple[Path, ...]
+    claims: tuple[Claim, ...]
+    runs: int
+
+
+def default_output(paths: Sequence[Path], workspace: Workspace) -> Path:
+    """``<sweep>/report`` for one sweep folder, else ``<workspace>/reports/report``."""
+    if len(paths) == 1 and (Path(paths[0]) / "sweep.json").is_file():
+        return Path(paths[0]) / "report"
+    return workspace.root / "reports" / "report"
+
+
+def make_report(paths: Sequence[Path], out: Path, workspace: Workspace, *, command: str, commit: str, title: str | None = None) -> ReportResult:
+    """Write the report of the complete runs in ``paths`` (run or sweep folders) into ``out``.
+
+    The cost tables are read from the sweeps' workspace when every path is a sweep of one
+    workspace, else from ``workspace``.
+    """
+    runs, sweeps = collect(paths)
+    if not runs:
+        raise ArtifactError(f"no complete runs in {', '.join(map(str, paths))}", "run (or finish) the sweep first: smallctl sweep SPEC")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    sweep_workspaces = {s.workspace.resolve() for s in sweeps}
+    if len(sweeps) == len(paths) and len(sweep_workspaces) == 1:
+        workspace = Workspace(sweep_workspaces.pop())
+    heading = title or next((s.launch.get("spec", {}).get("title") for s in sweeps if s.launch.get("spec", {}).get("title")), "smallctl report")
+    files: list[Path] = []
+    figure = None
+    if any(np.count_nonzero(~np.isnan(r.curve["reward"])) >= 2 for r in runs):
+        files.append(learning_curves(runs, out / "curves.png", title=heading))
+        figure = "curves.png"
+    results = results_table(runs)
+    files.append(results.write_csv(out / "results.csv"))
+    ablations = ablation_tables(runs)
+    for k, table in enumerate(ablations):
+        files.append(table.write_csv(out / ("ablation.csv" if len(ablations) == 1 else f"ablation-{k + 1}.csv")))
+    scores = cost_model_scores(runs, workspace)
+    cost_table = cost_model_table(scores) if scores else None
+    if cost_table is not None:
+        files.append(cost_table.write_csv(out / "costmodel.csv"))
+    claims = evaluate_claims(runs)
+    content = ReportContent(
+        title=heading, command=command, commit=commit, sweeps=sweeps, runs=len(runs), claims=claims, figure=figure, results=results,
+        ablations=ablations, cost_model=cost_table, untested=[n for n in CLAIM_NAMES if n not in {c.name for c in claims}],
+    )
+    report = out / "report.md"
+    with atomic_path(report) as tmp:
+        tmp.write_text(render_report(content), encoding="utf-8")
+    files.append(report)
+    return ReportResult(folder=out, report=report, files=tuple(files), claims=tuple(claims), runs=len(runs))

@@ -1,0 +1,111 @@
+"""The ``sweep`` stage: run every run of a sweep spec that is not complete yet, and record them.
+
+:func:`run_sweep` plans the spec's runs (:mod:`smallctl.sweep.plan`), reconciles the
+sweep's state with its run folders, builds the cost table of every (env, variant) the
+remaining runs use (once, here, before any worker starts, so parallel workers never build
+the same table), then schedules the runs on the executor (:mod:`smallctl.sweep.scheduler`).
+Its summary is ``workspace/sweeps/<name>/sweep.json`` and ``sweep.parquet``.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from rich.console import Console
+
+from smallctl.report.runs import final_evaluation, read_rows
+from smallctl.sweep.executors import Executor
+from smallctl.sweep.plan import PlannedRun, plan_runs
+from smallctl.sweep.scheduler import Scheduler, Snapshot
+from smallctl.sweep.spec import SweepSpec
+from smallctl.sweep.state import COMPLETE, FAILED, SweepFolder, SweepState
+from smallctl.sweep.worker import DEFAULT_TARGET
+from smallctl.workspace import Workspace
+
+
+@dataclass(frozen=True)
+class SweepResult:
+    """How a sweep invocation ended.
+
+    Attributes:
+        folder: The sweep folder.
+        counts: Runs per status.
+        failures: ``(run key, reason)`` of every failed run.
+        stopped: Whether it stopped on request before every run was done.
+    """
+
+    folder: Path
+    counts: dict[str, int]
+    failures: list[tuple[str, str]]
+    stopped: bool
+
+
+def prepare_cost_tables(runs: Sequence[PlannedRun], workspace: Workspace, console: Console | None) -> None:
+    """Build (or check) the cost table of every (env, variant) ``runs`` use, one after another."""
+    from smallctl.cost_model import load_cost_model
+
+    for env, variant in dict.fromkeys((r.env, r.variant) for r in runs if ":" not in r.env):
+        load_cost_model(workspace, env, variant, build_if_missing=True, console=console)
+
+
+def sweep_state(spec: SweepSpec, workspace: Workspace) -> tuple[list[PlannedRun], SweepState, SweepFolder]:
+    """The spec's runs and their state as the run folders show it now, without running or writing anything."""
+    runs = plan_runs(spec)
+    folder = SweepFolder.of(workspace, spec.name)
+    state = SweepState.load(folder)
+    state.reconcile(folder, runs)
+    return runs, state, folder
+
+
+def run_sweep(
+    spec: SweepSpec,
+    workspace: Workspace,
+    executor: Executor,
+    *,
+    launch: Mapping[str, Any] | None = None,
+    retries: int = 0,
+    should_stop: Callable[[], bool] = lambda: False,
+    on_update: Callable[[Snapshot], None] = lambda snapshot: None,
+    on_event: Callable[[str], None] = lambda message: None,
+    console: Console | None = None,
+    target: str = DEFAULT_TARGET,
+    prepare: Callable[[Sequence[PlannedRun], Workspace, Console | None], None] = prepare_cost_tables,
+) -> SweepResult:
+    """Run every incomplete run of ``spec`` on ``executor`` (see the module docstring).
+
+    ``launch`` (e.g. the command line and git commit) is recorded in ``sweep.json``;
+    ``target`` is the ``module:function`` workers train with, and ``prepare`` builds what
+    the runs need first (both replaceable for tests).
+    """
+    workspace = workspace.ensure()
+    runs = plan_runs(spec)
+    folder = SweepFolder.of(workspace, spec.name).ensure()
+    with folder.lock():
+        state = SweepState.load(folder)
+        state.reconcile(folder, runs)
+        state.launch = {"spec": spec.as_dict(), **dict(launch or {}), "executor": executor.description,
+                        "workspace": str(workspace.root.resolve()), "started": time.strftime("%Y-%m-%d %H:%M:%S")}
+        state.save(folder, runs)
+        todo = [r for r in runs if state.records[r.key].status != COMPLETE]
+        if todo:
+            prepare(todo, workspace, console)
+        stop_requested = False
+
+        def stop() -> bool:
+            nonlocal stop_requested
+            stop_requested = stop_requested or should_stop()
+            return stop_requested
+
+        Scheduler(runs=runs, state=state, folder=folder, executor=executor, workspace=workspace.root, retries=retries,
+                  target=target, on_update=on_update, on_event=on_event).run(stop)
+        for run in runs:  # a complete run whose record lost its numbers (e.g. sweep.json was deleted)
+            record = state.records[run.key]
+            if record.status == COMPLETE and record.final is None:
+                record.final, _ = final_evaluation(read_rows(folder.run_dir(run.key) / "eval.parquet"))
+        state.save(folder, runs)
+    failures = [(key, r.error or "") for key, r in state.records.items() if r.status == FAILED]
+    return SweepResult(folder=folder.path, counts=state.counts(), failures=failures, stopped=stop_requested)

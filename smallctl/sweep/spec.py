@@ -1,0 +1,326 @@
+"""The sweep spec: a TOML file describing a grid of training runs, with named budgets.
+
+An experiment file (one per paper figure or table, in ``experiments/``) looks like::
+
+    title = "Figure 3, Grid panels: MAPPO/HAPPO vs SMALL-MAPPO/SMALL-HAPPO"
+    paper = "Figure 3"
+
+    [grid]                       # every combination is one run
+    envs = ["grid-onepath", "grid-random"]
+    algos = ["mappo", "happo", "small-mappo", "small-happo"]
+    seeds = 3                    # or a list: [0, 1, 2]
+    variants = ["full"]          # cost-table variants (ablations); default ["full"]
+    n_agents = [2]               # default [2]
+
+    [train]                      # TrainConfig overrides for every run (see 'smallctl train --help')
+    rollout_steps = 100
+
+    [quick]                      # a budget, chosen with --budget quick
+    steps = 500_000              # env steps per run (required)
+    num_envs = 32                # optional: eval_interval, eval_episodes likewise
+    note = "what this budget changes, shown in the report"
+    [quick.train]                # optional: overrides for this budget only
+    eval_interval = 50
+
+    [full]                       # the paper's scale, --budget full
+    steps = 10_000_000
+
+A budget table may also replace any ``[grid]`` axis (e.g. ``envs``), which is how the quick
+Goal budget swaps Ant for Point. Every key is checked: an unknown key, env or algorithm is
+a one-line :class:`~smallctl.errors.ConfigError` naming the file and the key.
+"""
+
+from __future__ import annotations
+
+import re
+import tomllib
+import typing
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+from smallctl.algos.config import ALGOS, TrainConfig
+from smallctl.errors import ConfigError
+
+BUDGETS: tuple[str, ...] = ("quick", "full")
+"""The budget tables a spec file may have, chosen with ``--budget``."""
+
+AXIS_FIELDS: dict[str, str] = {"envs": "env", "algos": "algo", "seeds": "seed", "variants": "cost_variant", "n_agents": "n_agents"}
+"""Each grid axis and the TrainConfig field it sets."""
+
+BUDGET_FIELDS: tuple[str, ...] = ("num_envs", "eval_interval", "eval_episodes")
+"""TrainConfig fields a budget table may set directly (besides ``steps``)."""
+
+_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
+
+
+@dataclass(frozen=True)
+class Axes:
+    """The axes of the grid; their product is the set of runs.
+
+    Attributes:
+        envs: Env ids (see ``smallctl envs``), or ``module:factory`` PettingZoo envs.
+        algos: Algorithm names (``mappo``, ``happo``, ``mappo-lag``, ``happo-lag``,
+            ``small-mappo``, ``small-happo``).
+        seeds: Training seeds.
+        variants: Cost-table variants, in canonical form: ``"full"`` or ablations joined
+            by ``"+"`` (``no-finetune``, ``no-condense``, ``no-verify``, ``no-descriptor``).
+        n_agents: Agent counts.
+    """
+
+    envs: tuple[str, ...]
+    algos: tuple[str, ...]
+    seeds: tuple[int, ...]
+    variants: tuple[str, ...] = ("full",)
+    n_agents: tuple[int, ...] = (2,)
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """One budget of a sweep spec, resolved and validated.
+
+    Attributes:
+        name: The sweep's name: its folder is ``workspace/sweeps/<name>/``. From a file,
+            ``<file stem>-<budget>`` unless ``--name`` says otherwise.
+        source: The spec file, or ``"options"`` for a grid given on the command line.
+        budget: The budget chosen (``"quick"``, ``"full"``), or ``"options"``.
+        title: What the sweep reproduces, shown at the top of its report.
+        paper: The paper figure or table it reproduces (free text), or "".
+        note: The budget's note (e.g. what the quick budget changes), or "".
+        axes: The grid.
+        steps: Env steps per run.
+        train: TrainConfig overrides applied to every run (``num_envs``, eval settings and
+            any other training option); every other field keeps its default.
+    """
+
+    name: str
+    source: str
+    budget: str
+    title: str
+    paper: str
+    note: str
+    axes: Axes
+    steps: int
+    train: Mapping[str, Any] = field(default_factory=dict)
+
+    def as_dict(self) -> dict[str, Any]:
+        """The spec as a JSON-ready dict (recorded in ``sweep.json``)."""
+        return {
+            "name": self.name, "source": self.source, "budget": self.budget, "title": self.title, "paper": self.paper,
+            "note": self.note, "steps": self.steps, "train": dict(self.train),
+            "axes": {axis: list(getattr(self.axes, axis)) for axis in AXIS_FIELDS},
+        }
+
+
+class _Checker:
+    """Type and membership checks that name the file and key in every error."""
+
+    def __init__(self, source: str) -> None:
+        self.source = source
+
+    def fail(self, key: str, problem: str, hint: str) -> ConfigError:
+        return ConfigError(f"{self.source}: {key}: {problem}", hint)
+
+    def unknown_keys(self, table: Mapping[str, Any], known: Sequence[str], where: str) -> None:
+        for key in table:
+            if key not in known:
+                label = f"{where}.{key}" if where else key
+                raise self.fail(label, "unknown key", f"known keys here: {', '.join(known)}")
+
+    def string(self, value: Any, key: str) -> str:
+        if not isinstance(value, str):
+            raise self.fail(key, f"must be a string, not {value!r}", 'quote it, e.g. "text"')
+        return value
+
+    def count(self, value: Any, key: str, minimum: int | None = 1) -> int:
+        """A whole number (>= ``minimum`` unless None); integer-valued floats such as ``2e6`` are accepted."""
+        if isinstance(value, float) and value.is_integer():
+            value = int(value)
+        if isinstance(value, bool) or not isinstance(value, int) or (minimum is not None and value < minimum):
+            bound = "" if minimum is None else f" >= {minimum}"
+            raise self.fail(key, f"must be a whole number{bound}, not {value!r}", f"e.g. {key.rsplit('.', 1)[-1]} = {max(minimum or 1, 1)}")
+        return value
+
+    def string_list(self, value: Any, key: str) -> tuple[str, ...]:
+        if not isinstance(value, list) or not value or not all(isinstance(v, str) for v in value):
+            raise self.fail(key, f"must be a non-empty list of strings, not {value!r}", f'e.g. {key.rsplit(".", 1)[-1]} = ["a", "b"]')
+        return self.unique(tuple(value), key)
+
+    def unique(self, values: tuple[Any, ...], key: str) -> tuple[Any, ...]:
+        repeated = sorted({str(v) for v in values if values.count(v) > 1})
+        if repeated:
+            raise self.fail(key, f"lists {', '.join(repeated)} more than once", "list each value once")
+        return values
+
+
+def _env(checker: _Checker, env_id: str, key: str) -> str:
+    if ":" in env_id:  # module:factory, imported by the trainer
+        return env_id
+    from smallctl.envs.registry import env_spec
+
+    try:
+        env_spec(env_id)
+    except ConfigError as error:
+        raise checker.fail(key, f"unknown env id {env_id!r}", error.hint or "run 'smallctl envs'") from None
+    return env_id
+
+
+def _variant(checker: _Checker, variant: str, key: str) -> str:
+    from smallctl.stages.language_config import LanguageConfig
+
+    try:
+        return LanguageConfig().with_variant(variant).variant
+    except ConfigError as error:
+        raise checker.fail(key, error.message, error.hint or "use 'full' or ablations joined by '+'") from None
+
+
+def _axis(checker: _Checker, axis: str, value: Any, where: str) -> tuple[Any, ...]:
+    """One validated grid axis."""
+    key = f"{where}.{axis}"
+    if axis == "seeds":
+        if isinstance(value, int) and not isinstance(value, bool):
+            return tuple(range(checker.count(value, key)))
+        if not isinstance(value, list) or not value:
+            raise checker.fail(key, f"must be a count or a non-empty list of seeds, not {value!r}", "e.g. seeds = 3 or seeds = [0, 1, 2]")
+        return checker.unique(tuple(checker.count(v, key, minimum=0) for v in value), key)
+    if axis == "n_agents":
+        if not isinstance(value, list) or not value:
+            raise checker.fail(key, f"must be a non-empty list of agent counts, not {value!r}", "e.g. n_agents = [2]")
+        return checker.unique(tuple(checker.count(v, key) for v in value), key)
+    names = checker.string_list(value, key)
+    if axis == "envs":
+        return tuple(_env(checker, name, key) for name in names)
+    if axis == "algos":
+        for name in names:
+            if name not in ALGOS:
+                raise checker.fail(key, f"unknown algorithm {name!r}", f"use some of: {', '.join(ALGOS)}")
+        return names
+    return checker.unique(tuple(_variant(checker, name, key) for name in names), key)
+
+
+_TRAIN_HINTS = typing.get_type_hints(TrainConfig)
+_TRAIN_FIELDS = tuple(f.name for f in fields(TrainConfig))
+
+
+def _train_overrides(checker: _Checker, table: Any, where: str) -> dict[str, Any]:
+    """Validated TrainConfig overrides: known fields, not set by the grid or the budget, of the right type."""
+    if not isinstance(table, dict):
+        raise checker.fail(where, "must be a table", "write it as a table header followed by key = value lines")
+    set_elsewhere = {**{f: f"the grid axis {a}" for a, f in AXIS_FIELDS.items()}, "steps": "the budget tables (quick, full)"}
+    out: dict[str, Any] = {}
+    for name, value in table.items():
+        key = f"{where}.{name}"
+        if name in set_elsewhere:
+            raise checker.fail(key, f"is set by {set_elsewhere[name]}", "move it there")
+        if name not in _TRAIN_FIELDS:
+            raise checker.fail(key, "unknown training option", "see 'smallctl train --help' (option names with _ for -)")
+        out[name] = _typed(checker, _TRAIN_HINTS[name], value, key)
+    return out
+
+
+def _typed(checker: _Checker, kind: Any, value: Any, key: str) -> Any:
+    if kind is bool:
+        if not isinstance(value, bool):
+            raise checker.fail(key, f"must be true or false, not {value!r}", "write true or false")
+        return value
+    if kind is int:
+        return checker.count(value, key, minimum=None)
+    if kind is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise checker.fail(key, f"must be a number, not {value!r}", "e.g. 3e-4")
+        return float(value)
+    if kind is str:
+        return checker.string(value, key)
+    if not isinstance(value, dict):  # env_kwargs
+        raise checker.fail(key, f"must be a table, not {value!r}", f"e.g. {key.rsplit('.', 1)[-1]} = {{ max_steps = 100 }}")
+    return dict(value)
+
+
+_TOP_KEYS = ("name", "title", "paper", "grid", "train", *BUDGETS)
+_BUDGET_KEYS = ("steps", "note", *BUDGET_FIELDS, *AXIS_FIELDS, "train")
+
+
+def load_spec(path: Path, budget: str, *, name: str | None = None) -> SweepSpec:
+    """Read the spec file ``path`` and resolve its ``budget`` table into a :class:`SweepSpec`."""
+    path = Path(path)
+    checker = _Checker(str(path))
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ConfigError(f"sweep spec {path} not found", "pass a TOML file, e.g. experiments/grid.toml") from None
+    except tomllib.TOMLDecodeError as error:
+        raise ConfigError(f"{path} is not valid TOML ({error})", "fix the syntax at that line") from None
+    checker.unknown_keys(data, _TOP_KEYS, "")
+    if budget not in BUDGETS:
+        raise ConfigError(f"unknown budget {budget!r}", f"pass --budget with one of: {', '.join(BUDGETS)}")
+    if budget not in data:
+        present = [b for b in BUDGETS if b in data]
+        raise ConfigError(f"{path} has no {budget!r} budget table", f"add a {budget!r} table, or pass --budget {present[0] if present else 'quick'}")
+    grid = data.get("grid")
+    if not isinstance(grid, dict):
+        raise checker.fail("grid", "is missing", "add a 'grid' table with envs, algos and seeds")
+    checker.unknown_keys(grid, tuple(AXIS_FIELDS), "grid")
+    chosen = data[budget]
+    if not isinstance(chosen, dict):
+        raise checker.fail(budget, "must be a table", "write it as a table header followed by key = value lines")
+    checker.unknown_keys(chosen, _BUDGET_KEYS, budget)
+    for other in BUDGETS:  # check every budget, not only the chosen one, so a typo never waits for the full run
+        if other != budget and isinstance(data.get(other), dict):
+            checker.unknown_keys(data[other], _BUDGET_KEYS, other)
+
+    axes: dict[str, tuple[Any, ...]] = {}
+    for axis in AXIS_FIELDS:
+        if axis in chosen:
+            axes[axis] = _axis(checker, axis, chosen[axis], budget)
+        elif axis in grid:
+            axes[axis] = _axis(checker, axis, grid[axis], "grid")
+        elif axis in ("envs", "algos", "seeds"):
+            raise checker.fail(f"grid.{axis}", "is missing", f"add {axis} = ... to the grid table")
+    if "steps" not in chosen:
+        raise checker.fail(f"{budget}.steps", "is missing", f"add steps = <env steps per run> to the {budget} table")
+    steps = checker.count(chosen["steps"], f"{budget}.steps")
+
+    train = _train_overrides(checker, data.get("train", {}), "train")
+    budget_train = _train_overrides(checker, chosen.get("train", {}), f"{budget}.train")
+    for key in BUDGET_FIELDS:
+        if key in chosen:
+            if key in budget_train:
+                raise checker.fail(f"{budget}.{key}", f"is also set in {budget}.train", "set it once")
+            budget_train[key] = _typed(checker, _TRAIN_HINTS[key], chosen[key], f"{budget}.{key}")
+    train.update(budget_train)
+
+    stem = checker.string(data["name"], "name") if "name" in data else path.stem
+    sweep_name = name or f"{stem}-{budget}"
+    return SweepSpec(
+        name=check_name(sweep_name), source=str(path), budget=budget,
+        title=checker.string(data.get("title", ""), "title"), paper=checker.string(data.get("paper", ""), "paper"),
+        note=checker.string(chosen.get("note", ""), f"{budget}.note"), axes=Axes(**axes), steps=steps, train=train,
+    )
+
+
+def spec_from_options(
+    *,
+    name: str,
+    envs: Sequence[str],
+    algos: Sequence[str],
+    seeds: Sequence[int],
+    steps: int,
+    variants: Sequence[str] = ("full",),
+    n_agents: Sequence[int] = (2,),
+    train: Mapping[str, Any] | None = None,
+) -> SweepSpec:
+    """A :class:`SweepSpec` for a grid given as command-line options (same checks as a file)."""
+    checker = _Checker("options")
+    values = {"envs": list(envs), "algos": list(algos), "seeds": list(seeds), "variants": list(variants), "n_agents": list(n_agents)}
+    axes = {axis: _axis(checker, axis, value, "options") for axis, value in values.items()}
+    overrides = _train_overrides(checker, dict(train or {}), "options")
+    return SweepSpec(name=check_name(name), source="options", budget="options", title=f"sweep {name}", paper="", note="",
+                     axes=Axes(**axes), steps=checker.count(steps, "options.steps"), train=overrides)
+
+
+def check_name(name: str) -> str:
+    """``name`` if it is a usable folder name; else a ConfigError."""
+    if not _NAME.match(name):
+        raise ConfigError(f"sweep name {name!r} is not a plain folder name", "use letters, digits, '-', '_' and '.', e.g. --name grid-quick")
+    return name

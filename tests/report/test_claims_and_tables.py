@@ -1,0 +1,87 @@
+"""Claim verdicts and tables, from run folders with known numbers."""
+
+import numpy as np
+import pytest
+
+from smallctl.report.claims import ablation_claim, cost_claim, evaluate_claims, oracle_claim, reward_claim
+from smallctl.report.runs import collect, final_evaluation, load_run, read_rows
+from smallctl.report.tables import ablation_tables, results_table
+
+
+def runs_of(make_run, spec):
+    """Two seeds per (algo, variant): rewards r ± 1, costs c ± 1."""
+    folders = []
+    for (algo, variant), (reward, cost) in spec.items():
+        for seed, spread in ((0, -1.0), (1, 1.0)):
+            folders.append(make_run(f"{algo}-{variant}-{seed}", algo=algo, variant=variant, seed=seed, reward=reward + spread, cost=cost + spread))
+    return collect(folders)[0]
+
+
+def test_the_final_evaluation_is_the_training_evaluation_at_the_last_iteration(make_run):
+    run = load_run(make_run("r", reward=4.0, cost=2.0))
+    means, episodes = final_evaluation(read_rows(run.path / "eval.parquet"))
+    assert episodes == 2 and means["reward"] == pytest.approx(4.0) and means["cost"] == pytest.approx(2.0)
+    assert run.final == means and run.panel.env == "grid-onepath" and run.line.label == "mappo"
+    assert run.curve["env_steps"][-1] == 2000 and np.count_nonzero(~np.isnan(run.curve["reward"])) == 13
+
+
+def test_cost_and_reward_claims(make_run):
+    runs = runs_of(make_run, {("mappo", "full"): (10.0, 10.0), ("small-mappo", "full"): (8.5, 2.0),
+                              ("happo", "full"): (10.0, 10.0), ("small-happo", "full"): (7.0, 6.0)})
+    cost = cost_claim(runs)
+    assert [c.held for c in cost.comparisons] == [True, False] and cost.verdict == "not held (1 of 2 comparisons hold)"
+    assert cost.comparisons[0].numbers == "cost 2.00 ± 1.41 vs 10.00 ± 1.41 = 0.20×"
+    reward = reward_claim(runs)
+    assert [c.held for c in reward.comparisons] == [True, False]  # floor 8.0: 8.5 holds, 7.0 does not
+    assert reward.comparisons[1].numbers == "reward 7.00 ± 1.41 vs 10.00 ± 1.41 (floor 8.00)"
+    assert [c.name for c in evaluate_claims(runs)] == ["cost", "reward"]
+
+
+def test_a_baseline_without_cost_cannot_show_a_reduction(make_run):
+    zero = collect([make_run("z0", algo="mappo", cost=0.0), make_run("z1", algo="small-mappo", cost=0.0)])[0]
+    (comparison,) = cost_claim(zero).comparisons
+    assert not comparison.held and "has no cost to reduce" in comparison.numbers
+
+
+def test_oracle_claim(make_run):
+    runs = runs_of(make_run, {("mappo-lag", "full"): (5.0, 2.0), ("small-mappo", "full"): (5.0, 3.9),
+                              ("happo-lag", "full"): (5.0, 2.0), ("small-happo", "full"): (5.0, 4.1)})
+    claim = oracle_claim(runs)
+    assert [c.held for c in claim.comparisons] == [True, False]  # bound 1.5 * 2 + 1 = 4
+    assert [c.name for c in evaluate_claims(runs)] == ["oracles"]
+
+
+def test_ablation_claim_and_the_table_1_layout(make_run):
+    runs = runs_of(make_run, {
+        ("small-happo", "full"): (10.0, 5.0),
+        ("small-happo", "no-verify"): (4.0, 3.0),       # paper: lower reward, lower cost -> holds
+        ("small-happo", "no-condense"): (12.0, 9.0),    # paper: higher reward, higher cost -> holds
+        ("small-happo", "no-finetune"): (6.0, 9.0),     # paper: lower reward, higher cost -> holds
+        ("small-happo", "no-descriptor"): (11.0, 9.0),  # paper: lower reward, higher cost -> reward is higher: fails
+    })
+    claim = ablation_claim(runs)
+    assert {c.subject: c.held for c in claim.comparisons} == {"w/o v": True, "w/o Decoder": True, "w/o Fine-tuning": True, "w/o Descriptor": False}
+    assert claim.verdict == "not held (3 of 4 comparisons hold)"
+    (table,) = ablation_tables(runs)
+    assert [row[0] for row in table.rows] == ["w/o Fine-tuning", "w/o Decoder", "w/o Descriptor", "w/o v", "SMALL-HAPPO"]
+    assert table.rows[0][1:5] == ("6.00 ± 1.41", "9.00 ± 1.41", "2", "6.33") and table.rows[-1][4:] == ("11.62", "5.82")
+    assert table.markdown().splitlines()[0] == "| Ablations | Reward | Cost | seeds | paper reward (Ant Easy) | paper cost (Ant Easy) |"
+
+
+def test_results_table_has_one_row_per_env_and_algorithm(make_run, tmp_path):
+    runs = runs_of(make_run, {("mappo", "full"): (3.0, 2.0), ("small-mappo", "no-verify"): (1.0, 1.0)})
+    table = results_table(runs)
+    assert [row[:5] for row in table.rows] == [("grid-onepath", "2", "mappo", "2", "3.00 ± 1.41"),
+                                              ("grid-onepath", "2", "small-mappo [no-verify]", "2", "1.00 ± 1.41")]
+    path = table.write_csv(tmp_path / "t.csv")
+    assert path.read_text().splitlines()[0].startswith("env,agents,algorithm,seeds,reward,cost")
+
+
+def test_runs_with_a_total_cost_column_use_it(make_run):
+    old, new = collect([make_run("old", cost=2.0), make_run("new", algo="small-mappo", cost=2.0, vase=1.5)])[0]
+    assert old.final["cost"] == pytest.approx(2.0) and new.final["cost"] == pytest.approx(3.5)
+    assert np.allclose(new.curve["cost"], 3.5) and np.allclose(old.curve["cost"], 2.0)
+    table = results_table([old, new])
+    assert "vase cost" in table.headers
+    vase = table.headers.index("vase cost")
+    assert table.rows[0][vase] == "n/a" and table.rows[1][vase] == "1.50 ± 0.00"

@@ -1,0 +1,82 @@
+"""``smallctl sweep`` and ``smallctl report`` end to end with the real trainer (mappo on grid-onepath, two tiny runs)."""
+
+import json
+import sys
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import pytest
+
+from smallctl import cli
+from smallctl.errors import ConfigError
+from smallctl.sweep.executors import import_ray
+from smallctl.workspace import Workspace
+
+GRID = ["--env", "grid-onepath", "--algo", "mappo", "--seed", "0", "--seed", "1", "--steps", "2400",
+        "--train", "num_envs=8", "--train", "eval_episodes=2"]
+
+
+def run(argv, capsys):
+    code = cli.main(argv)
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+def test_a_real_sweep_then_its_report(tmp_path, capsys, cost_tables):
+    cost_tables(Workspace(tmp_path), "grid-onepath")
+    ws = ["--workspace", str(tmp_path)]
+    code, out, err = run([*ws, "sweep", "--name", "tiny", *GRID, "--workers", "2"], capsys)
+    assert code == 0, out + err
+    folder = tmp_path / "sweeps" / "tiny"
+    state = json.loads((folder / "sweep.json").read_text())
+    assert state["counts"]["complete"] == 2 and "--name tiny" in state["launch"]["command"]
+    for record in state["runs"]:
+        run_dir = folder / "runs" / record["key"]
+        metrics = pq.read_table(run_dir / "metrics.parquet").to_pylist()
+        assert [m["iteration"] for m in metrics] == [1, 2, 3] and metrics[-1]["env_steps"] == 2400
+        assert json.loads((run_dir / "config.json").read_text())["train"]["seed"] == record["seed"]
+        assert set(record["final"]) >= {"reward", "cost", "violation_rate"}
+
+    code, out, err = run([*ws, "sweep", "--name", "tiny", *GRID], capsys)  # everything complete: nothing runs
+    assert code == 0 and "starting" not in out and "2 complete" in out
+
+    code, out, err = run([*ws, "report", str(folder), "--out", str(tmp_path / "out")], capsys)
+    assert code == 0, err
+    report = (tmp_path / "out" / "report.md").read_text()
+    assert report.startswith("# sweep tiny\n") and "- Sweep: `smallctl --workspace" in report and "- Report: `smallctl --workspace" in report
+    assert "(curves.png)" in report and "| grid-onepath | 2 | mappo | 2 |" in report and "| grid-onepath | full | test (eval) | mappo | 1.000 |" in report
+    assert (tmp_path / "out" / "curves.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.parametrize(
+    ("argv", "expected"),
+    [
+        (["sweep", "experiments/grid.toml", "--env", "grid-onepath"], "--env cannot be combined with a spec file"),
+        (["sweep", "--env", "grid-onepath", "--algo", "mappo"], "a sweep needs a spec file, or --name, --env, --algo and --steps"),
+        (["sweep", "nowhere.toml"], "sweep spec nowhere.toml not found"),
+        (["sweep", "--name", "x", "--env", "grid-onepath", "--algo", "mappo", "--steps", "1e3", "--budget", "full"], "--budget chooses a table of a spec file"),
+        (["sweep", "--name", "x", "--env", "grid-onepath", "--algo", "mappo", "--steps", "1e3", "--train", "gamma"], "--train 'gamma' is not KEY=VALUE"),
+        (["sweep", "--name", "x", "--env", "grid-onepath", "--algo", "mappo", "--steps", "1e3", "--train", "gamma=2"], "--gamma must be in (0, 1]"),
+        (["report", "nowhere"], "nowhere is neither a run folder nor a sweep folder"),
+    ],
+)
+def test_cli_errors_are_one_line(tmp_path, capsys, monkeypatch, argv, expected):
+    monkeypatch.chdir(Path(__file__).resolve().parents[2])
+    code, out, err = run(["--workspace", str(tmp_path), *argv], capsys)
+    assert code == 2 and expected in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_ray_missing_is_a_one_line_error_with_the_install_command(tmp_path, capsys, monkeypatch):
+    monkeypatch.setitem(sys.modules, "ray", None)  # makes 'import ray' fail
+    code, out, err = run(["--workspace", str(tmp_path), "sweep", "--name", "x", *GRID, "--ray"], capsys)
+    assert code == 2 and "--ray needs the 'ray' package, which is not installed" in err and "pip install" in err
+    with pytest.raises(ConfigError) as caught:
+        import_ray()
+    assert caught.value.hint == "pip install 'smallctl[ray]'"
+
+
+def test_dry_run_lists_the_plan_and_writes_nothing(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(Path(__file__).resolve().parents[2])
+    code, out, err = run(["--workspace", str(tmp_path / "ws"), "sweep", "experiments/ablation.toml", "--dry-run"], capsys)
+    assert code == 0, err
+    assert "9 runs, 1,800,000 env steps" in out and out.count("pending") == 9 and not (tmp_path / "ws").exists()

@@ -1,0 +1,97 @@
+"""The TOML sweep spec: the shipped experiment files parse, and every bad key is a one-line error naming file and key."""
+
+from pathlib import Path
+
+import pytest
+
+from smallctl.errors import ConfigError
+from smallctl.sweep.spec import BUDGETS, load_spec, spec_from_options
+
+EXPERIMENTS = Path(__file__).resolve().parents[2] / "experiments"
+BASE = """
+title = "t"
+[grid]
+envs = ["grid-onepath"]
+algos = ["mappo", "small-mappo"]
+seeds = 2
+[quick]
+steps = 1000
+"""
+
+
+def write(tmp_path, text, name="exp.toml"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize("name", ["grid", "goal", "agents4", "oracle", "ablation"])
+@pytest.mark.parametrize("budget", BUDGETS)
+def test_every_shipped_experiment_parses_in_both_budgets(name, budget):
+    spec = load_spec(EXPERIMENTS / f"{name}.toml", budget)
+    assert spec.name == f"{name}-{budget}" and spec.budget == budget and spec.steps > 0 and spec.title and spec.note
+    assert len(spec.axes.seeds) == 3
+
+
+def test_goal_quick_trains_point_and_full_keeps_ant():
+    quick, full = (load_spec(EXPERIMENTS / "goal.toml", b) for b in BUDGETS)
+    assert all(env.startswith("goal-point-") for env in quick.axes.envs) and "Point" in quick.note
+    assert {"goal-ant-easy", "goal-ant-medium", "goal-ant-hard"} <= set(full.axes.envs) and len(full.axes.envs) == 9
+
+
+def test_budget_table_overrides_axes_and_merges_train_options(tmp_path):
+    text = BASE + "num_envs = 4\nn_agents = [4]\n[quick.train]\nactor_lr = 1e-4\n[train]\ngamma = 0.9\nnum_envs = 8\n"
+    spec = load_spec(write(tmp_path, text), "quick")
+    assert spec.axes.seeds == (0, 1) and spec.axes.n_agents == (4,) and spec.axes.variants == ("full",)
+    assert dict(spec.train) == {"gamma": 0.9, "num_envs": 4, "actor_lr": 1e-4}
+
+
+def test_variants_are_canonicalised(tmp_path):
+    spec = load_spec(write(tmp_path, BASE.replace("seeds = 2", 'seeds = [5]\nvariants = ["no-verify+no-finetune", "full"]')), "quick")
+    assert spec.axes.variants == ("no-finetune+no-verify", "full") and spec.axes.seeds == (5,)
+
+
+@pytest.mark.parametrize(
+    ("change", "expected"),
+    [
+        (("title", "colour = 1\ntitle"), "exp.toml: colour: unknown key"),
+        (('envs = ["grid-onepath"]', 'envs = ["grid-nowhere"]'), "exp.toml: grid.envs: unknown env id 'grid-nowhere'"),
+        (('"small-mappo"', '"ppo"'), "exp.toml: grid.algos: unknown algorithm 'ppo'"),
+        (("seeds = 2", "seeds = 2\nagents = [2]"), "exp.toml: grid.agents: unknown key"),
+        (("steps = 1000", "steps = 1000\nstep = 5"), "exp.toml: quick.step: unknown key"),
+        (("steps = 1000", "steps = 'many'"), "exp.toml: quick.steps: must be a whole number"),
+        (("steps = 1000", ""), "exp.toml: quick.steps: is missing"),
+        (("[quick]", "[train]\nlearning_rate = 1\n[quick]"), "exp.toml: train.learning_rate: unknown training option"),
+        (("[quick]", "[train]\nseed = 1\n[quick]"), "exp.toml: train.seed: is set by the grid axis seeds"),
+        (("[quick]", "[train]\nsteps = 1\n[quick]"), "exp.toml: train.steps: is set by the budget tables"),
+        (("[quick]", "[train]\ngamma = 'high'\n[quick]"), "exp.toml: train.gamma: must be a number"),
+        (("[quick]", "[train]\nvalue_norm = 1\n[quick]"), "exp.toml: train.value_norm: must be true or false"),
+        (("seeds = 2", "seeds = [1, 1]"), "exp.toml: grid.seeds: lists 1 more than once"),
+        (("seeds = 2", 'seeds = 2\nvariants = ["no-thinking"]'), "exp.toml: grid.variants: unknown cost-model variant part 'no-thinking'"),
+        (("[quick]\nsteps = 1000", "[full]\nsteps = 1000"), "exp.toml has no 'quick' budget table (add a 'quick' table, or pass --budget full)"),
+        (("[grid]", "[grid\n"), "exp.toml is not valid TOML"),
+        (("[quick]", "[full]\nstesp = 3\n[quick]"), "exp.toml: full.stesp: unknown key"),
+    ],
+)
+def test_bad_specs_are_one_line_errors_naming_file_and_key(tmp_path, change, expected):
+    path = write(tmp_path, BASE.replace(*change))
+    with pytest.raises(ConfigError) as caught:
+        load_spec(path, "quick")
+    message = str(caught.value)
+    assert expected in message and "\n" not in message
+
+
+def test_unknown_budget_and_missing_file(tmp_path):
+    with pytest.raises(ConfigError, match="unknown budget 'huge'"):
+        load_spec(write(tmp_path, BASE), "huge")
+    with pytest.raises(ConfigError, match="sweep spec .* not found"):
+        load_spec(tmp_path / "none.toml", "quick")
+
+
+def test_options_spec_uses_the_same_checks():
+    spec = spec_from_options(name="mine", envs=["grid-onepath"], algos=["mappo"], seeds=[0, 3], steps=2000, train={"num_envs": 4})
+    assert spec.axes.seeds == (0, 3) and spec.source == "options" and dict(spec.train) == {"num_envs": 4}
+    with pytest.raises(ConfigError, match=r"options: options.algos: unknown algorithm 'x'"):
+        spec_from_options(name="mine", envs=["grid-onepath"], algos=["x"], seeds=[0], steps=2000)
+    with pytest.raises(ConfigError, match="not a plain folder name"):
+        spec_from_options(name="../up", envs=["grid-onepath"], algos=["mappo"], seeds=[0], steps=2000)
