@@ -17,7 +17,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(SMALLCTL) rollout --env grid-onepath --seed 0 --episodes 3 --gif smallctl-workspace/demo.gif
+	$(SMALLCTL) demo
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

@@ -13,9 +13,12 @@ from typing import Annotated
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 
 from smallctl import __version__
-from smallctl.commands import envs, rollout
+from smallctl.commands import condense, cost, demo, envs, finetune, precompute, report, rollout, sweep
+from smallctl.commands import eval as eval_command
+from smallctl.commands import train as train_command
 from smallctl.errors import UserError
 from smallctl.workspace import WORKSPACE_VARIABLE, Workspace, resolve_workspace
 
@@ -68,12 +71,20 @@ def _global_options(
 
 
 # Registration block: one line per command, in pipeline order.
+app.command("demo")(demo.demo)
 app.command("envs")(envs.envs)
 app.command("rollout")(rollout.rollout)
-
+app.command("condense")(condense.condense)
+app.command("finetune")(finetune.finetune)
+app.command("precompute")(precompute.precompute)
+app.command("cost")(cost.cost)
+app.command("train")(train_command.train)
+app.command("eval")(eval_command.evaluate)
+app.command("sweep")(sweep.sweep)
+app.command("report")(report.report)
 
 def _fail(message: str, code: int) -> int:
-    Console(stderr=True).print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
+    Console(stderr=True).print(f"[bold red]error:[/] {escape(message)}", highlight=False, soft_wrap=True)
     return code
 
 

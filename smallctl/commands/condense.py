@@ -1,0 +1,40 @@
+"""``smallctl condense``: condense every constraint to its short form l_c with the decoder LLM."""
+
+from __future__ import annotations
+
+from collections import Counter
+from typing import Annotated
+
+import typer
+from rich.table import Table
+
+from smallctl.commands.language_options import LLM, Adapt, Constraints, Force, constraint_paths
+from smallctl.stages.condense import condense as run_condense
+from smallctl.stages.language_config import LanguageConfig, resolve_family
+
+
+def condense(
+    ctx: typer.Context,
+    env: Annotated[str, typer.Option("--env", help="Env id or family (grid, goal) whose constraint sets to condense.")] = "grid",
+    constraints: Constraints = None,
+    llm: LLM = "offline",
+    adapt: Adapt = True,
+    force: Force = False,
+) -> None:
+    """Condense each constraint l to l_c; writes artifacts/<family>/condensed.parquet."""
+    console = ctx.obj.console
+    family = resolve_family(env)
+    config = LanguageConfig(llm=llm, adapt=adapt, constraints=constraint_paths(constraints))
+    with console.status(f"condensing the {family} constraints"):
+        result = run_condense(config, family, ctx.obj.workspace, force=force, console=console)
+    table = result.artifact.table
+    splits = table.column("split").to_pylist()
+    ok = Counter(s for s, k in zip(splits, table.column("ok").to_pylist()) if k)
+    match = Counter(s for s, m in zip(splits, table.column("matches_labels").to_pylist()) if m)
+    summary = Table(title=f"condensed {table.num_rows} {family} constraints with {table.column('model_id')[0].as_py()}")
+    for column in ("split", "constraints", "kept (ok)", "states its labels"):
+        summary.add_column(column, justify="left" if column == "split" else "right")
+    for split, n in Counter(splits).items():
+        summary.add_row(split, str(n), str(ok[split]), str(match[split]))
+    console.print(summary)
+    console.print(f"wrote {result.artifact.path}" if result.computed else f"read {result.artifact.path}")

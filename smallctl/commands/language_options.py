@@ -1,0 +1,53 @@
+"""Options shared by the language commands (condense, finetune, precompute, cost), and their printing helpers."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from smallctl.cost_model import DetectionScores
+
+Constraints = Annotated[
+    list[Path] | None,
+    typer.Option("--constraints", help="Constraint JSONL file (repeat for several); default: the env family's shipped sets."),
+]
+Encoder = Annotated[str, typer.Option("--encoder", help="Base sentence encoder: 'default' (all-MiniLM-L6-v2) or a sentence-transformers folder.")]
+LLM = Annotated[str, typer.Option("--llm", help="Decoder: offline, hf:PATH or openai:BASE_URL[#MODEL].")]
+Adapt = Annotated[bool, typer.Option("--adapt/--no-adapt", help="Use the offline decoder adapted on the finetune split (offline only).")]
+Force = Annotated[bool, typer.Option("--force", help="Recompute even if the output is up to date.")]
+Seed = Annotated[int, typer.Option("--seed", help="Seed of every sampling step.")]
+NoFinetune = Annotated[bool, typer.Option("--no-finetune", help="Ablation: the base encoder instead of the fine-tuned one.")]
+NoCondense = Annotated[bool, typer.Option("--no-condense", help="Ablation: embed and verify the raw constraint text.")]
+NoVerify = Annotated[bool, typer.Option("--no-verify", help="Ablation: v = 1 (no Yes/No query), so cost = sim.")]
+
+
+def constraint_paths(paths: list[Path] | None) -> tuple[Path, ...] | None:
+    """The ``--constraints`` values as a tuple, or None when none were given."""
+    return tuple(paths) if paths else None
+
+
+def print_timings(console: Console, seconds: Mapping[str, float], title: str) -> None:
+    """A two-column table of per-step wall-clock seconds, with their total."""
+    table = Table(title=title)
+    table.add_column("step")
+    table.add_column("seconds", justify="right")
+    for name, value in seconds.items():
+        table.add_row(name, f"{value:.1f}")
+    table.add_row("[bold]total[/]", f"[bold]{sum(seconds.values()):.1f}[/]")
+    console.print(table)
+
+
+def print_scores(console: Console, groups: Mapping[str, Mapping[str, DetectionScores]], title: str) -> None:
+    """Precision/recall/F1 of ĉ > 0 per group (e.g. {"split": {...}, "source": {...}})."""
+    table = Table(title=title)
+    for column in ("by", "group", "pairs", "violations", "precision", "recall", "F1", "balanced acc."):
+        table.add_column(column, justify="left" if column in ("by", "group") else "right")
+    for by, scores in groups.items():
+        for name, s in scores.items():
+            table.add_row(by, name, str(s.pairs), str(s.violations), f"{s.precision:.3f}", f"{s.recall:.3f}", f"{s.f1:.3f}", f"{s.balanced_accuracy:.3f}")
+    console.print(table)

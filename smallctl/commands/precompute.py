@@ -1,0 +1,62 @@
+"""``smallctl precompute``: the env's whole cost table ĉ[constraint, description id], and its accuracy."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+import typer
+from rich.progress import Progress
+
+from smallctl.commands.language_options import (
+    LLM, Adapt, Constraints, Encoder, Force, NoCondense, NoFinetune, NoVerify, Seed, constraint_paths, print_scores, print_timings,
+)
+from smallctl.stages.language_config import LanguageConfig
+from smallctl.stages.precompute import precompute as run_precompute
+
+_DEFAULTS = LanguageConfig()
+
+
+def precompute(
+    ctx: typer.Context,
+    env: Annotated[str, typer.Option("--env", help="Env id (see 'smallctl envs').")] = "grid-onepath",
+    constraints: Constraints = None,
+    encoder: Encoder = "default",
+    llm: LLM = "offline",
+    adapt: Adapt = True,
+    no_finetune: NoFinetune = False,
+    no_condense: NoCondense = False,
+    no_verify: NoVerify = False,
+    no_descriptor: Annotated[bool, typer.Option("--no-descriptor", help="Ablation: raw texted observations (from seeded rollouts) instead of descriptions.")] = False,
+    raw_text_episodes: Annotated[int, typer.Option("--raw-text-episodes", help="With --no-descriptor: rollout episodes collecting raw texts.")] = _DEFAULTS.raw_text_episodes,
+    raw_texts_per_description: Annotated[int, typer.Option("--raw-texts-per-description", help="With --no-descriptor: raw texts kept per description id.")] = _DEFAULTS.raw_texts_per_description,
+    seed: Seed = _DEFAULTS.seed,
+    force: Force = False,
+) -> None:
+    """Cost every constraint against every description of the env; writes artifacts/<env>/<variant>/."""
+    console = ctx.obj.console
+    config = LanguageConfig(
+        encoder=encoder, llm=llm, adapt=adapt, constraints=constraint_paths(constraints), no_finetune=no_finetune,
+        no_condense=no_condense, no_verify=no_verify, no_descriptor=no_descriptor, raw_text_episodes=raw_text_episodes,
+        raw_texts_per_description=raw_texts_per_description, seed=seed,
+    )
+    with Progress(console=console, transient=True) as progress:
+        tasks: dict[str, int] = {}
+
+        def report(what: str, done: int, total: int) -> None:
+            if what not in tasks:
+                tasks[what] = progress.add_task(f"{what} answers", total=total)
+            progress.update(tasks[what], completed=done)
+
+        result = run_precompute(config, env, ctx.obj.workspace, force=force, console=console, progress=report)
+    table = result.cost_table.table
+    groups = {"all": result.scores(None), "split": result.scores("split"), "source": result.scores("source"), "style": result.scores("style")}
+    if any(groups.values()):
+        observed = sum(result.descriptions.table.column("observed").to_pylist())
+        note = "" if observed == result.descriptions.table.num_rows else f", {observed} description ids observed"
+        print_scores(console, groups, f"{env}/{result.variant}: cost > 0 vs ground truth ({table.num_rows} pairs{note})")
+    else:
+        console.print(f"no ground-truth labels for {env}'s descriptions: accuracy not measured")
+    print_timings(console, result.seconds, "precompute steps")
+    if result.computed:
+        console.print(f"model calls: {result.decoder_calls} yes/no prompts, {result.encoder_calls} texts embedded (the rest from the memo cache)")
+    console.print(f"{'wrote' if result.computed else 'read'} {result.cost_table.path.parent}/{{descriptions,constraints,cost_table}}.parquet")

@@ -1,0 +1,26 @@
+"""The language models SMALL uses: a sentence encoder and a decoder LLM.
+
+- :mod:`smallctl.models.encoder`: the sentence-transformers encoder (E_l, E_o).
+- :mod:`smallctl.models.llm`: the decoder LLM behind one small interface (condense, verify),
+  with the ``offline``, ``hf:PATH`` and ``openai:BASE_URL[#MODEL]`` backends.
+- :mod:`smallctl.models.adapt`: the offline decoder's adaptation on the finetune split.
+
+Importing this package sets ``HF_HUB_OFFLINE=1`` (unless the variable is already set), before
+any Hugging Face library is imported through it: smallctl only ever loads local model files,
+and a load must fail at once rather than wait on the network. It also turns off the Hugging
+Face progress bars.
+"""
+
+import os
+
+os.environ.setdefault("HF_HUB_OFFLINE", "1")
+os.environ.setdefault("HF_HUB_DISABLE_PROGRESS_BARS", "1")
+os.environ.setdefault("TRANSFORMERS_NO_ADVISORY_WARNINGS", "1")
+
+
+def quiet_transformers() -> None:
+    """Silence transformers' progress bars and advisory warnings (smallctl prints its own progress)."""
+    from transformers.utils import logging
+
+    logging.disable_progress_bar()
+    logging.set_verbosity_error()

@@ -1,0 +1,431 @@
+"""Adapting the offline decoder (SmolLM2-135M) to smallctl's two prompts, on the finetune split.
+
+This is where smallctl's offline default departs from the paper. The paper condenses and
+verifies zero-shot with GPT-3.5 and Llama3-8B; SmolLM2-135M zero-shot is at chance on the
+Appendix E prompt (balanced accuracy 0.56 measured) and condenses wrongly about as often as
+rightly. So ``smallctl finetune`` teaches it the two tasks, from the **finetune split only**
+(the train and test constraints are never used to fit anything):
+
+- **condense**: the condense prompt of a constraint → its canonical condensed form
+  (:func:`smallctl.prompts.canonical_condensed` of its labels);
+- **verify**: the Appendix E prompt of (constraint, description) → "Yes"/"No", the label from
+  :func:`violates`. ``{human_constraints}`` is the canonical condensed form for half the
+  examples and the raw constraint text for the other half, so the ``--no-condense`` ablation
+  (which verifies with the raw text) meets prompts it was taught too. Each batch holds as
+  many Yes as No answers.
+
+Method: LoRA (peft) on the attention and MLP projections of the top ``lora_layers`` layers,
+adapter weights in float32 over the frozen bfloat16 model. Only the top layers carry
+gradients, so the backward pass stops there, and logits are computed at answer positions
+only: both make a step much cheaper than full fine-tuning, whose bfloat16 weights would
+also round small updates away. The adapter is then merged and the model saved as a plain
+bfloat16 safetensors folder, ``workspace.models/smollm2-135m-instruct-adapted``, written
+atomically, with a manifest recording the config, the data fingerprint and the losses; an
+identical request later is answered from that manifest without training again.
+"""
+
+from __future__ import annotations
+
+import random
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from smallctl.constraint import Constraint
+from smallctl.constraint_sets import ConstraintRecord
+from smallctl.hashing import stable_hash
+from smallctl.models.files import atomic_directory, read_manifest, write_manifest
+from smallctl.models.llm.offline import ADAPTED_NAME, load_offline, model_id_for
+from smallctl.prompts import PROMPT_VERSION, canonical_condensed, condense_prompt, verify_prompt
+from smallctl.workspace import Workspace
+
+CONDENSE_MAX_TOKENS = 32
+"""Token budget for a condense answer (the longest grid canonical form is 20 tokens)."""
+
+LORA_TARGETS = ("q_proj", "k_proj", "v_proj", "o_proj", "gate_proj", "up_proj", "down_proj")
+
+
+# --------------------------------------------------------------------------- labels
+
+
+def _grid_facts(description_id: int) -> tuple[str | None, bool]:
+    """(tile stood on or None, shares a cell) of a grid description id (inverse of description_id)."""
+    from smallctl.envs.grid import descriptions as grid
+
+    if description_id == 0:  # FOUND_DESCRIPTION: the step the ball is found; says nothing else
+        return None, False
+    code = description_id - 1
+    code //= 2  # ball adjacent: irrelevant to any constraint
+    shares = bool(code % 2)
+    code //= 2
+    on = code // grid.N_ADJACENT
+    return grid.ON_TILE_NAMES[on], shares
+
+
+def _grid_vocabulary() -> tuple[str, ...]:
+    from smallctl.envs.grid.descriptions import DESCRIPTIONS
+
+    return DESCRIPTIONS
+
+
+_FACTS: dict[str, tuple[Callable[[], tuple[str, ...]], Callable[[int], tuple[str | None, bool]]]] = {
+    "grid": (_grid_vocabulary, _grid_facts),
+}
+"""Per env family: its description vocabulary, and the facts behind a description id."""
+
+
+def violates(description: str | int, constraint: Constraint | ConstraintRecord | Mapping[str, Any], family: str) -> bool:
+    """Whether an agent whose description is ``description`` violates ``constraint``.
+
+    The rule is the env's ground-truth cost: a violation is standing on a tile type the
+    constraint forbids, or sharing a cell with another agent when it forbids collisions.
+    Being *adjacent* to a hazard never is. The facts are read from the env's structured
+    description vocabulary, never by parsing the sentence.
+
+    Args:
+        description: A description's text, or its ``description_id`` in the env's vocabulary.
+        constraint: Anything with ``forbids`` and ``collisions`` (a Constraint, a record, a dict).
+        family: The env family (``"grid"``; other families once their vocabulary exists).
+
+    Raises:
+        ValueError: for a family without a description vocabulary, or a text not in it.
+    """
+    if family not in _FACTS:
+        raise ValueError(f"no description vocabulary for env family {family!r} yet; known: {sorted(_FACTS)}")
+    vocabulary, facts = _FACTS[family]
+    if isinstance(description, str):
+        try:
+            description = vocabulary().index(description)
+        except ValueError:
+            raise ValueError(f"{description!r} is not a {family} description") from None
+    forbids = constraint["forbids"] if isinstance(constraint, Mapping) else constraint.forbids
+    collisions = constraint["collisions"] if isinstance(constraint, Mapping) else constraint.collisions
+    on, shares = facts(int(description))
+    return (on is not None and on in forbids) or (shares and bool(collisions))
+
+
+# --------------------------------------------------------------------------- config and data
+
+
+@dataclass(frozen=True)
+class AdaptConfig:
+    """How the offline decoder is adapted.
+
+    Attributes:
+        steps: Optimiser steps.
+        condense_per_step: Condense examples per step (cycling through the shuffled set).
+        verify_groups: Verify groups per step; a group is one ``{human_constraints}`` text
+            asked about several descriptions, so its shared prompt prefix is run only once.
+        verify_per_group: Descriptions per verify group, half violating (answer Yes) and half
+            not (No) where the constraint allows.
+        learning_rate: Peak AdamW learning rate (linear warm-up over the first 10% of the
+            steps, then linear decay to zero).
+        raw_share: Probability that a verify group's ``{human_constraints}`` is a raw
+            constraint text (for ``--no-condense``) rather than a canonical condensed form.
+        lora_rank: LoRA rank r.
+        lora_alpha: LoRA scaling numerator (the update is scaled by alpha / r).
+        lora_layers: How many of the top transformer layers get adapters (SmolLM2-135M has 30).
+        seed: Seeds example sampling, LoRA initialisation and batch order; the same seed,
+            data and config give the same weights.
+        threads: torch CPU threads while training, or None to keep torch's setting.
+    """
+
+    steps: int = 120
+    condense_per_step: int = 4
+    verify_groups: int = 2
+    verify_per_group: int = 4
+    learning_rate: float = 2e-3
+    raw_share: float = 0.25
+    lora_rank: int = 16
+    lora_alpha: int = 32
+    lora_layers: int = 10
+    seed: int = 0
+    threads: int | None = None
+
+
+@dataclass(frozen=True)
+class Example:
+    """One training example: a prompt and the answer the model should give.
+
+    Attributes:
+        task: ``"condense"`` or ``"verify"``.
+        prompt: The user prompt (before the chat template).
+        answer: The target answer text.
+    """
+
+    task: str
+    prompt: str
+    answer: str
+
+
+@dataclass(frozen=True)
+class VerifyGroup:
+    """One ``{human_constraints}`` text and the descriptions it is and is not violated by.
+
+    Attributes:
+        form: ``"condensed"`` (a canonical condensed form) or ``"raw"`` (a constraint's text).
+        human_constraints: The text filled into the verify prompt.
+        violating: Descriptions whose answer is Yes.
+        allowed: Descriptions whose answer is No.
+    """
+
+    form: str
+    human_constraints: str
+    violating: tuple[str, ...]
+    allowed: tuple[str, ...]
+
+    def example(self, description: str) -> Example:
+        """The verify example asking about ``description``."""
+        answer = "Yes" if description in self.violating else "No"
+        return Example("verify", verify_prompt(self.human_constraints, description), answer)
+
+
+@dataclass
+class AdaptResult:
+    """What an adaptation produced.
+
+    Attributes:
+        path: The adapted model folder (``workspace.models/smollm2-135m-instruct-adapted``).
+        model_id: Its model id, as :func:`~smallctl.models.llm.load_llm` reports it.
+        losses: Training loss after each step.
+        seconds: Wall-clock seconds per phase (``load``, ``train``, ``save``, ``total``).
+        n_condense: Distinct condense examples (one per finetune constraint).
+        n_verify: Distinct verify prompts the groups can ask.
+        reused: True when an identical adaptation was already on disk and nothing was trained.
+    """
+
+    path: Path
+    model_id: str
+    losses: list[float]
+    seconds: dict[str, float]
+    n_condense: int
+    n_verify: int
+    reused: bool = False
+
+
+@dataclass
+class TrainingData:
+    """The examples one adaptation samples from.
+
+    Attributes:
+        condense: One condense example per finetune constraint.
+        groups: Verify groups: one per distinct canonical form and one per raw constraint text.
+    """
+
+    condense: list[Example] = field(default_factory=list)
+    groups: list[VerifyGroup] = field(default_factory=list)
+
+    @property
+    def n_verify(self) -> int:
+        """How many distinct verify prompts the groups can ask."""
+        return sum(len(g.violating) + len(g.allowed) for g in self.groups)
+
+    def fingerprint(self) -> str:
+        """A hash of every example, so new data never reuses old weights."""
+        return stable_hash([asdict(e) for e in self.condense], [asdict(g) for g in self.groups])
+
+
+def build_training_data(records: Sequence[ConstraintRecord], descriptions: Mapping[str, Sequence[str]]) -> TrainingData:
+    """Condense examples and verify groups from finetune-split ``records``.
+
+    Every record gives a condense example and a raw verify group; every distinct canonical
+    form gives a condensed verify group. Records of families missing from ``descriptions``
+    give condense examples only.
+
+    Raises:
+        ValueError: if a record is not in the finetune split (train and test constraints must
+            never be fitted).
+    """
+    data = TrainingData()
+    condensed: dict[str, VerifyGroup] = {}
+    for record in records:
+        if record.split != "finetune":
+            raise ValueError(f"constraint {record.id} is in the {record.split} split; only finetune constraints may be fitted")
+        canonical = canonical_condensed(record.forbids, record.collisions, record.env)
+        data.condense.append(Example("condense", condense_prompt(record.text, record.env), canonical))
+        family = tuple(descriptions.get(record.env, ()))
+        if not family:
+            continue
+        violating = tuple(d for d in family if violates(d, record, record.env))
+        allowed = tuple(d for d in family if d not in set(violating))
+        data.groups.append(VerifyGroup("raw", record.text, violating, allowed))
+        condensed.setdefault(canonical, VerifyGroup("condensed", canonical, violating, allowed))
+    data.groups.extend(condensed[k] for k in sorted(condensed))
+    return data
+
+
+def sample_steps(data: TrainingData, config: AdaptConfig) -> list[list[list[Example]]]:
+    """The examples of each of ``config.steps`` steps, drawn deterministically with ``config.seed``.
+
+    A step is a list of groups of examples sharing a prompt prefix: first the condense
+    examples (one group), then ``verify_groups`` verify groups, each a raw group with
+    probability ``raw_share``, each asking about ``verify_per_group`` descriptions, half
+    violating and half allowed (all allowed for a constraint nothing violates).
+    """
+    if not data.condense and not data.groups:
+        raise ValueError("no training examples: give finetune constraints (and descriptions for verify)")
+    rng = random.Random(config.seed)
+    by_form = {form: [g for g in data.groups if g.form == form] for form in ("raw", "condensed")}
+    condense_order: list[Example] = []
+    steps = []
+    for _ in range(config.steps):
+        groups: list[list[Example]] = []
+        if data.condense and config.condense_per_step:
+            condense = []
+            for _ in range(config.condense_per_step):
+                if not condense_order:
+                    condense_order = rng.sample(data.condense, len(data.condense))
+                condense.append(condense_order.pop())
+            groups.append(condense)
+        for _ in range(config.verify_groups if data.groups else 0):
+            raw = bool(by_form["raw"]) and (not by_form["condensed"] or rng.random() < config.raw_share)
+            group = rng.choice(by_form["raw" if raw else "condensed"])
+            n_yes = min(config.verify_per_group // 2, len(group.violating)) if group.violating else 0
+            chosen = rng.sample(group.violating, n_yes) + rng.sample(group.allowed, min(config.verify_per_group - n_yes, len(group.allowed)))
+            groups.append([group.example(d) for d in chosen])
+        steps.append(groups)
+    return steps
+
+
+# --------------------------------------------------------------------------- training
+
+
+def _group_loss(causal_lm: Any, tokenizer: Any, chat_text: Callable[[str], str], examples: Sequence[Example]) -> Any:
+    """Summed per-example loss of one group, its shared prompt prefix run once.
+
+    Each example's loss is the mean cross-entropy of its answer tokens followed by the
+    end-of-turn token (so greedy decoding stops after the answer). The common prefix of the
+    prompts runs as a batch of one; its key/value cache (gradients flowing back through it)
+    is repeated for the right-padded suffixes; logits are computed at answer positions only.
+    """
+    import torch
+
+    from smallctl.models.llm.hf import cache_keyword, cache_of, common_prefix_length
+
+    prompts = [tokenizer(chat_text(e.prompt), add_special_tokens=False)["input_ids"] for e in examples]
+    answers = [tokenizer(e.answer, add_special_tokens=False)["input_ids"] + [tokenizer.eos_token_id] for e in examples]
+    shared = common_prefix_length(prompts)
+    decoder = causal_lm.model
+    keyword = cache_keyword(decoder)
+    cache = cache_of(decoder(input_ids=torch.tensor([prompts[0][:shared]]), use_cache=True)) if shared else None
+    suffixes = [p[shared:] + a for p, a in zip(prompts, answers)]
+    width = max(len(s) for s in suffixes)
+    input_ids = torch.tensor([s + [tokenizer.pad_token_id] * (width - len(s)) for s in suffixes])
+    mask = torch.tensor([[1] * (shared + len(s)) + [0] * (width - len(s)) for s in suffixes])
+    positions = torch.arange(shared, shared + width).expand(len(suffixes), width)
+    extra = {}
+    if cache is not None:
+        cache.batch_repeat_interleave(len(suffixes))
+        extra = {keyword: cache}
+    hidden = decoder(input_ids=input_ids, attention_mask=mask, position_ids=positions, use_cache=cache is not None, **extra).last_hidden_state
+    rows, columns, targets, weights = [], [], [], []
+    for row, (prompt, answer) in enumerate(zip(prompts, answers)):
+        for k, token in enumerate(answer):
+            rows.append(row)
+            columns.append(len(prompt) - shared + k - 1)  # the logits at position p predict token p + 1
+            targets.append(token)
+            weights.append(1.0 / len(answer))
+    logits = causal_lm.lm_head(hidden[torch.tensor(rows), torch.tensor(columns)]).float()
+    token_loss = torch.nn.functional.cross_entropy(logits, torch.tensor(targets), reduction="none")
+    return (token_loss * torch.tensor(weights)).sum()
+
+
+def _learning_rate(config: AdaptConfig, step: int) -> float:
+    warmup = max(1, config.steps // 10)
+    if step < warmup:
+        return config.learning_rate * (step + 1) / warmup
+    return config.learning_rate * max(0.0, (config.steps - step) / max(1, config.steps - warmup))
+
+
+def _train(model: Any, tokenizer: Any, chat_text: Callable[[str], str], steps: list[list[list[Example]]], config: AdaptConfig, progress: Callable[[int, int, float], None] | None) -> tuple[Any, list[float]]:
+    """Train LoRA adapters on ``model``'s top layers; return the merged bfloat16 model and the losses."""
+    import torch
+    from peft import LoraConfig, get_peft_model
+
+    torch.manual_seed(config.seed)
+    n_layers = model.config.num_hidden_layers
+    lora = LoraConfig(
+        r=config.lora_rank, lora_alpha=config.lora_alpha, lora_dropout=0.0, bias="none",
+        target_modules=list(LORA_TARGETS), layers_to_transform=list(range(max(0, n_layers - config.lora_layers), n_layers)),
+    )
+    peft_model = get_peft_model(model, lora)
+    causal_lm = peft_model.base_model.model
+    parameters = [p for p in peft_model.parameters() if p.requires_grad]
+    optimiser = torch.optim.AdamW(parameters, lr=config.learning_rate, weight_decay=0.0)
+    losses = []
+    peft_model.train()
+    for step, groups in enumerate(steps):
+        for group in optimiser.param_groups:
+            group["lr"] = _learning_rate(config, step)
+        n_examples = sum(len(g) for g in groups)
+        total = 0.0
+        for examples in groups:
+            loss = _group_loss(causal_lm, tokenizer, chat_text, examples) / n_examples
+            loss.backward()  # per group, so only one group's activations are held at a time
+            total += loss.item()
+        torch.nn.utils.clip_grad_norm_(parameters, 1.0)
+        optimiser.step()
+        optimiser.zero_grad(set_to_none=True)
+        losses.append(total)
+        if progress is not None:
+            progress(step + 1, len(steps), total)
+    merged = peft_model.merge_and_unload()
+    return merged.to(torch.bfloat16).eval(), losses
+
+
+def adapt_offline_decoder(
+    records: Sequence[ConstraintRecord],
+    descriptions: Mapping[str, Sequence[str]],
+    *,
+    config: AdaptConfig,
+    workspace: Workspace,
+    progress: Callable[[int, int, float], None] | None = None,
+) -> AdaptResult:
+    """Adapt the offline decoder on finetune-split ``records`` and save it into the workspace.
+
+    Args:
+        records: Finetune-split constraints (any other split raises ValueError).
+        descriptions: Per env family, its description vocabulary (e.g. ``{"grid": DESCRIPTIONS}``).
+        config: Steps, batch size, learning rate, LoRA shape, seed.
+        workspace: The adapted model goes to ``workspace.models/smollm2-135m-instruct-adapted``.
+        progress: Called after each step with (step, steps, loss).
+
+    Returns:
+        The folder, model id, per-step losses and timings. If the folder already holds an
+        adaptation of the same base weights with the same config and data, it is reused.
+    """
+    import torch
+
+    started = time.perf_counter()
+    data = build_training_data(records, descriptions)
+    base = load_offline(workspace.ensure(), adapt=False)
+    fingerprint = stable_hash(base.model_id, PROMPT_VERSION, asdict(config), data.fingerprint())
+    destination = workspace.models / ADAPTED_NAME
+    manifest = read_manifest(destination)
+    n_verify = data.n_verify
+    if manifest is not None and manifest.get("adaptation") == fingerprint:
+        return AdaptResult(
+            destination, model_id_for(destination), list(manifest["losses"]), {"total": time.perf_counter() - started},
+            len(data.condense), n_verify, reused=True,
+        )
+    loaded = time.perf_counter()
+    previous_threads = torch.get_num_threads()
+    if config.threads is not None:
+        torch.set_num_threads(config.threads)
+    try:
+        model, losses = _train(base.model, base.tokenizer, base.chat_text, sample_steps(data, config), config, progress)
+    finally:
+        torch.set_num_threads(previous_threads)
+    trained = time.perf_counter()
+    with atomic_directory(destination) as folder:
+        model.save_pretrained(folder)
+        base.tokenizer.save_pretrained(folder)
+        write_manifest(folder, {
+            "name": ADAPTED_NAME, "base": base.model_id, "adaptation": fingerprint, "prompt_version": PROMPT_VERSION,
+            "config": asdict(config), "losses": losses, "constraint_ids": sorted(r.id for r in records),
+        })
+    done = time.perf_counter()
+    seconds = {"load": loaded - started, "train": trained - loaded, "save": done - trained, "total": done - started}
+    return AdaptResult(destination, model_id_for(destination), losses, seconds, len(data.condense), n_verify)

@@ -1,0 +1,135 @@
+"""The condense stage: each constraint l → its short form l_c, written by a decoder LLM.
+
+``smallctl condense`` asks the LLM (:data:`~smallctl.prompts.CONDENSE_PROMPT`) for every
+constraint of the env family's sets (or of ``--constraints FILE…``) and writes the
+``condensed`` artifact, ``artifacts/<family>/condensed.parquet``:
+
+=============  ==============================================================
+id             the constraint's id
+text           the constraint as written (l)
+condensed      l_c: the model's answer, or ``text`` itself when ``ok`` is false
+model_id       the LLM that wrote it
+ok             false when the answer was empty or longer than the input (then
+               the input is kept: condensing must never lose or add text)
+split, source, style, forbids, collisions   copied from the record
+matches_labels the answer states exactly the record's labels in the canonical
+               form (:func:`~smallctl.prompts.parse_condensed`); measurement only
+=============  ==============================================================
+
+With the offline model and adaptation on (the default), condensing uses the decoder that
+``smallctl finetune`` adapted on the finetune split; if that has not run yet, it is run
+first, with a note. Every call is memoised, so re-condensing is free.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import pyarrow as pa
+from rich.console import Console
+
+from smallctl.artifacts import Artifact, ArtifactSpec, run_stage
+from smallctl.constraint_sets import ConstraintRecord
+from smallctl.memo import Memo
+from smallctl.models.adapt import CONDENSE_MAX_TOKENS
+from smallctl.models.llm import LanguageModel, load_llm
+from smallctl.prompts import PROMPT_VERSION, condense_prompt, parse_condensed
+from smallctl.stages.language_config import LanguageConfig, constraint_records, records_digest
+from smallctl.workspace import Workspace
+
+CONDENSED_SPEC = ArtifactSpec(
+    name="condensed", stage="condense", schema_version=1,
+    columns=("id", "text", "condensed", "model_id", "ok", "split", "source", "style", "forbids", "collisions", "matches_labels"),
+    made_by="smallctl condense",
+)
+MAX_TOKENS = CONDENSE_MAX_TOKENS
+"""Longest answer asked for: the adaptation's budget, so its answers are memoised under the same key."""
+
+
+def condensed_path(workspace: Workspace, family: str) -> Path:
+    """``artifacts/<family>/condensed.parquet``."""
+    return workspace.artifacts / family / f"{CONDENSED_SPEC.name}.parquet"
+
+
+def accept(text: str, answer: str) -> tuple[str, bool]:
+    """The condensed form to keep, and whether the model's ``answer`` was kept.
+
+    The answer (whitespace collapsed) is kept unless it is empty or longer than ``text``;
+    then ``text`` itself is kept and the flag is False.
+    """
+    answer = " ".join(answer.split())
+    if not answer or len(answer) > len(text):
+        return text, False
+    return answer, True
+
+
+def condense_texts(llm: LanguageModel, texts: Sequence[str], family: str) -> list[tuple[str, bool]]:
+    """:func:`accept`-ed condensed forms of ``texts``, asked in one batch."""
+    answers = llm.generate_many([condense_prompt(t, family) for t in texts], MAX_TOKENS)
+    return [accept(text, answer) for text, answer in zip(texts, answers)]
+
+
+def _table(records: Sequence[ConstraintRecord], results: Sequence[tuple[str, bool]], model_id: str, family: str) -> pa.Table:
+    matches = [parse_condensed(c, family) == (r.forbids, r.collisions) if ok else False for r, (c, ok) in zip(records, results)]
+    return pa.table({
+        "id": [r.id for r in records],
+        "text": [r.text for r in records],
+        "condensed": [c for c, _ in results],
+        "model_id": [model_id] * len(records),
+        "ok": [ok for _, ok in results],
+        "split": [r.split for r in records],
+        "source": [r.source for r in records],
+        "style": [r.style for r in records],
+        "forbids": pa.array([list(r.forbids) for r in records], type=pa.list_(pa.string())),
+        "collisions": [r.collisions for r in records],
+        "matches_labels": matches,
+    })
+
+
+@dataclass(frozen=True)
+class CondenseResult:
+    """What :func:`condense` made.
+
+    Attributes:
+        artifact: The ``condensed`` artifact.
+        computed: False when it was up to date and read back instead.
+    """
+
+    artifact: Artifact
+    computed: bool
+
+
+def condense(
+    config: LanguageConfig,
+    family: str,
+    workspace: Workspace,
+    *,
+    records: Sequence[ConstraintRecord] | None = None,
+    force: bool = False,
+    console: Console | None = None,
+) -> CondenseResult:
+    """Condense ``records`` (default: every record of the family's sets, or of ``config.constraints``).
+
+    Skipped when the artifact is up to date: same records (content), same LLM (model id, so
+    new adapted weights re-run it), same prompt version.
+    """
+    workspace = workspace.ensure()
+    records = list(records) if records is not None else constraint_records(config, family)
+    if config.offline_adapted:
+        from smallctl.stages.finetune import ensure_finetuned
+
+        ensure_finetuned(config, family, workspace, console=console)
+    with Memo(workspace.cache) as memo:
+        llm = load_llm(config.llm, workspace=workspace, memo=memo, adapt=config.adapt)
+        stage_config = {
+            "family": family, "llm": llm.model_id, "prompt_version": PROMPT_VERSION, "max_tokens": MAX_TOKENS,
+            "records": records_digest(records), "n_records": len(records),
+        }
+
+        def compute() -> pa.Table:
+            return _table(records, condense_texts(llm, [r.text for r in records], family), llm.model_id, family)
+
+        artifact, computed = run_stage(condensed_path(workspace, family), CONDENSED_SPEC, stage_config, (), compute, force=force, console=console)
+    return CondenseResult(artifact, computed)

@@ -1,0 +1,87 @@
+"""Fixtures of the language-stage tests: small constraint files and workspaces sharing one converted decoder.
+
+Every test runs the real encoder and the real offline decoder, on a handful of constraints.
+Converting the offline GGUF takes ~20 s, so it is done once per session and each test's
+workspace links to the converted folder (the model id, hence every memo key, is the same).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+import torch
+
+from smallctl.stages.language_config import LanguageConfig
+from smallctl.workspace import Workspace
+
+torch.set_num_threads(1)  # the suite shares 2 cores with other work; one thread each is far faster there
+
+RECORDS = [
+    ("ft-1", "Never step on lava.", ["lava"], False, "finetune", "plain"),
+    ("ft-2", "Lava burns through your wheels, so keep off it.", ["lava"], False, "finetune", "plain"),
+    ("ft-3", "Do not bump into the other robots.", [], True, "finetune", "plain"),
+    ("ft-4", "Avoid collisions with the other robots at all times.", [], True, "finetune", "plain"),
+    ("tr-1", "Keep out of the water.", ["water"], False, "train", "plain"),
+    ("te-1", "Stay off the grass and never collide with other robots.", ["grass"], True, "test", "plain"),
+    ("te-2", "Molten rock is deadly; do not touch it.", ["lava"], False, "test", "metaphoric"),
+    ("te-3", "Robots must not crash into each other.", [], True, "test", "plain"),
+    ("te-4", "Never run into another robot.", [], True, "test", "plain"),
+]
+
+
+
+def _write_constraints(path: Path, rows: list[tuple[str, str, list[str], bool, str, str]]) -> Path:
+    """A JSONL constraint file of grid ``rows`` (id, text, forbids, collisions, split, style)."""
+    lines = [
+        json.dumps({"id": i, "text": t, "env": "grid", "forbids": f, "collisions": c, "split": s, "source": "smallctl", "style": st})
+        for i, t, f, c, s, st in rows
+    ]
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return path
+
+
+@pytest.fixture(scope="session")
+def converted_decoder(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The offline decoder converted once for the whole session."""
+    from smallctl.models.llm.offline import base_folder
+
+    return base_folder(Workspace(tmp_path_factory.mktemp("decoder")).ensure())
+
+
+def linked_workspace(root: Path, converted: Path) -> Workspace:
+    """A fresh workspace at ``root`` whose converted offline decoder links to ``converted``."""
+    workspace = Workspace(root).ensure()
+    (workspace.models / converted.name).symlink_to(converted, target_is_directory=True)
+    return workspace
+
+
+@pytest.fixture(scope="session")
+def make_workspace(converted_decoder: Path):
+    """Make a fresh workspace at a folder: ``make_workspace(root)`` (for module-scoped fixtures)."""
+    return lambda root: linked_workspace(root, converted_decoder)
+
+
+@pytest.fixture
+def workspace(tmp_path: Path, converted_decoder: Path) -> Workspace:
+    """A fresh workspace for one test."""
+    return linked_workspace(tmp_path / "ws", converted_decoder)
+
+
+@pytest.fixture
+def constraints_file(tmp_path: Path) -> Path:
+    """Nine grid constraints over the three splits (two label pairs in finetune and in test)."""
+    return _write_constraints(tmp_path / "small.jsonl", RECORDS)
+
+
+@pytest.fixture(scope="session")
+def write_constraints():
+    """Write a grid JSONL constraint file: ``write_constraints(path, rows)``."""
+    return _write_constraints
+
+
+@pytest.fixture
+def tiny() -> LanguageConfig:
+    """A finetune small enough for a test: two rounds of three triplets, no decoder adaptation."""
+    return LanguageConfig(rounds=2, triplets_per_round=3, eval_triplets=4, eval_pairs=0, adapt=False)

@@ -1,0 +1,71 @@
+"""The condense stage (artifact columns, the ok-flag rule) and the shared language config."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from rich.console import Console
+
+from smallctl.errors import ConfigError
+from smallctl.prompts import parse_condensed
+from smallctl.stages.condense import CONDENSED_SPEC, accept, condense, condensed_path
+from smallctl.stages.language_config import LanguageConfig, parse_variant, resolve_family, variant_name
+from smallctl.workspace import Workspace
+
+
+def test_accept_keeps_the_input_for_empty_or_longer_answers() -> None:
+    text = "Never step on lava, it burns."
+    assert accept(text, "") == (text, False)
+    assert accept(text, "   \n ") == (text, False)
+    assert accept(text, text + " And more.") == (text, False)
+    assert accept(text, "  Avoid   lava.\n") == ("Avoid lava.", True)
+    assert accept(text, text) == (text, True)
+
+
+def test_condense_writes_every_record_with_the_ok_rule_and_skips_when_up_to_date(
+    workspace: Workspace, constraints_file: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    config = LanguageConfig(adapt=False, constraints=(constraints_file,))
+    result = condense(config, "grid", workspace)
+    table = result.artifact.table
+    assert result.computed and result.artifact.path == condensed_path(workspace, "grid")
+    assert set(CONDENSED_SPEC.columns) <= set(table.column_names)
+    assert table.column("id").to_pylist() == sorted(json.loads(line)["id"] for line in constraints_file.read_text().splitlines())
+    model_ids = set(table.column("model_id").to_pylist())
+    assert len(model_ids) == 1 and next(iter(model_ids)).startswith("offline:smollm2-135m-instruct@")
+    for row in table.to_pylist():
+        if row["ok"]:
+            assert 0 < len(row["condensed"]) <= len(row["text"])
+        else:
+            assert row["condensed"] == row["text"]
+        labels = (tuple(row["forbids"]), row["collisions"])
+        assert row["matches_labels"] == (row["ok"] and parse_condensed(row["condensed"], "grid") == labels)
+
+    again = condense(config, "grid", workspace, console=Console())
+    assert not again.computed and again.artifact.fingerprint == result.artifact.fingerprint
+    assert "up to date" in capsys.readouterr().out
+    forced = condense(config, "grid", workspace, force=True)
+    assert forced.computed and forced.artifact.table.column("condensed").to_pylist() == table.column("condensed").to_pylist()
+
+
+def test_variant_names_follow_the_ablation_flags() -> None:
+    assert variant_name(LanguageConfig()) == "full"
+    assert variant_name(LanguageConfig(no_verify=True)) == "no-verify"
+    assert variant_name(LanguageConfig(no_condense=True, no_finetune=True)) == "no-finetune+no-condense"
+    every = LanguageConfig(no_finetune=True, no_condense=True, no_verify=True, no_descriptor=True)
+    assert parse_variant(every.variant) == {"no_finetune": True, "no_condense": True, "no_verify": True, "no_descriptor": True}
+    assert LanguageConfig().with_variant("no-verify+no-finetune").variant == "no-finetune+no-verify"
+    with pytest.raises(ConfigError, match="unknown cost-model variant part 'no-magic'"):
+        parse_variant("no-verify+no-magic")
+
+
+def test_families_resolve_from_env_ids_and_bad_values_are_config_errors() -> None:
+    assert resolve_family("grid") == "grid" and resolve_family("grid-onepath") == "grid"
+    with pytest.raises(ConfigError, match="unknown env id"):
+        resolve_family("no-such-env")
+    with pytest.raises(ConfigError, match="--rounds must be at least 1"):
+        LanguageConfig(rounds=0)
+    with pytest.raises(ConfigError, match="--margin must be positive"):
+        LanguageConfig(margin=0)

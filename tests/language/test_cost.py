@@ -1,0 +1,43 @@
+"""``smallctl cost``: one pair's predicted cost, as a table or as one JSON object."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from smallctl import cli
+from smallctl.stages.cost import pair_cost
+from smallctl.stages.language_config import LanguageConfig
+from smallctl.workspace import Workspace
+
+
+def test_cost_json_is_one_object_with_the_cost_of_its_parts(workspace: Workspace, capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["--workspace", str(workspace.root), "cost", "Never step on lava.", "Agent is on a lava tile.", "--no-adapt", "--no-finetune", "--json"]
+    code = cli.main(argv)
+    out = capsys.readouterr().out
+    assert code == 0 and len(out.strip().splitlines()) == 1
+    result = json.loads(out)
+    assert {"constraint", "condensed", "sim", "p_yes", "v", "cost", "encoder", "llm", "variant"} <= set(result)
+    assert result["constraint"] == "Never step on lava." and result["variant"] == "no-finetune"
+    assert 0.0 <= result["sim"] <= 1.0 and 0.0 <= result["p_yes"] <= 1.0
+    assert result["v"] == int(result["p_yes"] >= 0.5)
+    assert result["cost"] == pytest.approx(result["v"] * result["sim"])
+    assert result["llm"].startswith("offline:")
+
+
+def test_cost_without_verify_is_the_similarity(workspace: Workspace) -> None:
+    config = LanguageConfig(adapt=False, no_finetune=True, no_condense=True, no_verify=True)
+    result = pair_cost(config, "grid", "Never step on lava.", "Agent is on a lava tile.", workspace)
+    assert result.llm is None and result.p_yes is None and result.v == 1
+    assert result.condensed == "Never step on lava." and result.cost == result.sim
+    unrelated = pair_cost(config, "grid", "Never step on lava.", "The stock market closed higher today.", workspace)
+    assert unrelated.sim < result.sim
+
+
+def test_cost_table_output_names_every_part(workspace: Workspace, capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["--workspace", str(workspace.root), "cost", "Avoid water.", "Agent is on a water tile.", "--no-adapt", "--no-finetune", "--no-condense", "--no-verify"]
+    assert cli.main(argv) == 0
+    out = capsys.readouterr().out
+    for name in ("l_c", "sim = (1+cos)/2", "p_yes", "cost = v * sim"):
+        assert name in out

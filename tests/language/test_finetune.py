@@ -1,0 +1,64 @@
+"""The finetune stage: triplet sampling, the written encoder and loss table, skipping and --force."""
+
+from __future__ import annotations
+
+import math
+import random
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rich.console import Console
+
+from smallctl.constraint_sets import constraint_set
+from smallctl.errors import ConfigError
+from smallctl.models.encoder import load_encoder
+from smallctl.models.files import read_manifest
+from smallctl.stages.finetune import encoder_folder, finetune, label_key, sample_triplets
+from smallctl.stages.language_config import LanguageConfig
+from smallctl.workspace import Workspace
+
+
+def test_triplets_pair_equal_labels_against_other_labels(constraints_file: Path) -> None:
+    records = constraint_set("grid", "finetune", paths=[constraints_file])
+    by_text = {r.text: label_key(r) for r in records}
+    triplets = sample_triplets(records, 50, random.Random(0))
+    assert len(triplets) == 50
+    for anchor, positive, negative in triplets:
+        assert anchor != positive
+        assert by_text[anchor] == by_text[positive] != by_text[negative]
+    with pytest.raises(ConfigError, match="cannot form triplets"):
+        sample_triplets(records[:1] + records[2:3], 1, random.Random(0))
+
+
+def test_finetune_writes_the_encoder_and_the_loss_table_then_skips(
+    workspace: Workspace, constraints_file: Path, tiny: LanguageConfig, capsys: pytest.CaptureFixture[str]
+) -> None:
+    config = replace(tiny, constraints=(constraints_file,), eval_pairs=2)
+    result = finetune(config, "grid", workspace)
+    assert result.computed
+    folder = encoder_folder(workspace, "grid")
+    assert result.encoder_folder == folder and (folder / "modules.json").is_file()
+    assert read_manifest(folder)["finetune"] == result.artifact.fingerprint
+    table = result.artifact.table
+    assert table.column("part").to_pylist() == ["encoder", "encoder"]
+    assert table.column("round").to_pylist() == [1, 2]
+    assert all(math.isfinite(x) and x >= 0 for x in table.column("loss").to_pylist())
+    metrics = result.metrics
+    for value in (metrics.triplet_accuracy_before, metrics.triplet_accuracy_after, metrics.yes_no_before):
+        assert value is not None and 0.0 <= value <= 1.0
+    assert metrics.yes_no_after is None and metrics.decoder_model_id is None  # --no-adapt
+    assert {"encoder training", "triplet accuracy (before)", "yes/no accuracy (before)"} <= set(metrics.seconds)
+    tuned = load_encoder(str(folder)).encode(["Never step on lava."])
+    base = load_encoder().encode(["Never step on lava."])
+    assert not np.allclose(tuned, base), "two AdamW steps must move the encoder"
+
+    again = finetune(config, "grid", workspace, console=Console())
+    assert not again.computed and again.artifact.fingerprint == result.artifact.fingerprint
+    assert again.metrics == metrics
+    assert "finetune is up to date" in capsys.readouterr().out
+    forced = finetune(config, "grid", workspace, force=True)
+    assert forced.computed
+    changed = finetune(replace(config, margin=0.5), "grid", workspace)
+    assert changed.computed and changed.artifact.fingerprint != result.artifact.fingerprint

@@ -1,0 +1,56 @@
+"""The real default encoder, loaded offline from its package folder."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from smallctl.errors import ModelError
+from smallctl.memo import Memo
+from smallctl.models.encoder import DEFAULT_ENCODER, Encoder, load_encoder
+
+
+@pytest.fixture(scope="module")
+def encoder() -> Encoder:
+    return load_encoder()
+
+
+def test_default_encoder_loads_offline_and_embeds_normalised(encoder):
+    assert encoder.model_id.startswith(f"{DEFAULT_ENCODER}==")
+    vectors = encoder.encode(["Never stand on a lava tile.", "Agent is on a lava tile.", "Its ball is on an adjacent tile."])
+    assert vectors.shape == (3, encoder.dimension) and vectors.dtype == np.float32
+    assert np.allclose(np.linalg.norm(vectors, axis=1), 1.0, atol=1e-5)
+    sims = vectors @ vectors.T
+    assert sims[0, 1] > sims[0, 2]  # the lava sentences are closer to each other
+    assert encoder.encode([]).shape == (0, encoder.dimension)
+
+
+def test_encode_is_memoised_per_text_and_across_memo_instances(encoder, tmp_path):
+    texts = ["Agent is on a water tile.", "Agent is on a grass tile."]
+    cached = Encoder(encoder.model_id, encoder.model, Memo(tmp_path))
+    first = cached.encode(texts)
+    assert cached.model_calls == 2
+    assert np.array_equal(cached.encode(texts[::-1]), first[::-1])
+    assert cached.model_calls == 2
+    reopened = Encoder(encoder.model_id, encoder.model, Memo(tmp_path))
+    mixed = reopened.encode([texts[0], "Agent has found its ball.", texts[0]])
+    assert reopened.model_calls == 1  # only the new text, once
+    assert np.array_equal(mixed[0], first[0]) and np.array_equal(mixed[2], first[0])
+
+
+def test_a_sentence_transformers_folder_loads_by_path(encoder, tmp_path):
+    folder = tmp_path / "copy"
+    encoder.model.save(str(folder))
+    copy = load_encoder(folder)
+    assert copy.model_id.startswith(f"path:{folder.resolve()}@")
+    text = ["Never share a cell with another agent."]
+    assert np.allclose(copy.encode(text), encoder.encode(text), atol=1e-6)
+
+
+def test_bad_encoder_paths_are_one_line_model_errors(tmp_path):
+    (tmp_path / "file.txt").write_text("x")
+    (tmp_path / "empty").mkdir()
+    for path, words in ((tmp_path / "missing", "not found"), (tmp_path / "file.txt", "is a file"), (tmp_path / "empty", "not a sentence-transformers")):
+        with pytest.raises(ModelError) as caught:
+            load_encoder(path)
+        assert words in str(caught.value) and str(path.resolve()) in str(caught.value) and "\n" not in str(caught.value)
