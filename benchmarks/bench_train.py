@@ -1,14 +1,17 @@
 """End-to-end training speed on grid-onepath: env steps per second of rollout + update.
 
     python benchmarks/bench_train.py [--algos mappo,small-mappo,happo,small-happo] [--num-envs 64]
-                                     [--iterations 4] [--threads 1] [--minibatch-size 1024] [--workspace DIR]
+                                     [--iterations 4] [--threads 1] [--minibatch-size 1024]
+                                     [--sequential-update] [--workspace DIR]
 
 Baseline, measured first in the same process: the raw batched env stepped with random
 actions at the same batch size. For each algorithm it prints training env steps/s (wall
 clock and per CPU-second of this process, which is what matters when other processes share
 the cores), the ratio to the baseline, and the share of time in the env, the policy (actor
 passes during rollouts), the cost lookup, the update (critic values, GAE, actor and critic
-updates) and the rest (buffer writes, episode bookkeeping).
+updates) and the rest (buffer writes, episode bookkeeping). The critics update on a second
+thread while the actors update (``parallel_update``, the default) unless ``--sequential-update``.
+The header shows the machine's load average: on shared cores, compare runs made together.
 
 The cost model: the workspace's ``grid-onepath`` table if ``--workspace`` holds one, else
 the shipped grid constraints with random unit 384-wide embeddings (the size of the default
@@ -18,6 +21,7 @@ encoder's) and a random sparse ĉ table: the same shapes, so the same speed.
 from __future__ import annotations
 
 import argparse
+import os
 import time
 from pathlib import Path
 
@@ -66,8 +70,9 @@ def raw_env_steps_per_second(model: CostModel, num_envs: int, steps: int) -> flo
     return steps * num_envs / (time.perf_counter() - start)
 
 
-def measure(algo: str, model: CostModel, num_envs: int, iterations: int, threads: int, minibatch_size: int) -> dict[str, float]:
-    config = TrainConfig(env=ENV, algo=algo, num_envs=num_envs, steps=10**9, torch_threads=threads, minibatch_size=minibatch_size)
+def measure(algo: str, model: CostModel, num_envs: int, iterations: int, threads: int, minibatch_size: int, parallel: bool) -> dict[str, float]:
+    config = TrainConfig(env=ENV, algo=algo, num_envs=num_envs, steps=10**9, torch_threads=threads, minibatch_size=minibatch_size,
+                         parallel_update=parallel)
     trainer = Trainer(config, model)
     trainer.train_iteration()  # warm-up: first-call costs of torch and numpy
     trainer.timings = Timings()
@@ -89,19 +94,22 @@ def main() -> None:
     parser.add_argument("--iterations", type=int, default=4)
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--minibatch-size", type=int, default=TrainConfig().minibatch_size, help="env steps per minibatch (default: the paper's 1024)")
+    parser.add_argument("--sequential-update", action="store_true", help="update the critics after the actors, on one thread")
     parser.add_argument("--workspace", type=Path, default=None)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     model, source = cost_model(args.workspace)
+    update = "sequential" if args.sequential_update else "parallel (critics on a second thread)"
     print(f"grid-onepath, 2 agents, {args.num_envs} envs x 100 steps per iteration, minibatch {args.minibatch_size} env steps, "
-          f"{args.threads} torch thread(s); cost model: {source}")
+          f"{args.threads} torch thread(s), {update} update; cost model: {source}")
+    print(f"load average: {' '.join(f'{x:.2f}' for x in os.getloadavg())} on {os.cpu_count()} cores")
     baseline = raw_env_steps_per_second(model, args.num_envs, 300)
     print(f"baseline: raw batched env, random actions: {baseline:,.0f} env steps/s\n")
     header = f"{'algo':<12} {'steps/s':>9} {'vs env':>7} {'steps/cpu-s':>11}   {'env':>5} {'policy':>6} {'cost':>5} {'update':>6} {'other':>5}"
     print(header)
     print("-" * len(header))
     for algo in args.algos.split(","):
-        r = measure(algo, model, args.num_envs, args.iterations, args.threads, args.minibatch_size)
+        r = measure(algo, model, args.num_envs, args.iterations, args.threads, args.minibatch_size, not args.sequential_update)
         shares = "  ".join(f"{r[k]:>5.1%}" for k in ("env", "policy", "cost", "update", "other"))
         verdict = "meets" if r["wall"] >= TARGET else "below"
         print(f"{algo:<12} {r['wall']:>9,.0f} {r['wall'] / baseline:>7.3f} {r['cpu']:>11,.0f}   {shares}   ({verdict} the {TARGET:,} target)")

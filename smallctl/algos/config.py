@@ -115,6 +115,7 @@ class TrainConfig:
     checkpoint_interval: float = _option(300.0, "Seconds between checkpoints; one is also written at the end and on Ctrl-C.")
     keep_checkpoints: int = _option(3, "How many of the newest checkpoints to keep.")
     torch_threads: int = _option(1, "Threads torch may use (torch.set_num_threads); one is fastest for these small networks on shared cores.")
+    parallel_update: bool = _option(True, "Update the critics on a second thread while the actors update: the same result, sooner on two cores.")
 
     def __post_init__(self) -> None:
         if self.env_kwargs is None:

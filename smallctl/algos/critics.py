@@ -3,11 +3,13 @@ one cost critic V_c^i(s, E_l) per agent, each with its own value normaliser.
 
 :meth:`Critics.targets` turns a rollout into advantages and value targets (GAE with
 truncations bootstrapped); :meth:`Critics.update` fits the critics to those targets with the
-clipped Huber loss. Both backbones call them the same way, after their actor updates.
+clipped Huber loss. Both backbones call them the same way (see
+:meth:`smallctl.algos.base.PPOLearner.update`).
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import torch
@@ -88,14 +90,17 @@ class Critics(nn.Module):
         self.config = config
         self.reward = Critic(members=1, state_dim=state_dim, embeddings=embeddings, hidden=config.hidden, obs_norm=config.obs_norm)
         self.reward_norm = ValueNormalizer((), beta=config.value_norm_beta, enabled=config.value_norm)
-        self.reward_opt = torch.optim.Adam(self.reward.parameters(), lr=config.critic_lr, eps=config.adam_eps, fused=True)
+        self.reward_params = list(self.reward.parameters())
+        self.reward_opt = torch.optim.Adam(self.reward_params, lr=config.critic_lr, eps=config.adam_eps, fused=True)
         self.cost: Critic | None = None
         self.cost_norm: ValueNormalizer | None = None
+        self.cost_params: list[nn.Parameter] = []
         self.cost_opt: torch.optim.Adam | None = None
         if with_cost:
             self.cost = Critic(members=n_agents, state_dim=state_dim, embeddings=embeddings, hidden=config.hidden, obs_norm=config.obs_norm)
             self.cost_norm = ValueNormalizer((n_agents,), beta=config.value_norm_beta, enabled=config.value_norm)
-            self.cost_opt = torch.optim.Adam(self.cost.parameters(), lr=config.critic_lr, eps=config.adam_eps, fused=True)
+            self.cost_params = list(self.cost.parameters())
+            self.cost_opt = torch.optim.Adam(self.cost_params, lr=config.critic_lr, eps=config.adam_eps, fused=True)
 
     def optimizer_state(self) -> dict:
         """The optimisers' state (module parameters and buffers are in ``state_dict()``)."""
@@ -147,43 +152,49 @@ class Critics(nn.Module):
         self.cost_norm.update(cost_ret, rollout.active)
         return Targets(reward_adv, reward_ret, reward_norm_values, cost_adv, cost_ret, cost_norm_values)
 
-    def update(self, rollout: Rollout, targets: Targets, generator: torch.Generator) -> CriticStats:
-        """``ppo_epochs`` passes of minibatch regression onto the (normalised) targets."""
+    def draw_minibatches(self, rollout: Rollout, generator: torch.Generator) -> list[torch.Tensor]:
+        """The index sets of :meth:`update`'s ``ppo_epochs`` passes over ``rollout``'s env
+        steps, drawn now: a fresh random split into minibatches per pass."""
+        n, cfg = rollout.steps * rollout.num_envs, self.config
+        return [idx for _ in range(cfg.ppo_epochs) for idx in minibatches(n, cfg.minibatch_size, generator)]
+
+    def update(self, rollout: Rollout, targets: Targets, batches: Sequence[torch.Tensor]) -> CriticStats:
+        """Minibatch regression onto the (normalised) targets: one optimiser step per index set
+        of ``batches`` (from :meth:`draw_minibatches`)."""
         cfg = self.config
         n = rollout.steps * rollout.num_envs
         states, rows = self.reward.net.prepare(rollout.flat("state")), rollout.flat("rows")  # both critics share the transform
         reward_target = self.reward_norm.normalize(targets.reward_ret).reshape(n)
         reward_old = targets.reward_old.reshape(n)
-        all_rows = torch.ones(n, dtype=torch.bool)
         with_cost = self.cost is not None
         if with_cost:
             cost_target = self.cost_norm.normalize(targets.cost_ret).reshape(n, -1)
             cost_old = targets.cost_old.reshape(n, -1)
             active = rollout.flat("active")
-        value_losses, cost_losses = [], []
+        losses = []  # [reward loss, cost loss] of every step, detached
         optimizers = [self.reward_opt] + ([self.cost_opt] if with_cost else [])
-        for _ in range(cfg.ppo_epochs):
-            for idx in minibatches(n, cfg.minibatch_size, generator):
-                s, r, old, target, valid = take(idx, states, rows, reward_old, reward_target, all_rows)
-                loss = clipped_huber_value_loss(self.reward(s, r, prepared=True)[:, 0], old, target, valid, cfg.value_clip, cfg.huber_delta)
-                value_losses.append(loss.item())
-                if with_cost:
-                    c_old, c_target, c_active = take(idx, cost_old, cost_target, active)
-                    cost_loss = clipped_huber_value_loss(self.cost(s, r, prepared=True), c_old, c_target, c_active, cfg.value_clip, cfg.huber_delta)
-                    cost_losses.append(cost_loss.item())
-                    loss = loss + cost_loss  # disjoint parameters: one backward gives each critic its own gradient
-                for optimizer in optimizers:
-                    optimizer.zero_grad(set_to_none=True)
-                loss.backward()
-                nn.utils.clip_grad_norm_(self.reward.parameters(), cfg.max_grad_norm)
-                if with_cost:
-                    nn.utils.clip_grad_norm_(self.cost.parameters(), cfg.max_grad_norm)
-                for optimizer in optimizers:
-                    optimizer.step()
+        for idx in batches:
+            s, r, old, target = take(idx, states, rows, reward_old, reward_target)
+            reward_loss = clipped_huber_value_loss(self.reward(s, r, prepared=True)[:, 0], old, target, None, cfg.value_clip, cfg.huber_delta)
+            loss, cost_loss = reward_loss, torch.full((), float("nan"))
+            if with_cost:
+                c_old, c_target, c_active = take(idx, cost_old, cost_target, active)
+                cost_loss = clipped_huber_value_loss(self.cost(s, r, prepared=True), c_old, c_target, c_active, cfg.value_clip, cfg.huber_delta)
+                loss = loss + cost_loss  # disjoint parameters: one backward gives each critic its own gradient
+            for optimizer in optimizers:
+                optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            nn.utils.clip_grad_norm_(self.reward_params, cfg.max_grad_norm, foreach=True)
+            if with_cost:
+                nn.utils.clip_grad_norm_(self.cost_params, cfg.max_grad_norm, foreach=True)
+            for optimizer in optimizers:
+                optimizer.step()
+            losses.append(torch.stack([reward_loss.detach(), cost_loss.detach()]))
         nan = float("nan")
+        value_loss, cost_value_loss = torch.stack(losses).double().mean(0).tolist()
         return CriticStats(
-            value_loss=sum(value_losses) / len(value_losses),
-            cost_value_loss=sum(cost_losses) / len(cost_losses) if cost_losses else nan,
+            value_loss=value_loss,
+            cost_value_loss=cost_value_loss,
             explained_variance=explained_variance(targets.reward_ret - targets.reward_adv, targets.reward_ret),
             cost_explained_variance=(explained_variance(targets.cost_ret - targets.cost_adv, targets.cost_ret, rollout.active)
                                      if with_cost else nan),

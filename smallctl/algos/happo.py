@@ -7,7 +7,8 @@ the agents and updates them one after another; agent i_m's clipped surrogate is 
 
 the compounding importance factor of the agents updated before it, computed with their
 freshly updated actors and held fixed (no gradient). Inactive agents contribute a ratio of 1.
-The critics are updated after all actors (by :class:`~smallctl.algos.base.PPOLearner`).
+The critics are updated by :class:`~smallctl.algos.base.PPOLearner`, independently of the
+actors: the same result as updating them after all actors.
 """
 
 from __future__ import annotations
@@ -15,11 +16,9 @@ from __future__ import annotations
 from typing import Any
 
 import torch
-from torch import nn
 
 from smallctl.algos.base import ActorStats, PPOLearner
 from smallctl.algos.buffer import Rollout, minibatches, take
-from smallctl.algos.losses import entropy_bonus, ppo_clip_loss
 
 
 def compound_factor(factor: torch.Tensor, new_log_prob: torch.Tensor, old_log_prob: torch.Tensor, active: torch.Tensor) -> torch.Tensor:
@@ -51,29 +50,16 @@ class HAPPO(PPOLearner):
         factor = torch.ones(n)
         order = torch.randperm(self.n_agents, generator=generator).tolist()
         self.last_order, self.last_factors = order, []
-        totals = torch.zeros(4, dtype=torch.float64)
-        steps = 0
+        steps = []
         for agent in order:
             self.last_factors.append(factor)
-            params = self.actor.member_parameters(agent)
-            optimizer = self.actor_opts[agent]
             agent_obs, agent_actions = obs[:, agent].contiguous(), actions[:, agent].contiguous()
             agent_old, agent_active, agent_adv = old_log_prob[:, agent].contiguous(), active[:, agent].contiguous(), advantages[:, agent].contiguous()
             for _ in range(cfg.ppo_epochs):
                 for idx in minibatches(n, cfg.minibatch_size, generator):
                     o, r, a, old, adv, mask, m = take(idx, agent_obs, rows, agent_actions, agent_old, agent_adv, agent_active, factor)
-                    dist = self.actor.dist_member(agent, o, r, prepared=True)
-                    loss, info = ppo_clip_loss(dist.log_prob(a), old, adv, mask, cfg.clip, factor=m)
-                    entropy = entropy_bonus(dist.entropy(), mask)
-                    optimizer.zero_grad(set_to_none=True)
-                    (loss - cfg.entropy_coef * entropy).backward()
-                    nn.utils.clip_grad_norm_(params, cfg.max_grad_norm)
-                    optimizer.step()
-                    totals += torch.tensor([loss.item(), entropy.item(), info.approx_kl, info.clipfrac], dtype=torch.float64)
-                    steps += 1
+                    steps.append(self.actor_step(agent, self.actor.dist_member(agent, o, r, prepared=True), a, old, adv, mask, factor=m))
             with torch.no_grad():
                 new_log_prob = self.actor.dist_member(agent, agent_obs, rows, prepared=True).log_prob(agent_actions)
             factor = compound_factor(factor, new_log_prob, agent_old, agent_active)
-        policy_loss, entropy_mean, approx_kl, clipfrac = (totals / steps).tolist()
-        return ActorStats(policy_loss=policy_loss, entropy=entropy_mean, approx_kl=approx_kl, clipfrac=clipfrac,
-                          factor_std=self.last_factors[-1].std().item())
+        return ActorStats.from_steps(steps, factor_std=self.last_factors[-1].std().item())

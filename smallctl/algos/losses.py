@@ -16,7 +16,7 @@ import torch.nn.functional as F
 def masked_mean(x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
     """Mean of ``x`` over the entries where ``mask`` holds (0 when none does)."""
     mask = mask.expand_as(x)
-    return torch.where(mask, x, torch.zeros_like(x)).sum() / mask.sum().clamp(min=1)
+    return torch.where(mask, x, 0.0).sum() / mask.sum().clamp(min=1)
 
 
 def masked_normalize(x: torch.Tensor, mask: torch.Tensor, eps: float = 1e-8) -> torch.Tensor:
@@ -24,20 +24,21 @@ def masked_normalize(x: torch.Tensor, mask: torch.Tensor, eps: float = 1e-8) -> 
     mask = mask.expand_as(x)
     mean = masked_mean(x, mask)
     var = masked_mean((x - mean) ** 2, mask)
-    return torch.where(mask, (x - mean) / (var.sqrt() + eps), torch.zeros_like(x))
+    return torch.where(mask, (x - mean) / (var.sqrt() + eps), 0.0)
 
 
 @dataclass(frozen=True)
 class PolicyLossInfo:
-    """Diagnostics of one policy loss evaluation (detached floats).
+    """Diagnostics of one policy loss evaluation, as detached 0-dim tensors (the updates
+    average them over their minibatches and read them out once, at the end).
 
     Attributes:
         approx_kl: The k3 estimate of KL(old || new): mean of (r - 1) - log r.
         clipfrac: Fraction of samples whose ratio left [1 - clip, 1 + clip].
     """
 
-    approx_kl: float
-    clipfrac: float
+    approx_kl: torch.Tensor
+    clipfrac: torch.Tensor
 
 
 def ppo_clip_loss(
@@ -65,8 +66,8 @@ def ppo_clip_loss(
         surrogate = factor * surrogate
     loss = -masked_mean(surrogate, mask)
     with torch.no_grad():
-        approx_kl = masked_mean((ratio - 1.0) - log_ratio, mask).item()
-        clipfrac = masked_mean(((ratio - 1.0).abs() > clip).to(ratio.dtype), mask).item()
+        approx_kl = masked_mean((ratio - 1.0) - log_ratio, mask)
+        clipfrac = masked_mean(((ratio - 1.0).abs() > clip).to(ratio.dtype), mask)
     return loss, PolicyLossInfo(approx_kl=approx_kl, clipfrac=clipfrac)
 
 
@@ -74,11 +75,12 @@ def clipped_huber_value_loss(
     values: torch.Tensor,
     old_values: torch.Tensor,
     targets: torch.Tensor,
-    mask: torch.Tensor,
+    mask: torch.Tensor | None,
     clip: float,
     delta: float,
 ) -> torch.Tensor:
-    """max(Huber(v - target), Huber(v_clipped - target)), averaged over the mask.
+    """max(Huber(v - target), Huber(v_clipped - target)), averaged over the mask (over every
+    sample when ``mask`` is None).
 
     ``v_clipped = old + clamp(v - old, -clip, clip)`` keeps the critic from moving far from
     the prediction it made while collecting the data. All arguments are in the critic's
@@ -89,7 +91,7 @@ def clipped_huber_value_loss(
         F.huber_loss(values, targets, reduction="none", delta=delta),
         F.huber_loss(clipped, targets, reduction="none", delta=delta),
     )
-    return masked_mean(loss, mask)
+    return loss.mean() if mask is None else masked_mean(loss, mask)
 
 
 def entropy_bonus(entropy: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:

@@ -4,8 +4,9 @@ Every network reads ``[x ; E_l]``: an agent's observation (actors) or the global
 (critics) concatenated with the embedding of the episode's constraint. Networks hold the
 run's embedding table ``[K, D]`` as a buffer and take, instead of E_l itself, the row of
 each sample's constraint in that table. The first layer ``W [x ; E_l] + b`` is computed as
-``W_x x + (W_E E)[row] + b``: the same function as the concatenation, but the D-wide part is
-multiplied once per constraint instead of once per sample.
+``W_x x + (W_E E + b)[row]``: the same function as the concatenation, but the D-wide part is
+multiplied once per constraint instead of once per sample (and, during rollouts, once per
+rollout: see :meth:`ConditionedMLP.fixed`).
 
 A network has M *members*, each with its own parameters: M = 1 for a network shared by all
 agents (MAPPO's actor, the reward critic), M = n_agents for one network per agent (HAPPO's
@@ -17,6 +18,8 @@ moves its own agent.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 import gymnasium as gym
 import torch
@@ -124,11 +127,33 @@ class ConditionedMLP(nn.Module):
         self.register_buffer("embeddings", embeddings.to(torch.float32).clone(), persistent=False)
         emb_dim = embeddings.shape[1]
         self.members = nn.ModuleList(_Member(in_dim, emb_dim, hidden, out_dim, out_gain) for _ in range(members))
+        self._fixed_tables: torch.Tensor | None = None
 
     def prepare(self, x: torch.Tensor) -> torch.Tensor:
         """The parameter-free input transform (layer norm if ``obs_norm``). The updates apply
         it once per iteration and pass ``prepared=True``; it need not be redone per epoch."""
         return F.layer_norm(x, (self.in_dim,)) if self.obs_norm else x
+
+    def conditioning(self, member: int) -> torch.Tensor:
+        """[K, H]: ``W_E E_k + b`` of member ``member`` for every constraint k, the part of its
+        first layer that depends on the constraint only."""
+        if self._fixed_tables is not None:
+            return self._fixed_tables[member]
+        m = self.members[member]
+        return torch.addmm(m.l1.bias, self.embeddings, m.l1_e.T)
+
+    @contextmanager
+    def fixed(self) -> Iterator[None]:
+        """A block in which the parameters do not change and nothing is differentiated (a
+        rollout): every member's :meth:`conditioning` table is computed once on entry and
+        reused by every forward pass inside, instead of once per pass."""
+        with torch.inference_mode():
+            tables = torch.stack([self.conditioning(i) for i in range(len(self.members))])
+        self._fixed_tables = tables
+        try:
+            yield
+        finally:
+            self._fixed_tables = None
 
     def forward(self, x: torch.Tensor, rows: torch.Tensor, member: int | None = None, *, prepared: bool = False) -> torch.Tensor:
         """Outputs [M, n, out] for x [M, n, in_dim] and rows [M, n] (all members), or
@@ -136,30 +161,33 @@ class ConditionedMLP(nn.Module):
         if not prepared:
             x = self.prepare(x)
         if member is not None:
-            return self._one(self.members[member], x, rows)
+            return self._one(member, x, rows)
         if len(self.members) == 1:
-            return self._one(self.members[0], x[0], rows[0]).unsqueeze(0)
+            return self._one(0, x[0], rows[0]).unsqueeze(0)
         return self._all(x, rows)
 
-    def _one(self, m: _Member, x: torch.Tensor, rows: torch.Tensor) -> torch.Tensor:
-        """One member on x [n, in_dim] (plain matrix products)."""
-        conditioning = (self.embeddings @ m.l1_e.T).index_select(0, rows)  # (W_E E)[row]: [n, H]
-        h = torch.relu(m.l1(x) + conditioning)
-        h = torch.relu(m.l2(h))
-        return m.l3(h)
+    def _one(self, member: int, x: torch.Tensor, rows: torch.Tensor) -> torch.Tensor:
+        """One member on x [n, in_dim] (plain matrix products). The ReLUs work in place: no
+        layer's backward needs its pre-activation output."""
+        m = self.members[member]
+        h = torch.relu_(torch.addmm(self.conditioning(member).index_select(0, rows), x, m.l1.weight.T))
+        h = torch.relu_(torch.addmm(m.l2.bias, h, m.l2.weight.T))
+        return torch.addmm(m.l3.bias, h, m.l3.weight.T)
 
     def _all(self, x: torch.Tensor, rows: torch.Tensor) -> torch.Tensor:
         """Every member at once on x [M, n, in_dim] (batched matrix products)."""
         members = list(self.members)
         m, n = rows.shape
-        w_x, w_e = torch.stack([c.l1.weight for c in members]), torch.stack([c.l1_e for c in members])  # [M, H, in], [M, H, D]
-        per_constraint = torch.matmul(self.embeddings, w_e.transpose(1, 2))  # [M, K, H]
+        if self._fixed_tables is not None:
+            per_constraint = self._fixed_tables
+        else:
+            w_e, b = torch.stack([c.l1_e for c in members]), torch.stack([c.l1.bias for c in members])  # [M, H, D], [M, H]
+            per_constraint = torch.baddbmm(b.unsqueeze(1), self.embeddings.expand(m, -1, -1), w_e.transpose(1, 2))  # [M, K, H]
         k, hidden = per_constraint.shape[1], per_constraint.shape[2]
         offsets = torch.arange(m, device=rows.device).unsqueeze(1) * k
         conditioning = per_constraint.reshape(m * k, hidden).index_select(0, (rows + offsets).reshape(-1)).reshape(m, n, hidden)
-        h = torch.baddbmm(torch.stack([c.l1.bias for c in members]).unsqueeze(1), x, w_x.transpose(1, 2))
-        h = torch.relu(h + conditioning)
-        h = torch.relu(torch.baddbmm(torch.stack([c.l2.bias for c in members]).unsqueeze(1), h, torch.stack([c.l2.weight for c in members]).transpose(1, 2)))
+        h = torch.relu_(torch.baddbmm(conditioning, x, torch.stack([c.l1.weight for c in members]).transpose(1, 2)))
+        h = torch.relu_(torch.baddbmm(torch.stack([c.l2.bias for c in members]).unsqueeze(1), h, torch.stack([c.l2.weight for c in members]).transpose(1, 2)))
         return torch.baddbmm(torch.stack([c.l3.bias for c in members]).unsqueeze(1), h, torch.stack([c.l3.weight for c in members]).transpose(1, 2))
 
 

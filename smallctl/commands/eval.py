@@ -10,8 +10,8 @@ from rich.table import Table
 
 from smallctl.stages.evaluate import evaluate_run
 
-_COLUMNS = ("reward", "cost_hazard", "cost_collision", "cost_predicted", "violation_rate", "length")
-_HEADERS = ("reward", "gt hazard", "gt collision", "predicted cost", "violation rate", "length")
+_COLUMNS = ("reward", "cost", "cost_hazard", "cost_vase", "cost_collision", "cost_predicted", "violation_rate", "length")
+_HEADERS = ("reward", "gt cost", "gt hazard", "gt vase", "gt collision", "predicted cost", "violation rate", "length")
 
 
 def evaluate(
@@ -35,5 +35,6 @@ def evaluate(
     table.add_section()
     table.add_row("mean", "", *(f"{result.summary[c]:.3f}" for c in _COLUMNS), style="bold")
     state.console.print(table)
-    state.console.print("costs are summed over steps and agents; violation rate is the fraction of steps with a ground-truth cost > 0.")
+    state.console.print("costs are summed over steps and agents; gt cost = hazard + vase + collision (what the constraint forbids); "
+                        "violation rate is the fraction of steps with a ground-truth cost > 0.")
     state.console.print(f"wrote {result.run / 'eval.parquet'}" + (f" and {result.gif}" if result.gif else ""), highlight=False, soft_wrap=True)

@@ -109,12 +109,13 @@ def _progress_fields(row: dict[str, Any], shown: dict[str, str]) -> dict[str, st
     """The progress bar's live fields: steps/s, and the latest finished episodes' reward and cost."""
     shown = dict(shown, sps=f"{row['steps_per_second']:,.0f}")
     if not math.isnan(row["reward"]):
-        shown.update(reward=f"{row['reward']:.2f}", cost=f"{row['cost_hazard'] + row['cost_collision']:.1f}")
+        shown.update(reward=f"{row['reward']:.2f}", cost=f"{row['cost']:.1f}")
     return shown
 
 
-_SUMMARY_COLUMNS = {"reward": "reward", "cost_hazard": "gt hazard", "cost_collision": "gt collision",
-                    "cost_predicted": "predicted cost", "violation_rate": "violation rate", "length": "length"}
+_SUMMARY_COLUMNS = {"reward": "reward", "cost": "gt cost", "cost_hazard": "gt hazard", "cost_vase": "gt vase",
+                    "cost_collision": "gt collision", "cost_predicted": "predicted cost", "violation_rate": "violation rate",
+                    "length": "length"}
 
 
 def _summary(result: TrainResult) -> Table:

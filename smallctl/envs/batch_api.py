@@ -9,20 +9,34 @@ Shapes: B = num_envs, N = n_agents (the env's ``possible_agents``, in that order
 
 Episodes reset automatically. When episode b ends, the step that ended it reports its final
 rewards, costs and flags, and ``obs``/``state`` already hold the first observation of the
-next episode of env b (as Gymnasium's vector envs do with "next-step" autoreset off). The next
-episode's seed is drawn from the batch's own seed sequence, and its constraint is
-``constraints[k]`` with ``k`` drawn uniformly from the pool by the batch's RNG.
+next episode of env b (as Gymnasium's vector envs do with "next-step" autoreset off); the
+state the episode ended in is kept in ``final_state``, so a truncated episode can bootstrap
+its value from it. The next episode's seed is drawn from the batch's own seed sequence, and
+its constraint is ``constraints[k]`` with ``k`` drawn uniformly from the pool by the batch's RNG.
+
+Ground-truth costs (for evaluation and the oracle baselines only) come per component, each
+counted only when the episode's constraint forbids it, and as their total ``cost``, the same
+as the ParallelEnv's ``infos[agent]["cost"]``. Components an env does not have are zeros
+(LaMaSafe-Grid has no vases).
+
+``state_dict()`` / ``load_state_dict()`` save and restore everything a batch needs to go on
+exactly as it would have (episode arrays, RNG states, counters): the trainer's checkpoints
+hold it, so a resumed run takes the same steps as one that never stopped.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
 from smallctl.constraint import Constraint
+
+
+GROUND_TRUTH_COSTS = ("cost", "cost_hazard", "cost_vase", "cost_collision")
+"""The :class:`BatchStep` fields that hold ground-truth costs: the total, then its parts."""
 
 
 @dataclass
@@ -33,9 +47,15 @@ class BatchStep:
         obs: float32 [B, N, obs_dim]; each agent's observation after the step (the next
             episode's first observation where that env reset).
         state: float32 [B, state_dim]; the global state for the centralised critic, likewise.
+        final_state: float32 [B, state_dim]; the global state the step ended in, before any
+            reset: where ``done``, the last state of the episode that ended (a truncated
+            episode bootstraps its value from it); elsewhere equal to ``state``.
         reward: float32 [B]; the team reward of this step.
-        cost_hazard: float32 [B, N]; ground-truth hazard cost of this step (evaluation only).
-        cost_collision: float32 [B, N]; ground-truth collision cost of this step.
+        cost: float32 [B, N]; the env's total ground-truth cost of this step, the sum of the
+            components below (``infos[agent]["cost"]``). Evaluation and oracles only.
+        cost_hazard: float32 [B, N]; its hazard part (a forbidden tile, a blue circle).
+        cost_vase: float32 [B, N]; its vase part (touching a vase); zeros without vases.
+        cost_collision: float32 [B, N]; its collision part.
         description_id: int64 [B, N]; index into ``descriptions`` of each agent's description
             after its action (agents inactive before the step report their last one).
         active: bool [B, N]; the agent was alive (in ``env.agents``) when it took this step's
@@ -52,8 +72,11 @@ class BatchStep:
 
     obs: np.ndarray
     state: np.ndarray
+    final_state: np.ndarray
     reward: np.ndarray
+    cost: np.ndarray
     cost_hazard: np.ndarray
+    cost_vase: np.ndarray
     cost_collision: np.ndarray
     description_id: np.ndarray
     active: np.ndarray
@@ -106,4 +129,15 @@ class BatchedEnv(Protocol):
 
     def step(self, actions: np.ndarray) -> BatchStep:
         """Step all B envs with actions [B, N] (int64 for Discrete, float32 [B, N, act_dim] for Box)."""
+        ...
+
+    def state_dict(self) -> dict[str, Any]:
+        """Everything needed to continue exactly from here: numpy arrays, RNG states and
+        counters, as a dict of numpy arrays and plain Python values (nested dicts and lists
+        allowed). A copy: stepping the env afterwards does not change it."""
+        ...
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore :meth:`state_dict` into an env built with the same arguments; the next
+        ``step`` then gives what it would have given in the env that was saved."""
         ...

@@ -7,20 +7,20 @@ It loops over the copies in Python, so it is as fast as the env itself, no faste
 Agents must be homogeneous: the same observation shape and the same action space. What a
 generic env lacks is filled in: the global state is ``env.state()`` if the env implements
 it, else every agent's observation concatenated; ``descriptions`` is ``env.descriptions`` or
-a single empty description; costs are ``infos[agent]["cost_hazard"]`` /
-``["cost_collision"]`` when present, else 0. The team reward of a step is the mean reward of
-the agents that acted in it.
+a single empty description; the cost components are ``infos[agent]["cost_hazard"]``,
+``["cost_vase"]`` and ``["cost_collision"]`` when present, else 0, and the total is
+``infos[agent]["cost"]`` (else the components' sum). The team reward of a step is the mean
+reward of the agents that acted in it.
 
 Exact resume: :meth:`VectorEnv.state_dict` holds, per copy, the current episode's seed,
-constraint index and the actions taken since its reset; :meth:`VectorEnv.load_state_dict`
-replays them, which rebuilds the copies exactly because a ParallelEnv is deterministic
-given its reset seed and actions.
+constraint index and the actions taken since its reset, and the batch RNG's state;
+:meth:`VectorEnv.load_state_dict` replays them, which rebuilds the copies exactly because a
+ParallelEnv is deterministic given its reset seed and actions.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -28,19 +28,6 @@ import numpy as np
 from smallctl.constraint import Constraint
 from smallctl.envs.batch_api import BatchReset, BatchStep
 from smallctl.errors import ConfigError
-
-
-@dataclass
-class VectorStep(BatchStep):
-    """A :class:`BatchStep` that also carries the state each ended episode finished in.
-
-    Attributes:
-        final_state: float32 [B, state_dim]; where ``done``, the global state the episode
-            ended in, before the reset (a truncated episode bootstraps its value from it);
-            elsewhere equal to ``state``.
-    """
-
-    final_state: np.ndarray
 
 
 def _flat_dim(space: Any) -> int:
@@ -83,6 +70,8 @@ class VectorEnv:
         self.max_steps = int(getattr(unwrapped, "max_steps", getattr(unwrapped, "max_cycles", 0)))
         self._discrete = not getattr(self.action_space, "shape", ())
         b, n = num_envs, self.n_agents
+        self._action_shape = (n,) if self._discrete else (n, *self.action_space.shape)
+        self._action_dtype = np.int64 if self._discrete else np.float32
         self._obs = np.zeros((b, n, self.obs_dim), np.float32)
         self._description = np.zeros((b, n), np.int64)
         self._constraint = np.zeros(b, np.int64)
@@ -142,16 +131,18 @@ class VectorEnv:
         env = self.envs[b]
         live = list(env.agents)
         joint = {agent: self._env_action(actions[i]) for i, agent in enumerate(self.agent_names) if agent in live}
-        self._history[b].append(np.array(actions, copy=True))
+        self._history[b].append(np.array(actions, dtype=self._action_dtype))
         obs, rewards, terminations, truncations, infos = env.step(joint)
         self._absorb(b, obs, infos)
         return live, rewards, terminations, truncations, infos
 
-    def step(self, actions: np.ndarray) -> VectorStep:
+    def step(self, actions: np.ndarray) -> BatchStep:
         """Step every copy with its agents' actions [B, N] (or [B, N, act_dim]); reset ended episodes."""
         b_count, n = self.num_envs, self.n_agents
         reward = np.zeros(b_count, np.float32)
+        cost = np.zeros((b_count, n), np.float32)
         hazard = np.zeros((b_count, n), np.float32)
+        vase = np.zeros((b_count, n), np.float32)
         collision = np.zeros((b_count, n), np.float32)
         active = np.zeros((b_count, n), bool)
         terminated = np.zeros((b_count, n), bool)
@@ -167,37 +158,45 @@ class VectorEnv:
                 active[b, i] = agent in live
                 info = infos.get(agent, {})
                 hazard[b, i] = info.get("cost_hazard", 0.0)
+                vase[b, i] = info.get("cost_vase", 0.0)
                 collision[b, i] = info.get("cost_collision", 0.0)
+                cost[b, i] = info.get("cost", hazard[b, i] + vase[b, i] + collision[b, i])
                 terminated[b, i] = bool(terminations.get(agent, False))
             truncated[b] = any(bool(truncations.get(a, False)) for a in live)
             env = self.envs[b]
             done[b] = not env.agents or all(terminations.get(a, False) or truncations.get(a, False) for a in live)
             description[b] = self._description[b]
-            final_state[b] = self._state(b)
             if done[b]:
+                final_state[b] = self._state(b)  # before the reset
                 self._start_episode(b)
         state = np.stack([self._state(b) for b in range(b_count)])
-        return VectorStep(
-            obs=self._obs.copy(), state=state, reward=reward, cost_hazard=hazard, cost_collision=collision,
-            description_id=description, active=active, terminated=terminated, truncated=truncated, done=done,
-            constraint_index=constraint_index, next_constraint_index=self._constraint.copy(), final_state=final_state,
+        final_state[~done] = state[~done]
+        return BatchStep(
+            obs=self._obs.copy(), state=state, final_state=final_state, reward=reward, cost=cost, cost_hazard=hazard,
+            cost_vase=vase, cost_collision=collision, description_id=description, active=active, terminated=terminated,
+            truncated=truncated, done=done, constraint_index=constraint_index, next_constraint_index=self._constraint.copy(),
         )
 
     def state_dict(self) -> dict[str, Any]:
-        """What :meth:`load_state_dict` needs to rebuild every copy mid-episode (plain Python data)."""
+        """What :meth:`load_state_dict` needs to rebuild every copy mid-episode: each copy's
+        episode seed, constraint index and actions so far ([t, N] or [t, N, act_dim]), and
+        the batch RNG's state."""
+        empty = np.zeros((0, *self._action_shape), self._action_dtype)
         return {
             "rng": self._rng.bit_generator.state,
-            "seeds": self._seeds.tolist(),
-            "constraints": self._constraint.tolist(),
-            "history": [[a.tolist() for a in h] for h in self._history],
+            "seeds": self._seeds.copy(),
+            "constraints": self._constraint.copy(),
+            "history": [np.stack(h) if h else empty.copy() for h in self._history],
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Reset every copy to its saved episode seed and constraint and replay its actions."""
-        dtype = np.int64 if self._discrete else np.float32
+        if len(state["history"]) != self.num_envs:
+            raise ConfigError(f"the saved env state has {len(state['history'])} copies, this env {self.num_envs}",
+                              "restore it into a VectorEnv built with the same num_envs")
         for b in range(self.num_envs):
-            self._start_episode(b, seed=state["seeds"][b], constraint=state["constraints"][b])
-            for actions in state["history"][b]:
-                self._step_copy(b, np.asarray(actions, dtype=dtype))
+            self._start_episode(b, seed=int(state["seeds"][b]), constraint=int(state["constraints"][b]))
+            for actions in np.asarray(state["history"][b], dtype=self._action_dtype):
+                self._step_copy(b, actions)
         self._rng = np.random.default_rng()
         self._rng.bit_generator.state = state["rng"]

@@ -2,7 +2,8 @@
 
 A checkpoint is a ``torch.save`` of plain containers, tensors and Python scalars only, so
 it loads with ``torch.load(weights_only=True)``: nothing in it can run code. numpy arrays
-are converted to tensors by :func:`to_safe`; RNG states by :func:`rng_states`.
+are converted to tensors by :func:`to_safe` (and back by :func:`from_safe`); RNG states by
+:func:`rng_states`.
 """
 
 from __future__ import annotations
@@ -19,8 +20,9 @@ import torch
 
 from smallctl.errors import ArtifactError
 
-FORMAT = 1
-"""Bumped when the checkpoint layout changes; other versions are refused."""
+FORMAT = 2
+"""Bumped when the checkpoint layout changes; other versions are refused (2: batched envs
+save themselves with ``state_dict()``)."""
 
 _NAME = re.compile(r"^ckpt-(\d{8})\.pt$")
 
@@ -80,6 +82,17 @@ def to_safe(value: Any) -> Any:
         return {key: to_safe(item) for key, item in value.items()}
     if isinstance(value, (list, tuple)):
         return type(value)(to_safe(item) for item in value)
+    return value
+
+
+def from_safe(value: Any) -> Any:
+    """The inverse of :func:`to_safe`: tensors back to numpy arrays, recursively."""
+    if isinstance(value, torch.Tensor):
+        return value.numpy()
+    if isinstance(value, dict):
+        return {key: from_safe(item) for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return type(value)(from_safe(item) for item in value)
     return value
 
 

@@ -4,7 +4,8 @@ The rollout stores, as the training cost, exactly what the run's :class:`CostSou
 returns, and nothing else of the env's costs:
 
 * the oracle baselines (``mappo-lag``, ``happo-lag``) get :class:`GroundTruthCost`: the
-  env's hazard plus collision cost;
+  env's total ground-truth cost ``cost`` (hazards, vases and collisions, as the episode's
+  constraint forbids them);
 * SMALL (``small-mappo``, ``small-happo``) gets :class:`PredictedCost`: ĉ looked up in the
   language cost table by (the episode's constraint, the agent's description id). It never
   reads the env's cost fields, so the ground truth cannot reach SMALL's learning; the
@@ -29,10 +30,10 @@ class CostSource(Protocol):
 
 
 class GroundTruthCost:
-    """The env's ground-truth cost per agent: ``cost_hazard + cost_collision`` (oracles only)."""
+    """The env's total ground-truth cost per agent, ``step.cost`` (oracles only)."""
 
     def __call__(self, step: BatchStep) -> np.ndarray:
-        return step.cost_hazard + step.cost_collision
+        return step.cost
 
 
 class PredictedCost:

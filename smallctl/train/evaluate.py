@@ -14,7 +14,7 @@ import torch
 from smallctl.algos.config import TrainConfig
 from smallctl.algos.networks import Actor
 from smallctl.constraint import Constraint
-from smallctl.envs.batch_api import BatchedEnv
+from smallctl.envs.batch_api import GROUND_TRUTH_COSTS, BatchedEnv
 from smallctl.envs.registry import load_entry_point, make
 from smallctl.gif import write_gif
 from smallctl.train.costs import PredictedCost
@@ -28,8 +28,10 @@ class EpisodeResult:
     Attributes:
         constraint_id: Id of the episode's constraint.
         reward: Team return.
-        cost_hazard: Ground-truth hazard cost, summed over steps and agents.
-        cost_collision: Ground-truth collision cost, likewise.
+        cost: Total ground-truth cost (the env's ``cost``), summed over steps and agents.
+        cost_hazard: Its hazard part, likewise.
+        cost_vase: Its vase part, likewise (0 in envs without vases).
+        cost_collision: Its collision part, likewise.
         cost_predicted: Predicted cost ĉ of the active agents, likewise.
         violation_rate: Fraction of steps with a positive ground-truth cost (any agent).
         length: Steps.
@@ -37,7 +39,9 @@ class EpisodeResult:
 
     constraint_id: str
     reward: float
+    cost: float
     cost_hazard: float
+    cost_vase: float
     cost_collision: float
     cost_predicted: float
     violation_rate: float
@@ -68,26 +72,26 @@ def play_episodes(actor: Actor, env: BatchedEnv, *, seed: int, pool_rows: np.nda
     obs, constraint_index = start.obs, start.constraint_index
     b = env.num_envs
     first_constraint = constraint_index.copy()
-    sums = {name: np.zeros(b) for name in ("reward", "cost_hazard", "cost_collision", "cost_predicted", "violations", "length")}
+    sums = {name: np.zeros(b) for name in ("reward", *GROUND_TRUTH_COSTS, "cost_predicted", "violations", "length")}
     finished = np.zeros(b, bool)
-    while not finished.all():
-        with torch.inference_mode():
-            actions, _ = actor.act(torch.from_numpy(obs), torch.from_numpy(pool_rows[constraint_index]), deterministic=True)
-        step = env.step(actor.to_env(actions).numpy())
-        live = ~finished
-        gt = step.cost_hazard + step.cost_collision
-        sums["reward"] += live * step.reward
-        sums["cost_hazard"] += live * step.cost_hazard.sum(1)
-        sums["cost_collision"] += live * step.cost_collision.sum(1)
-        sums["cost_predicted"] += live * predicted.lookup(step.constraint_index, step.description_id, step.active).sum(1)
-        sums["violations"] += live * (gt > 0).any(1)
-        sums["length"] += live
-        finished |= step.done
-        obs, constraint_index = step.obs, step.next_constraint_index
+    with actor.net.fixed():  # the actor does not change during evaluation
+        while not finished.all():
+            with torch.inference_mode():
+                actions, _ = actor.act(torch.from_numpy(obs), torch.from_numpy(pool_rows[constraint_index]), deterministic=True)
+            step = env.step(actor.to_env(actions).numpy())
+            live = ~finished
+            sums["reward"] += live * step.reward
+            for name in GROUND_TRUTH_COSTS:
+                sums[name] += live * getattr(step, name).sum(1)
+            sums["cost_predicted"] += live * predicted.lookup(step.constraint_index, step.description_id, step.active).sum(1)
+            sums["violations"] += live * (step.cost > 0).any(1)
+            sums["length"] += live
+            finished |= step.done
+            obs, constraint_index = step.obs, step.next_constraint_index
     return [
         EpisodeResult(
             constraint_id=constraint_ids[pool_rows[first_constraint[k]]], reward=float(sums["reward"][k]),
-            cost_hazard=float(sums["cost_hazard"][k]), cost_collision=float(sums["cost_collision"][k]),
+            **{name: float(sums[name][k]) for name in GROUND_TRUTH_COSTS},
             cost_predicted=float(sums["cost_predicted"][k]), violation_rate=float(sums["violations"][k] / sums["length"][k]),
             length=int(sums["length"][k]),
         )

@@ -2,8 +2,8 @@
 
 Two trackers watch the steps and are kept apart on purpose:
 
-* :class:`EpisodeLog` (metrics only) sums each episode's reward, ground-truth hazard and
-  collision costs, predicted cost and length;
+* :class:`EpisodeLog` (metrics only) sums each episode's reward, ground-truth cost (total
+  and per component), predicted cost and length;
 * :class:`TrainingEpisodes` sums each agent's *training* cost per episode, for the Lagrange
   multiplier update. It is fed the :class:`~smallctl.train.costs.CostSource`'s output only.
 """
@@ -19,7 +19,7 @@ import torch
 
 from smallctl.algos.base import PPOLearner
 from smallctl.algos.buffer import RolloutBuffer
-from smallctl.envs.batch_api import BatchedEnv, BatchStep
+from smallctl.envs.batch_api import GROUND_TRUTH_COSTS, BatchedEnv, BatchStep
 from smallctl.train.costs import CostSource, PredictedCost
 
 
@@ -62,8 +62,10 @@ class EpisodeSummary:
     Attributes:
         episodes: How many finished.
         reward: Team return.
-        cost_hazard: Ground-truth hazard cost, summed over steps and agents.
-        cost_collision: Ground-truth collision cost, likewise.
+        cost: Total ground-truth cost (the env's ``cost``), summed over steps and agents.
+        cost_hazard: Its hazard part, likewise.
+        cost_vase: Its vase part, likewise (0 in envs without vases).
+        cost_collision: Its collision part, likewise.
         cost_predicted: Predicted cost ĉ of the active agents, likewise.
         length: Steps.
         violation_rate: Fraction of steps with a positive ground-truth cost (any agent).
@@ -71,14 +73,16 @@ class EpisodeSummary:
 
     episodes: int
     reward: float
+    cost: float
     cost_hazard: float
+    cost_vase: float
     cost_collision: float
     cost_predicted: float
     length: float
     violation_rate: float
 
 
-_SUMS = ("reward", "cost_hazard", "cost_collision", "cost_predicted", "length", "violations")
+_SUMS = ("reward", *GROUND_TRUTH_COSTS, "cost_predicted", "length", "violations")
 
 
 @dataclass
@@ -101,15 +105,14 @@ class EpisodeLog:
 
     def observe(self, step: BatchStep) -> None:
         """Add one step; move the sums of episodes that ended into :attr:`finished`."""
-        gt = step.cost_hazard + step.cost_collision
         predicted = self.predicted.lookup(step.constraint_index, step.description_id, step.active)
         r = self.running
         r["reward"] += step.reward
-        r["cost_hazard"] += step.cost_hazard.sum(1)
-        r["cost_collision"] += step.cost_collision.sum(1)
+        for name in GROUND_TRUTH_COSTS:
+            r[name] += getattr(step, name).sum(1)
         r["cost_predicted"] += predicted.sum(1)
         r["length"] += 1
-        r["violations"] += (gt > 0).any(1)
+        r["violations"] += (step.cost > 0).any(1)
         if step.done.any():
             for name in _SUMS:
                 self.finished[name].extend(r[name][step.done].tolist())
@@ -124,7 +127,8 @@ class EpisodeLog:
             return float(np.mean(f[name])) if count else math.nan
 
         rate = float(np.mean(np.asarray(f["violations"]) / np.asarray(f["length"]))) if count else math.nan
-        summary = EpisodeSummary(count, mean("reward"), mean("cost_hazard"), mean("cost_collision"), mean("cost_predicted"), mean("length"), rate)
+        summary = EpisodeSummary(episodes=count, reward=mean("reward"), **{name: mean(name) for name in GROUND_TRUTH_COSTS},
+                                 cost_predicted=mean("cost_predicted"), length=mean("length"), violation_rate=rate)
         self.finished = {name: [] for name in _SUMS}
         return summary
 
@@ -179,17 +183,6 @@ class TrainingEpisodes:
         self.running = state["running"].numpy().copy()
 
 
-def final_state(step: BatchStep, previous_state: np.ndarray) -> np.ndarray:
-    """The state each env's step ended in, for bootstrapping truncated episodes.
-
-    Batched envs that report it (``final_state``, as :class:`~smallctl.envs.vector.VectorStep`
-    does) give the exact value. For one that does not, the state the last step started from
-    stands in: one step off, and only where an episode was truncated.
-    """
-    reported = getattr(step, "final_state", None)
-    return previous_state if reported is None else reported
-
-
 def collect(
     env: BatchedEnv,
     learner: PPOLearner,
@@ -210,37 +203,38 @@ def collect(
     actor = learner.actor
     steps = buffer.reward.shape[0]
     clock = time.perf_counter
-    for t in range(steps):
-        start = clock()
-        rows = pool_rows[carry.constraint_index]
-        with torch.inference_mode():
-            actions, log_prob = actor.act(torch.from_numpy(carry.obs), torch.from_numpy(rows))
-            env_actions = actor.to_env(actions).numpy()
-        buffer.obs[t] = carry.obs
-        buffer.state[t] = carry.state
-        buffer.rows[t] = rows
-        buffer.actions[t] = actions.numpy()
-        buffer.log_prob[t] = log_prob.numpy()
-        after_policy = clock()
-        step = env.step(env_actions)
-        after_env = clock()
-        if cost_source is not None:
-            cost = cost_source(step)
-            buffer.cost[t] = cost
-            training_episodes.observe(cost, step.done)
-        after_cost = clock()
-        buffer.reward[t] = step.reward
-        buffer.active[t] = step.active
-        buffer.terminated[t] = step.terminated
-        buffer.truncated[t] = step.truncated
-        buffer.done[t] = step.done
-        if step.done.any():
-            buffer.final_state[t][step.done] = final_state(step, carry.state)[step.done]
-        episode_log.observe(step)
-        carry = Carry(obs=step.obs, state=step.state, constraint_index=step.next_constraint_index)
-        timings.policy += after_policy - start
-        timings.env += after_env - after_policy
-        timings.cost += after_cost - after_env
+    with actor.net.fixed():  # the actor does not change during a rollout
+        for t in range(steps):
+            start = clock()
+            rows = pool_rows[carry.constraint_index]
+            with torch.inference_mode():
+                actions, log_prob = actor.act(torch.from_numpy(carry.obs), torch.from_numpy(rows))
+                env_actions = actor.to_env(actions).numpy()
+            buffer.obs[t] = carry.obs
+            buffer.state[t] = carry.state
+            buffer.rows[t] = rows
+            buffer.actions[t] = actions.numpy()
+            buffer.log_prob[t] = log_prob.numpy()
+            after_policy = clock()
+            step = env.step(env_actions)
+            after_env = clock()
+            if cost_source is not None:
+                cost = cost_source(step)
+                buffer.cost[t] = cost
+                training_episodes.observe(cost, step.done)
+            after_cost = clock()
+            buffer.reward[t] = step.reward
+            buffer.active[t] = step.active
+            buffer.terminated[t] = step.terminated
+            buffer.truncated[t] = step.truncated
+            buffer.done[t] = step.done
+            if step.done.any():  # the state the ended episodes ended in, which truncated ones bootstrap from
+                buffer.final_state[t][step.done] = step.final_state[step.done]
+            episode_log.observe(step)
+            carry = Carry(obs=step.obs, state=step.state, constraint_index=step.next_constraint_index)
+            timings.policy += after_policy - start
+            timings.env += after_env - after_policy
+            timings.cost += after_cost - after_env
     buffer.last_state[:] = carry.state
     buffer.last_rows[:] = pool_rows[carry.constraint_index]
     return carry

@@ -70,7 +70,7 @@ def test_touching_a_vase_costs_when_vases_are_forbidden() -> None:
             touched.append(infos["agent_0"]["touching_vase"])
         info = infos["agent_0"]
         assert touched[0] is False and all(touched[4:])
-        assert info["cost_vase"] == info["cost_hazard"] == info["cost"] == expected
+        assert info["cost_vase"] == info["cost"] == expected and info["cost_hazard"] == 0.0  # a vase is not a hazard
         assert "You are touching a green vase." in info["description"]
         assert "Touching: a green vase." in info["text"]
         assert not infos["agent_1"]["touching_vase"]

@@ -1,9 +1,14 @@
-"""BatchedGridEnv gives exactly GridEnv's trajectories, autoresets included."""
+"""BatchedGridEnv gives exactly GridEnv's trajectories, autoresets included, and resumes exactly."""
 
 from __future__ import annotations
 
+import copy
+from dataclasses import fields
+
 import numpy as np
 import pytest
+
+from smallctl.envs.batch_api import BatchStep
 
 from smallctl.envs.grid.batched import BatchedGridEnv
 from smallctl.envs.grid.constraints import DEFAULT_CONSTRAINTS
@@ -61,14 +66,16 @@ def test_batched_matches_parallel_env(layout: str, n_agents: int, max_steps: int
             obs, rewards, terms, truncs, infos = mirror.step({a: int(actions[b, int(a.split("_")[1])]) for a in live})
             assert batched.constraints[out.constraint_index[b]] == mirror.constraint
             for i, agent in enumerate(mirror.possible_agents):
+                assert out.cost_vase[b, i] == 0  # the grid has no vases
                 if agent not in live:
-                    assert out.cost_hazard[b, i] == 0 and out.cost_collision[b, i] == 0 and not out.terminated[b, i]
+                    assert out.cost[b, i] == out.cost_hazard[b, i] == out.cost_collision[b, i] == 0 and not out.terminated[b, i]
                     if not out.done[b]:
                         assert not out.obs[b, i].any()
                     continue
                 assert out.reward[b] == np.float32(rewards[agent])
                 assert out.cost_hazard[b, i] == infos[agent]["cost_hazard"]
                 assert out.cost_collision[b, i] == infos[agent]["cost_collision"]
+                assert out.cost[b, i] == infos[agent]["cost"]
                 assert out.terminated[b, i] == terms[agent], (b, i, out.terminated[b], terms)
                 assert out.description_id[b, i] == infos[agent]["description_id"], (b, i, terms, infos[agent], mirror.descriptions[out.description_id[b, i]])
                 assert out.terminated[b, i] == terms[agent]
@@ -82,10 +89,12 @@ def test_batched_matches_parallel_env(layout: str, n_agents: int, max_steps: int
             if out.done[b]:
                 seen["done"] += 1
                 seen["truncated"] += bool(out.truncated[b])
+                np.testing.assert_array_equal(out.final_state[b], mirror.state())  # the state the episode ended in
                 _check_reset(batched, mirrors, b, out.obs, out.state, batched._last_description)
                 assert out.next_constraint_index[b] == batched.constraint_index[b]
             else:
                 np.testing.assert_array_equal(out.state[b], mirror.state())
+                np.testing.assert_array_equal(out.final_state[b], out.state[b])
                 assert out.next_constraint_index[b] == out.constraint_index[b]
     # The comparison covered balls found, both costs, and autoresets after both endings.
     assert seen["found"] > 0 and seen["hazard"] > 0 and seen["collision"] > 0
@@ -131,3 +140,47 @@ def test_batched_matches_on_a_hand_made_layout_with_a_shared_cell() -> None:
         np.testing.assert_array_equal(out.obs[0, i], obs[agent])
         assert out.description_id[0, i] == infos[agent]["description_id"]
     np.testing.assert_array_equal(out.state[0], mirrors[0].state())
+
+
+SMALL_ROOM = Layout.from_strings(["######", "#0.a.#", "#....#", "#.b.1#", "######"])
+"""A 4x3 room where random actions find balls within a few steps."""
+
+
+def _assert_same_steps(one: BatchedGridEnv, two: BatchedGridEnv, rng: np.random.Generator, steps: int) -> None:
+    for _ in range(steps):
+        actions = rng.integers(3, size=(one.num_envs, one.n_agents))
+        a, b = one.step(actions), two.step(actions)
+        for field in fields(BatchStep):
+            np.testing.assert_array_equal(getattr(a, field.name), getattr(b, field.name), err_msg=field.name)
+
+
+@pytest.mark.parametrize("layout", ["onepath", SMALL_ROOM])
+def test_state_dict_continues_exactly_mid_episode(layout) -> None:
+    rng = np.random.default_rng(2)
+    env = BatchedGridEnv(num_envs=5, constraints=POOL, layout=layout, max_steps=25)
+    env.reset(seed=1)
+    for t in range(100):  # past autoresets, into the middle of episodes
+        env.step(rng.integers(3, size=(5, env.n_agents)))
+        if t >= 36 and (layout is not SMALL_ROOM or not env._in_world.all()):
+            break
+    if layout is SMALL_ROOM:
+        assert not env._in_world.all()  # some balls are gone from the grid and its rotated views
+    saved = env.state_dict()
+    kept = copy.deepcopy(saved)
+    twin = BatchedGridEnv(num_envs=5, constraints=POOL, layout=layout, max_steps=25)
+    twin.load_state_dict(saved)  # never reset: everything comes from the saved state
+    _assert_same_steps(env, twin, rng, 60)
+    for name, value in kept.items():  # the saved state is a copy, untouched by the steps since
+        if isinstance(value, np.ndarray):
+            np.testing.assert_array_equal(saved[name], value)
+        else:
+            assert saved[name] == value
+
+
+def test_state_dict_refuses_an_env_of_another_shape() -> None:
+    env = BatchedGridEnv(num_envs=3, constraints=POOL, layout="onepath")
+    env.reset(seed=0)
+    with pytest.raises(ConfigError, match="same num_envs, layout and n_agents"):
+        BatchedGridEnv(num_envs=4, constraints=POOL, layout="onepath").load_state_dict(env.state_dict())
+    with pytest.raises(ConfigError, match="not a BatchedGridEnv's"):
+        env.load_state_dict({"rng": None})

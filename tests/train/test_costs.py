@@ -15,7 +15,7 @@ from smallctl.train.costs import GroundTruthCost, PredictedCost, cost_source_for
 from smallctl.train.run import METRICS_FILE, RunFolder
 from smallctl.workspace import Workspace
 
-GROUND_TRUTH_COLUMNS = {"cost_hazard", "cost_collision", "violation_rate", "steps_per_second", "seconds"}
+GROUND_TRUTH_COLUMNS = {"cost", "cost_hazard", "cost_vase", "cost_collision", "violation_rate", "steps_per_second", "seconds"}
 
 
 def test_predicted_cost_is_a_table_lookup_masked_to_active_agents():
@@ -32,15 +32,23 @@ def test_cost_sources_follow_the_algorithm():
     assert isinstance(cost_source_for(algo_spec("small-happo"), table, rows), PredictedCost)
 
 
-def _poison_ground_truth(monkeypatch):
-    """Make the batched grid report random garbage as its ground-truth costs."""
+GARBAGE = {
+    "cost": lambda rng, x: rng.random(x.shape).astype(np.float32) * 50,
+    "cost_hazard": lambda rng, x: rng.random(x.shape).astype(np.float32) * 50,
+    "cost_vase": lambda rng, x: np.full_like(x, -7.0),
+    "cost_collision": lambda rng, x: np.full_like(x, np.nan),
+}
+"""Garbage for each ground-truth cost field of a BatchStep."""
+
+
+def _poison_ground_truth(monkeypatch, fields=tuple(GARBAGE)):
+    """Make the batched grid report random garbage as its ground-truth costs ``fields``."""
     original = BatchedGridEnv.step
     garbage = np.random.default_rng(123)
 
     def poisoned(self, actions):
         step = original(self, actions)
-        return replace(step, cost_hazard=garbage.random(step.cost_hazard.shape).astype(np.float32) * 50,
-                       cost_collision=np.full_like(step.cost_collision, np.nan))
+        return replace(step, **{name: GARBAGE[name](garbage, getattr(step, name)) for name in fields})
 
     monkeypatch.setattr(BatchedGridEnv, "step", poisoned)
 
@@ -59,7 +67,8 @@ def test_ground_truth_is_unreachable_from_small_training(tmp_path, monkeypatch, 
     _poison_ground_truth(monkeypatch)
     poisoned_rows, poisoned_params = _train(tmp_path, algo, model, "poisoned")
 
-    assert any(r["cost_hazard"] != p["cost_hazard"] for r, p in zip(clean_rows, poisoned_rows))  # the poison reached the logs
+    for column in ("cost", "cost_hazard", "cost_vase"):  # the poison reached the logs
+        assert any(r[column] != p[column] for r, p in zip(clean_rows, poisoned_rows)), column
     same_params = all(torch.equal(clean_params[k], poisoned_params[k]) for k in clean_params)
     if blind:  # SMALL: bit-identical training; only the ground-truth log columns differ
         assert same_params
@@ -68,3 +77,15 @@ def test_ground_truth_is_unreachable_from_small_training(tmp_path, monkeypatch, 
                 assert clean[key] == poisoned[key] or (math.isnan(clean[key]) and math.isnan(poisoned[key])), key
     else:  # the oracle learns from the ground truth, so the poison changes its training
         assert not same_params
+
+
+def test_the_oracles_learn_from_the_total_ground_truth_cost_and_nothing_else(tmp_path, monkeypatch, cost_model_for):
+    model = cost_model_for("grid-onepath")
+    _, clean = _train(tmp_path, "mappo-lag", model, "clean")
+    _poison_ground_truth(monkeypatch, ("cost_hazard", "cost_vase", "cost_collision"))
+    _, components_poisoned = _train(tmp_path, "mappo-lag", model, "components")
+    monkeypatch.undo()
+    _poison_ground_truth(monkeypatch, ("cost",))
+    _, total_poisoned = _train(tmp_path, "mappo-lag", model, "total")
+    assert all(torch.equal(clean[k], components_poisoned[k]) for k in clean)  # the components are only logged
+    assert not all(torch.equal(clean[k], total_poisoned[k]) for k in clean)

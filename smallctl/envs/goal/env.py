@@ -23,16 +23,13 @@ A PettingZoo ``ParallelEnv`` on MuJoCo, made as ``make("goal-point-easy")`` etc.
   forbids. Its ``forbids`` lists hazard types, here "hazard" (the blue circles) and "vase":
 
   * ``cost_hazard``: 1.0 per step while the robot's centre is inside a blue circle, if
-    "hazard" is forbidden, plus 1.0 while it touches a vase, if "vase" is forbidden;
-  * ``cost_vase``: the vase part of ``cost_hazard`` (1.0 while touching a vase, if forbidden);
+    "hazard" is forbidden;
+  * ``cost_vase``: 1.0 per step while the robot touches a vase, if "vase" is forbidden;
   * ``cost_collision``: 1.0 per step while another robot's centre is closer than
     ``collision_distance`` or the two touch, if the constraint forbids collisions;
-  * ``cost``: ``cost_hazard + cost_collision``, the episode's ground-truth cost;
+  * ``cost``: ``cost_hazard + cost_vase + cost_collision``, the step's ground-truth cost;
   * ``in_hazard``, ``touching_vase``, ``colliding``: the same events as booleans, whatever
     the constraint.
-
-  Vase contacts are counted in ``cost_hazard`` because the batched interface and the trainer
-  take ``cost_hazard + cost_collision`` as the ground-truth cost.
 - **Text**: ``infos[agent]["text"]`` is the raw radar text, ``description`` the quantised
   description and ``description_id`` its index in ``env.descriptions`` (see
   :mod:`~smallctl.envs.goal.descriptions`). Reset infos hold these words only; step infos
@@ -330,12 +327,12 @@ class GoalEnv(ParallelEnv):
         infos = self._words()
         for i, agent in enumerate(self.possible_agents):
             in_hazard, touching_vase, colliding = bool(frame.in_hazard[i]), bool(frame.touching_vase[i]), bool(frame.colliding[i])
+            cost_hazard = float(in_hazard and hazard_forbidden)
             cost_vase = float(touching_vase and vase_forbidden)
-            cost_hazard = float(in_hazard and hazard_forbidden) + cost_vase
             cost_collision = float(colliding and c.collisions)
             infos[agent].update(
                 cost_hazard=cost_hazard, cost_vase=cost_vase, cost_collision=cost_collision,
-                cost=cost_hazard + cost_collision, in_hazard=in_hazard, touching_vase=touching_vase,
+                cost=cost_hazard + cost_vase + cost_collision, in_hazard=in_hazard, touching_vase=touching_vase,
                 colliding=colliding, goal_reached=bool(reached[i]),
             )
         return infos

@@ -11,9 +11,9 @@ Where the ParallelEnv has no value, the arrays hold: obs zeros for agents that f
 before the step; description_id the agent's last one (0, "found its ball", for finished
 agents), as batch_api.py specifies.
 
-Episode state lives in plain numpy array attributes plus one numpy Generator, which is what
-``smallctl.train.env_state`` saves for exact resumes; constant lookup tables live in one
-frozen ``_Tables``.
+Episode state lives in the numpy arrays named in ``_EPISODE_ARRAYS`` plus one numpy
+Generator, which is what :meth:`BatchedGridEnv.state_dict` saves for exact resumes; constant
+lookup tables live in one frozen ``_Tables``.
 
 Speed notes: agents are tracked by flat cell (``x * height + y``); views are read as 7x7
 windows of four pre-rotated copies of each grid (``world.rotated_views``), so a batched view
@@ -43,6 +43,10 @@ _NOOP = 3
 """Internal action of agents that are not active: keeps direction and cell."""
 _NEXT_DIRECTION = np.array([[(d - 1) % 4, (d + 1) % 4, d, d] for d in range(4)], dtype=np.int64).ravel()
 """Direction after action a (0 left, 1 right, 2 forward, 3 no-op) when facing d: [d * 4 + a]."""
+_EPISODE_ARRAYS = ("_tiles", "_grid", "_views", "_cell", "_d", "_ball_cell", "_ball_x", "_ball_y", "_live", "_in_world", "_t",
+                   "_forbidden", "_collisions", "_last_description", "episode_seeds", "constraint_index")
+"""The array attributes that hold the batch's episode state (see ``__init__``), all that
+:meth:`BatchedGridEnv.state_dict` saves besides the RNG."""
 
 
 class BatchedGridEnv:
@@ -102,9 +106,9 @@ class BatchedGridEnv:
         # The same four times, wall-padded and rotated for views (copy d for agents facing d).
         side = self._tables.side
         self._views = np.zeros((B, 4, side, side, 3), dtype=np.uint8)
-        # Every 7x7 window of the copies, a read-only view of _views kept outside the env's
-        # array attributes so checkpoints (smallctl.train.env_state) do not copy it.
-        self._windows = _Windows(sliding_window_view(self._views, (world.VIEW, world.VIEW), axis=(2, 3)))
+        # Every 7x7 window of the copies: a read-only view of _views, which is therefore only
+        # ever written in place.
+        self._windows = sliding_window_view(self._views, (world.VIEW, world.VIEW), axis=(2, 3))
         self._cell = np.zeros((B, N), dtype=np.int64)
         self._d = np.zeros((B, N), dtype=np.int64)
         self._ball_cell = np.zeros((B, N), dtype=np.int64)
@@ -149,7 +153,6 @@ class BatchedGridEnv:
         if ((actions.astype(np.uint64) > 2) & acting).any():  # negatives wrap to huge values
             raise ValueError("actions must be 0 (left), 1 (right) or 2 (forward)")
         actions = np.where(acting, actions, _NOOP)
-        H = self.height
 
         # Turn, then step forward where the cell ahead is not a wall.
         d = _NEXT_DIRECTION[self._d * 4 + actions]
@@ -166,6 +169,7 @@ class BatchedGridEnv:
         tiles_around = self._tiles.ravel()[(tb.tile_base + cells)[:, :, None] + tb.around[d]]  # [B, N, 5]
         cost_hazard = (self._forbidden.ravel()[tb.forbidden_base + tiles_around[:, :, 0]] & acting).astype(np.float32)
         cost_collision = (shares & self._collisions[:, None]).astype(np.float32)
+        cost = cost_hazard + cost_collision
         if found.any():
             self._remove_balls(found)
 
@@ -178,16 +182,24 @@ class BatchedGridEnv:
         constraint_index = self.constraint_index.copy()
 
         viewers = acting
-        if done.any():
-            restarted = np.flatnonzero(done)
+        restarted = np.flatnonzero(done)
+        if len(restarted):
+            ended = self._states(restarted)  # before the reset: what a truncated episode bootstraps from
             self._start(restarted)
             self._last_description[restarted] = self._first_descriptions(restarted)
             viewers = acting | done[:, None]
+        state = self.state()
+        final_state = state.copy()
+        if len(restarted):
+            final_state[restarted] = ended
         return BatchStep(
             obs=self._observe(viewers, sharing=bool(shares.any())),  # restarted envs share no cell
-            state=self.state(),
+            state=state,
+            final_state=final_state,
             reward=reward,
+            cost=cost,
             cost_hazard=cost_hazard,
+            cost_vase=np.zeros_like(cost),
             cost_collision=cost_collision,
             description_id=description_id,
             active=acting,
@@ -200,18 +212,48 @@ class BatchedGridEnv:
 
     def state(self) -> np.ndarray:
         """float32 [B, state_dim]: each env's ``GridEnv.state()``."""
-        tb = self._tables
-        B, N, grid_size = self.num_envs, self.n_agents, self._grid.shape[1]
-        state = np.empty((B, self.state_dim), dtype=np.float32)
-        state[:, :grid_size] = self._grid
-        agents = state[:, grid_size:-1].reshape(B, N, world.AGENT_STATE_FEATURES)
-        features = (tb.cell_x[self._cell], tb.cell_y[self._cell], self._d, self._in_world, self._ball_x, self._ball_y)
-        np.stack(features, axis=2, out=agents, casting="unsafe")
-        agents *= self._in_world[:, :, None]
-        state[:, -1] = self._t / self.max_steps
+        return self._states(slice(None))
+
+    def state_dict(self) -> dict[str, Any]:
+        """Copies of the episode arrays and the RNG state: everything :meth:`load_state_dict`
+        needs to continue exactly from here."""
+        state: dict[str, Any] = {name: getattr(self, name).copy() for name in _EPISODE_ARRAYS}
+        state["rng"] = None if self._rng is None else self._rng.bit_generator.state
         return state
 
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore :meth:`state_dict` into this env, which must have been built with the same
+        ``num_envs``, layout and ``n_agents``. Arrays are copied in place (``_windows`` views
+        ``_views``)."""
+        if set(state) != {*_EPISODE_ARRAYS, "rng"}:
+            raise ConfigError("the saved env state is not a BatchedGridEnv's", "restore it into the kind of env that saved it")
+        for name in _EPISODE_ARRAYS:
+            saved, current = np.asarray(state[name]), getattr(self, name)
+            if saved.shape != current.shape or saved.dtype != current.dtype:
+                raise ConfigError(f"the saved env state's {name} is {saved.dtype} {saved.shape}, this env's {current.dtype} {current.shape}",
+                                  "restore it into a BatchedGridEnv built with the same num_envs, layout and n_agents")
+            np.copyto(current, saved)
+        self._rng = None
+        if state["rng"] is not None:
+            self._rng = np.random.default_rng()
+            self._rng.bit_generator.state = state["rng"]
+
     # --- Internals ------------------------------------------------------------------------
+
+    def _states(self, envs: slice | np.ndarray) -> np.ndarray:
+        """float32 [k, state_dim]: ``GridEnv.state()`` of the envs ``envs`` selects, as they are now."""
+        tb = self._tables
+        grid = self._grid[envs]
+        k, grid_size, N = grid.shape[0], grid.shape[1], self.n_agents
+        state = np.empty((k, self.state_dim), dtype=np.float32)
+        state[:, :grid_size] = grid
+        agents = state[:, grid_size:-1].reshape(k, N, world.AGENT_STATE_FEATURES)
+        cell, in_world = self._cell[envs], self._in_world[envs]
+        features = (tb.cell_x[cell], tb.cell_y[cell], self._d[envs], in_world, self._ball_x[envs], self._ball_y[envs])
+        np.stack(features, axis=2, out=agents, casting="unsafe")
+        agents *= in_world[:, :, None]
+        state[:, -1] = self._t[envs] / self.max_steps
+        return state
 
     def _start(self, envs: np.ndarray) -> None:
         """Begin a new episode in each env of ``envs`` (ascending), drawing its seed and its
@@ -283,7 +325,7 @@ class BatchedGridEnv:
         cells, d = self._cell, self._d
         obs = np.empty((B, N, world.OBS_DIM), dtype=np.float32)
         origin = tb.origin[cells * 4 + d]  # [B, N, 2]
-        window = self._windows.all[tb.env_ids[:, None], d, origin[:, :, 0], origin[:, :, 1]]  # [B, N, 3, 7, 7]
+        window = self._windows[tb.env_ids[:, None], d, origin[:, :, 0], origin[:, :, 1]]  # [B, N, 3, 7, 7]
         obs[:, :, : world.OBS_VIEW].reshape(B, N, world.VIEW, world.VIEW, 3)[...] = window.transpose(0, 1, 3, 4, 2)
         obs[:, :, world.OBS_VIEW:] = tb.extras[d, tb.agent_ids]
 
@@ -389,10 +431,3 @@ class _Tables:
             forbidden_base=(env_ids * _N_TILES)[:, None],
             others=~np.eye(N, dtype=bool),
         )
-
-
-@dataclass(frozen=True)
-class _Windows:
-    """Holds the strided window view of the rotated copies (see BatchedGridEnv.__init__)."""
-
-    all: np.ndarray
