@@ -11,6 +11,8 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+from smallctl.errors import UserError
+
 
 def _umask() -> int:
     mask = os.umask(0)
@@ -25,8 +27,11 @@ def atomic_path(path: Path) -> Iterator[Path]:
     The file gets the permissions a plain ``open(path, "w")`` would give (0o666 less the umask).
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        handle, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as error:
+        raise UserError(f"cannot write {path}: {error.strerror or error}", "choose a folder you can write to") from error
     os.close(handle)
     temporary = Path(name)
     try:

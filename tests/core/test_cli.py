@@ -36,6 +36,7 @@ def test_envs_lists_every_registered_id(capsys: pytest.CaptureFixture[str]) -> N
         (["rollout", "--episodes", "0"], "--episodes must be at least 1"),
         (["rollout", "--policy", "clever"], "unknown policy 'clever'"),
         (["no-such-command"], "No such command"),
+        (["rollout", "--gif", "/proc/no-such-folder/x.gif"], "cannot write /proc/no-such-folder/x.gif"),
     ],
 )
 def test_user_errors_are_one_line_with_exit_code_2(argv: list[str], expected: str, capsys: pytest.CaptureFixture[str]) -> None:
