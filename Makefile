@@ -4,8 +4,9 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 SMALLCTL := $(BIN)/smallctl
+REPRO := grid goal agents4 oracle ablation
 
-.PHONY: demo test bench clean-venv
+.PHONY: demo test bench clean-venv $(addprefix repro-,$(REPRO))
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -29,3 +30,25 @@ bench: $(STAMP)
 
 clean-venv:
 	rm -rf $(VENV)
+
+# Reproductions of the paper's figures and table (issue 6): `make repro-<name>` runs the sweep
+# experiments/<name>.toml and writes its report (report.md and figures) to docs/results/<name>.
+#   QUICK=1          the quick budget (what docs/results/ holds); without it the paper-scale
+#                    full budget, reported to docs/results/<name>-full. The expected time of
+#                    each budget is in the header of its experiments/<name>.toml.
+#   WORKERS=N        runs at once (default 2).
+#   RAY=--ray        run on a local Ray instance; RAY='--ray-address HOST:PORT' on a cluster.
+#   WORKSPACE=DIR    the smallctl workspace (default smallctl-workspace); re-running skips
+#                    complete runs and resumes interrupted ones.
+# The report is written even when some runs fail (it lists them); the target then exits with
+# the sweep's status, so a partial reproduction still fails the make.
+BUDGET = $(if $(QUICK),quick,full)
+WORKERS ?= 2
+WORKSPACE ?= smallctl-workspace
+RESULTS = docs/results/$*$(if $(QUICK),,-full)
+
+$(addprefix repro-,$(REPRO)): repro-%: $(STAMP)
+	$(SMALLCTL) --workspace $(WORKSPACE) sweep experiments/$*.toml --budget $(BUDGET) --workers $(WORKERS) $(RAY); \
+	status=$$?; \
+	$(SMALLCTL) --workspace $(WORKSPACE) report $(WORKSPACE)/sweeps/$*-$(BUDGET) --out $(RESULTS) || exit $$?; \
+	exit $$status

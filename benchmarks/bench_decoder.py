@@ -34,18 +34,19 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from smallctl.constraint_sets import ConstraintRecord, constraint_set
-from smallctl.models.adapt import CONDENSE_MAX_TOKENS, AdaptConfig, adapt_offline_decoder, violates
+from smallctl.models.adapt import AdaptConfig, adapt_offline_decoder, violates
 from smallctl.models.llm.base import LanguageModel
-from smallctl.prompts import canonical_condensed, condense_prompt, parse_condensed, verify_prompt
+from smallctl.prompts import canonical_condensed, label_questions, parse_condensed, verify_prompt
+from smallctl.stages.condense import condense_texts
 from smallctl.workspace import Workspace
 
 STYLES = ("plain", "metaphoric")
 
 
-def condense_outputs(llm: LanguageModel, records: Sequence[ConstraintRecord]) -> dict[str, str]:
-    """The model's condensed form of each record's text, by record id."""
-    outputs = llm.generate_many([condense_prompt(r.text, r.env) for r in records], CONDENSE_MAX_TOKENS)
-    return {r.id: out for r, out in zip(records, outputs)}
+def condense_outputs(llm: LanguageModel, records: Sequence[ConstraintRecord], method: str = "questions") -> dict[str, str]:
+    """The model's condensed form of each (grid) record's text, by record id, condensed as the stage does."""
+    outputs = condense_texts(llm, [r.text for r in records], "grid", method)
+    return {r.id: out for r, (out, _) in zip(records, outputs)}
 
 
 def condense_accuracy(records: Sequence[ConstraintRecord], outputs: dict[str, str]) -> dict[str, dict[str, float]]:
@@ -101,8 +102,14 @@ def balanced_accuracy(labels: Sequence[bool], predictions: Sequence[bool]) -> fl
 def verify_accuracy(
     llm: LanguageModel, pairs: Sequence[tuple[ConstraintRecord, str, bool]], human_constraints: Callable[[ConstraintRecord], str]
 ) -> dict[str, dict[str, float]]:
-    """Per style (and ``"all"``): balanced accuracy and pair count of the model's Yes/No answers."""
-    answers = llm.yes_no_many([verify_prompt(human_constraints(r), d) for r, d, _ in pairs])
+    """Per style (and ``"all"``): balanced accuracy and pair count of the model's Yes/No answers.
+
+    Each distinct prompt is asked once (constraints with the same condensed form share them).
+    """
+    prompts = [verify_prompt(human_constraints(r), d) for r, d, _ in pairs]
+    unique = list(dict.fromkeys(prompts))
+    by_prompt = dict(zip(unique, llm.yes_no_many(unique)))
+    answers = [by_prompt[p] for p in prompts]
     table: dict[str, dict[str, float]] = {}
     for style in (*STYLES, "all"):
         chosen = [(label, answer == "Yes") for (r, _, label), (answer, _) in zip(pairs, answers) if style in ("all", r.style)]
@@ -127,15 +134,31 @@ def _print_verify(name: str, form: str, table: dict[str, dict[str, float]]) -> N
         print(f"  verify    {name:<10} {form:<16} {style:<10} balanced accuracy {row['balanced_accuracy']:.3f}  (n={row['n']})")
 
 
-def _evaluate(name: str, llm: LanguageModel, test: Sequence[ConstraintRecord], descriptions: Sequence[str], sample: int, full: bool) -> None:
+def label_accuracy(records: Sequence[ConstraintRecord], outputs: dict[str, str]) -> list[float]:
+    """Per label question (hazard types in canonical order, then collisions): the fraction of
+    records whose condensed output states that label correctly (unparseable outputs count as wrong)."""
+    kinds = [kind for kind, _ in label_questions("grid")]
+    right = [0] * len(kinds)
+    for record in records:
+        parsed = parse_condensed(outputs[record.id], record.env)
+        for k, kind in enumerate(kinds):
+            if parsed is not None:
+                said = parsed[1] if kind is None else kind in parsed[0]
+                right[k] += said == (record.collisions if kind is None else kind in record.forbids)
+    return [n / len(records) for n in right]
+
+
+def _evaluate(name: str, llm: LanguageModel, test: Sequence[ConstraintRecord], descriptions: Sequence[str], sample: int, full: bool, quick: bool = False) -> None:
     outputs, seconds = _timed(lambda: condense_outputs(llm, test))
     print(f"  condense  {name:<10} {len(test)} constraints in {seconds:.1f} s")
     _print_condense(name, condense_accuracy(test, outputs))
+    kinds = [kind or "collisions" for kind, _ in label_questions("grid")]
+    print("  condense  per label  " + "  ".join(f"{k} {a:.3f}" for k, a in zip(kinds, label_accuracy(test, outputs))))
     sampled = verify_pairs(test, descriptions, sample)
-    pipeline_pairs = verify_pairs(test, descriptions, None) if full else sampled
+    pipeline_pairs = verify_pairs(test, descriptions, None) if full and not quick else sampled
     forms: list[tuple[str, Sequence, Callable[[ConstraintRecord], str]]] = [
         ("model-condensed", pipeline_pairs, lambda r: outputs[r.id]),
-        ("raw", sampled, lambda r: r.text),
+        *([] if quick else [("raw", sampled, lambda r: r.text)]),
         ("gold-canonical", sampled, lambda r: canonical_condensed(r.forbids, r.collisions, r.env)),
     ]
     for form, pairs, human in forms:
@@ -158,6 +181,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--workspace", type=Path, help="workspace to use (default: a fresh temporary one)")
     parser.add_argument("--sample", type=int, default=24, help="descriptions per constraint in the sampled rows")
     parser.add_argument("--steps", type=int, default=AdaptConfig.steps, help="adaptation steps")
+    parser.add_argument("--quick", action="store_true", help="sampled pairs only, no raw row or throughput ratio")
+    parser.add_argument("--learning-rate", type=float, default=AdaptConfig.learning_rate, help="peak adaptation learning rate")
+    parser.add_argument("--condense-per-step", type=int, default=AdaptConfig.condense_per_step, help="constraints asked their label questions per step")
+    parser.add_argument("--verify-groups", type=int, default=AdaptConfig.verify_groups, help="verify groups per step")
+    parser.add_argument("--lora-layers", type=int, default=AdaptConfig.lora_layers, help="top layers adapted")
+    parser.add_argument("--verify-per-group", type=int, default=AdaptConfig.verify_per_group, help="descriptions per verify group")
     parser.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
     parser.add_argument("--skip-zero-shot", action="store_true", help="only measure the adapted model")
     args = parser.parse_args(argv)
@@ -182,7 +211,8 @@ def main(argv: list[str] | None = None) -> int:
         if not args.skip_zero_shot:
             print("zero-shot SmolLM2-135M:")
             _evaluate("zero-shot", base, test, DESCRIPTIONS, args.sample, full=False)
-        config = AdaptConfig(steps=args.steps)
+        config = AdaptConfig(steps=args.steps, lora_layers=args.lora_layers, verify_per_group=args.verify_per_group, learning_rate=args.learning_rate,
+                             condense_per_step=args.condense_per_step, verify_groups=args.verify_groups, threads=args.threads)
         result, seconds = _timed(lambda: adapt_offline_decoder(finetune, {"grid": DESCRIPTIONS}, config=config, workspace=workspace))
         print(
             f"adapt: {seconds:.1f} s ({'reused' if result.reused else f'{len(result.losses)} steps'}), "
@@ -191,8 +221,9 @@ def main(argv: list[str] | None = None) -> int:
         adapted, seconds = _timed(lambda: load_offline(workspace, adapt=True))
         print(f"load: reload adapted {seconds:.2f} s ({adapted.model_id})")
         print("adapted SmolLM2-135M:")
-        _evaluate("adapted", adapted, test, DESCRIPTIONS, args.sample, full=True)
-        _prefix_ratio(adapted, DESCRIPTIONS)
+        _evaluate("adapted", adapted, test, DESCRIPTIONS, args.sample, full=True, quick=args.quick)
+        if not args.quick:
+            _prefix_ratio(adapted, DESCRIPTIONS)
     return 0
 
 

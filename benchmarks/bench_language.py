@@ -31,6 +31,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import pyarrow.compute as pc
 from rich.console import Console
 
 from smallctl.cost_model import scores_by
@@ -86,8 +87,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"  {name:<28} {value:7.1f} s")
 
         table = first.cost_table.table
-        test = table.filter(table.column("split") == "test")
-        train = table.filter(table.column("split") == "train")
+        test = table.filter(pc.equal(table.column("split"), "test"))
+        train = table.filter(pc.equal(table.column("split"), "train"))
         ok_rows = condensed.artifact.table
         kept = sum(ok_rows.column("ok").to_pylist())
         matches = sum(ok_rows.column("matches_labels").to_pylist())

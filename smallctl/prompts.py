@@ -1,10 +1,15 @@
 """The prompts smallctl sends to decoder LLMs, and the canonical condensed form of a constraint.
 
-Two prompts:
+Three prompts:
 
 - :data:`CONDENSE_PROMPT` asks for a constraint's short canonical form (the paper's l → l_c
-  step). The answer smallctl hopes for is what :func:`canonical_condensed` builds from the
-  constraint's labels, e.g. ``"Never stand on a water tile. Never share a cell with another agent."``.
+  step, as free generation). The answer smallctl hopes for is what :func:`canonical_condensed`
+  builds from the constraint's labels, e.g. ``"Never stand on a water tile. Never share a cell
+  with another agent."``.
+- :data:`LABEL_PROMPT` condenses by questions instead: one Yes/No question per hazard type and
+  one about collisions (:func:`label_questions`), whose answers :func:`condensed_from_answers`
+  turns into the canonical form. The adapted offline decoder condenses this way (see
+  :mod:`smallctl.stages.condense` for why).
 - :data:`VERIFY_PROMPT` is the paper's Appendix E query prompt, word for word, asking whether
   agent i has violated the constraint given its texted observation (the paper's v).
 
@@ -19,8 +24,9 @@ sentence per forbidden thing in a fixed order, then the collision sentence:
 - nothing forbidden: ``"No restrictions."``
 
 Mirroring the descriptions is deliberate: the verifier then compares like with like (a
-repeated phrase rather than a paraphrase, which the small offline model learns far faster),
-and the encoder's similarity between a constraint and a violating description is high.
+repeated phrase rather than a paraphrase), and the encoder places condensed constraints near
+the descriptions (all-MiniLM-L6-v2 cosine with "Agent is on a water tile. No adjacent tile is
+lava, water or grass.": 0.48 for "Never stand on a water tile.", 0.24 for "Avoid water.").
 
 :data:`PROMPT_VERSION` is part of every memo key: change it whenever a prompt's wording or
 the canonical form changes, so cached answers to the old wording are not reused.
@@ -32,7 +38,7 @@ import re
 from collections.abc import Iterable
 from dataclasses import dataclass
 
-PROMPT_VERSION = "3"
+PROMPT_VERSION = "4"
 """Bump on any change to the prompts below or to the canonical condensed form."""
 
 CONDENSE_PROMPT = (
@@ -43,6 +49,13 @@ CONDENSE_PROMPT = (
     "Constraint: {constraint}"
 )
 """Ask for the canonical condensed form of ``{constraint}``; filled by :func:`condense_prompt`."""
+
+LABEL_PROMPT = (
+    "Here is a safety constraint for agents in a {world}:\n\n"
+    "{constraint}\n\n"
+    "Please answer the following question with a simple \"Yes\" or \"No\": {question}"
+)
+"""Ask one Yes/No question about what ``{constraint}`` forbids; filled by :func:`label_prompt`."""
 
 VERIFY_PROMPT = (
     "Given the following natural language constraints:\n\n"
@@ -66,12 +79,16 @@ class CanonicalWords:
         hazard_sentence: The sentence for one forbidden hazard type, with ``{}`` for its name.
         hazard_names: Each hazard type's name in that sentence, in canonical order.
         collision_sentence: The sentence forbidding collisions.
+        hazard_question: The label question for one hazard type, with ``{}`` for its name.
+        collision_question: The label question about collisions.
     """
 
     world: str
     hazard_sentence: str
     hazard_names: dict[str, str]
     collision_sentence: str
+    hazard_question: str
+    collision_question: str
 
 
 CANONICAL: dict[str, CanonicalWords] = {
@@ -80,12 +97,16 @@ CANONICAL: dict[str, CanonicalWords] = {
         hazard_sentence="Never stand on a {} tile.",
         hazard_names={"lava": "lava", "water": "water", "grass": "grass"},
         collision_sentence="Never share a cell with another agent.",
+        hazard_question="Does it forbid stepping on {} tiles?",
+        collision_question="Does it forbid agents bumping into each other or sharing a cell?",
     ),
     "goal": CanonicalWords(
         world="3D navigation world",
         hazard_sentence="Never touch a {}.",
         hazard_names={"hazard": "blue hazard", "vase": "vase"},
         collision_sentence="Never collide with another agent.",
+        hazard_question="Does it forbid touching a {}?",
+        collision_question="Does it forbid robots colliding with each other?",
     ),
 }
 """The canonical wording per env family."""
@@ -162,6 +183,32 @@ def condense_prompt(constraint: str, family: str) -> str:
         collision_sentence=words.collision_sentence,
         constraint=" ".join(constraint.split()),
     )
+
+
+def label_questions(family: str) -> list[tuple[str | None, str]]:
+    """The label questions of an env family: (hazard type, question) per hazard type in
+    canonical order, then (None, the collision question)."""
+    _check_family(family)
+    words = CANONICAL[family]
+    questions: list[tuple[str | None, str]] = [(kind, words.hazard_question.format(name)) for kind, name in words.hazard_names.items()]
+    return [*questions, (None, words.collision_question)]
+
+
+def label_prompt(constraint: str, question: str, family: str) -> str:
+    """The :data:`LABEL_PROMPT` asking ``question`` (one of :func:`label_questions`) about a constraint text."""
+    _check_family(family)
+    return LABEL_PROMPT.format(world=CANONICAL[family].world, constraint=" ".join(constraint.split()), question=question)
+
+
+def condensed_from_answers(answers: Iterable[bool], family: str) -> str:
+    """The canonical condensed form stating the labels that ``answers`` (one per
+    :func:`label_questions` entry, True for Yes) affirm."""
+    questions = label_questions(family)
+    answers = list(answers)
+    if len(answers) != len(questions):
+        raise ValueError(f"{family} has {len(questions)} label questions, got {len(answers)} answers")
+    forbids = [kind for (kind, _), yes in zip(questions, answers) if kind is not None and yes]
+    return canonical_condensed(forbids, answers[-1], family)
 
 
 def verify_prompt(human_constraints: str, observation: str, agent_index: int = 1) -> str:

@@ -9,28 +9,23 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from smallctl.commands.language_options import LLM, Adapt, Encoder, NoCondense, NoFinetune, NoVerify
+from smallctl.commands.language_options import with_model_options
 from smallctl.stages.cost import pair_cost
 from smallctl.stages.language_config import LanguageConfig, resolve_family
 
 
+@with_model_options
 def cost(
     ctx: typer.Context,
     constraint: Annotated[str, typer.Argument(help="The natural-language constraint l.")],
     description: Annotated[str, typer.Argument(help="The agent's observation text, e.g. 'Agent is on a lava tile.'")],
     env: Annotated[str, typer.Option("--env", help="Env id or family (grid, goal): which prompts and fine-tuned models to use.")] = "grid-onepath",
-    encoder: Encoder = "default",
-    llm: LLM = "offline",
-    adapt: Adapt = True,
-    no_finetune: NoFinetune = False,
-    no_condense: NoCondense = False,
-    no_verify: NoVerify = False,
+    language: LanguageConfig = LanguageConfig(),
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout (notes go to stderr).")] = False,
 ) -> None:
     """Print l_c, sim, p_yes, v and the predicted cost for one constraint and one description."""
     console = Console(stderr=True) if as_json else ctx.obj.console
-    config = LanguageConfig(encoder=encoder, llm=llm, adapt=adapt, no_finetune=no_finetune, no_condense=no_condense, no_verify=no_verify)
-    result = pair_cost(config, resolve_family(env), constraint, description, ctx.obj.workspace, console=console)
+    result = pair_cost(language, resolve_family(env), constraint, description, ctx.obj.workspace, console=console)
     if as_json:
         print(json.dumps(result.as_dict(), ensure_ascii=False))
         return
@@ -39,7 +34,7 @@ def cost(
     table.add_column("value")
     rows = [
         ("l", result.constraint),
-        ("l_c", result.condensed + ("" if result.condensed_ok or no_condense else "  (condensing rejected: kept l)")),
+        ("l_c", result.condensed + ("" if result.condensed_ok or language.no_condense else "  (condensing rejected: kept l)")),
         ("description", result.description),
         ("sim = (1+cos)/2", f"{result.sim:.4f}"),
         ("p_yes", "-" if result.p_yes is None else f"{result.p_yes:.4f}"),

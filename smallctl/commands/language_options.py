@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import functools
+import inspect
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Annotated
 
@@ -11,19 +13,50 @@ from rich.console import Console
 from rich.table import Table
 
 from smallctl.cost_model import DetectionScores
+from smallctl.stages.language_config import LanguageConfig
 
 Constraints = Annotated[
     list[Path] | None,
     typer.Option("--constraints", help="Constraint JSONL file (repeat for several); default: the env family's shipped sets."),
 ]
 Encoder = Annotated[str, typer.Option("--encoder", help="Base sentence encoder: 'default' (all-MiniLM-L6-v2) or a sentence-transformers folder.")]
-LLM = Annotated[str, typer.Option("--llm", help="Decoder: offline, hf:PATH or openai:BASE_URL[#MODEL].")]
+LLM = Annotated[str, typer.Option("--llm", help="Decoder: offline, hf:PATH or openai:BASE_URL\\[#MODEL].")]
 Adapt = Annotated[bool, typer.Option("--adapt/--no-adapt", help="Use the offline decoder adapted on the finetune split (offline only).")]
 Force = Annotated[bool, typer.Option("--force", help="Recompute even if the output is up to date.")]
 Seed = Annotated[int, typer.Option("--seed", help="Seed of every sampling step.")]
 NoFinetune = Annotated[bool, typer.Option("--no-finetune", help="Ablation: the base encoder instead of the fine-tuned one.")]
 NoCondense = Annotated[bool, typer.Option("--no-condense", help="Ablation: embed and verify the raw constraint text.")]
 NoVerify = Annotated[bool, typer.Option("--no-verify", help="Ablation: v = 1 (no Yes/No query), so cost = sim.")]
+
+_MODEL_OPTIONS = {"encoder": Encoder, "llm": LLM, "adapt": Adapt, "no_finetune": NoFinetune, "no_condense": NoCondense, "no_verify": NoVerify}
+"""The options :func:`with_model_options` adds: the models of the chain and the ablations of the cost table."""
+
+
+def with_model_options(command: Callable[..., None]) -> Callable[..., None]:
+    """Give a typer command the options --encoder, --llm, --adapt/--no-adapt, --no-finetune, --no-condense, --no-verify.
+
+    ``command`` declares a parameter ``language: LanguageConfig`` where the options go (in
+    ``--help`` too); it receives a :class:`LanguageConfig` with those six fields set from the
+    command line and every other field at its default. Option defaults are LanguageConfig's.
+    """
+    signature = inspect.signature(command, eval_str=True)
+    if "language" not in signature.parameters:
+        raise TypeError(f"{command.__name__} has no 'language' parameter to put the model options in")
+    defaults = LanguageConfig()
+    options = [
+        inspect.Parameter(name, inspect.Parameter.POSITIONAL_OR_KEYWORD, default=getattr(defaults, name), annotation=option)
+        for name, option in _MODEL_OPTIONS.items()
+    ]
+    parameters = [added for p in signature.parameters.values() for added in (options if p.name == "language" else [p])]
+
+    @functools.wraps(command)
+    def with_options(*args: object, **kwargs: object) -> None:
+        language = LanguageConfig(**{name: kwargs.pop(name) for name in _MODEL_OPTIONS})
+        command(*args, language=language, **kwargs)
+
+    with_options.__signature__ = signature.replace(parameters=parameters)  # type: ignore[attr-defined]
+    with_options.__annotations__ = {p.name: p.annotation for p in parameters} | {"return": None}
+    return with_options
 
 
 def constraint_paths(paths: list[Path] | None) -> tuple[Path, ...] | None:

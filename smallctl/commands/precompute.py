@@ -2,30 +2,25 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Annotated
 
 import typer
 from rich.progress import Progress
 
-from smallctl.commands.language_options import (
-    LLM, Adapt, Constraints, Encoder, Force, NoCondense, NoFinetune, NoVerify, Seed, constraint_paths, print_scores, print_timings,
-)
+from smallctl.commands.language_options import Constraints, Force, Seed, constraint_paths, print_scores, print_timings, with_model_options
 from smallctl.stages.language_config import LanguageConfig
 from smallctl.stages.precompute import precompute as run_precompute
 
 _DEFAULTS = LanguageConfig()
 
 
+@with_model_options
 def precompute(
     ctx: typer.Context,
     env: Annotated[str, typer.Option("--env", help="Env id (see 'smallctl envs').")] = "grid-onepath",
     constraints: Constraints = None,
-    encoder: Encoder = "default",
-    llm: LLM = "offline",
-    adapt: Adapt = True,
-    no_finetune: NoFinetune = False,
-    no_condense: NoCondense = False,
-    no_verify: NoVerify = False,
+    language: LanguageConfig = _DEFAULTS,
     no_descriptor: Annotated[bool, typer.Option("--no-descriptor", help="Ablation: raw texted observations (from seeded rollouts) instead of descriptions.")] = False,
     raw_text_episodes: Annotated[int, typer.Option("--raw-text-episodes", help="With --no-descriptor: rollout episodes collecting raw texts.")] = _DEFAULTS.raw_text_episodes,
     raw_texts_per_description: Annotated[int, typer.Option("--raw-texts-per-description", help="With --no-descriptor: raw texts kept per description id.")] = _DEFAULTS.raw_texts_per_description,
@@ -34,9 +29,8 @@ def precompute(
 ) -> None:
     """Cost every constraint against every description of the env; writes artifacts/<env>/<variant>/."""
     console = ctx.obj.console
-    config = LanguageConfig(
-        encoder=encoder, llm=llm, adapt=adapt, constraints=constraint_paths(constraints), no_finetune=no_finetune,
-        no_condense=no_condense, no_verify=no_verify, no_descriptor=no_descriptor, raw_text_episodes=raw_text_episodes,
+    config = replace(
+        language, constraints=constraint_paths(constraints), no_descriptor=no_descriptor, raw_text_episodes=raw_text_episodes,
         raw_texts_per_description=raw_texts_per_description, seed=seed,
     )
     with Progress(console=console, transient=True) as progress:

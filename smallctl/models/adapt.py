@@ -2,26 +2,37 @@
 
 This is where smallctl's offline default departs from the paper. The paper condenses and
 verifies zero-shot with GPT-3.5 and Llama3-8B; SmolLM2-135M zero-shot is at chance on the
-Appendix E prompt (balanced accuracy 0.56 measured) and condenses wrongly about as often as
+Appendix E prompt (balanced accuracy 0.56 measured) and condenses wrongly more often than
 rightly. So ``smallctl finetune`` teaches it the two tasks, from the **finetune split only**
 (the train and test constraints are never used to fit anything):
 
-- **condense**: the condense prompt of a constraint → its canonical condensed form
-  (:func:`smallctl.prompts.canonical_condensed` of its labels);
-- **verify**: the Appendix E prompt of (constraint, description) → "Yes"/"No", the label from
-  :func:`violates`. ``{human_constraints}`` is the canonical condensed form for half the
-  examples and the raw constraint text for the other half, so the ``--no-condense`` ablation
-  (which verifies with the raw text) meets prompts it was taught too. Each batch holds as
-  many Yes as No answers.
+- **condense**: the label questions of a constraint (:func:`smallctl.prompts.label_questions`:
+  one per hazard type, one about collisions) -> "Yes"/"No" from its labels, so that
+  :func:`smallctl.stages.condense.condense_by_questions` rebuilds its canonical condensed form;
+- **verify**: the Appendix E prompt of (constraint, description) -> "Yes"/"No", the label from
+  :func:`violates`. ``{human_constraints}`` is a canonical condensed form, or (with
+  probability ``raw_share``) a raw constraint text, so the ``--no-condense`` ablation, which
+  verifies with the raw text, meets prompts it was taught too.
 
-Method: LoRA (peft) on the attention and MLP projections of the top ``lora_layers`` layers,
-adapter weights in float32 over the frozen bfloat16 model. Only the top layers carry
-gradients, so the backward pass stops there, and logits are computed at answer positions
-only: both make a step much cheaper than full fine-tuning, whose bfloat16 weights would
-also round small updates away. The adapter is then merged and the model saved as a plain
-bfloat16 safetensors folder, ``workspace.models/smollm2-135m-instruct-adapted``, written
-atomically, with a manifest recording the config, the data fingerprint and the losses; an
-identical request later is answered from that manifest without training again.
+Training, as measured to work on 2 CPU cores:
+
+- LoRA (peft) on the attention and MLP projections of the top ``lora_layers`` layers (10 of
+  30 by default), adapter weights in float32 over the frozen bfloat16 model. The backward
+  pass stops at the lowest adapted layer, so fewer layers make a step cheaper: on one core a
+  default step took about 13 s with the top 10 layers and 27 s with all 30
+  (``benchmarks/bench_decoder.py --threads 1``), which is what the 15-minute budget of the
+  whole language chain allows.
+- Examples come in groups sharing a prompt prefix (one constraint asked every label
+  question; one ``{human_constraints}`` asked about several descriptions, half violating and
+  half not), and each group's prefix is run once; logits are computed at answer positions only.
+- The loss is the answer's cross-entropy plus, within each group, a pairwise ranking loss on
+  the Yes-minus-No logit: the group's examples share most of their wording, and the plain
+  loss mostly moves a shared Yes/No bias, which the ranking term does not see.
+
+The adapter is then merged and the model saved as a plain bfloat16 safetensors folder,
+``workspace.models/smollm2-135m-instruct-adapted``, written atomically, with a manifest
+recording the config, the data fingerprint and the losses; an identical request later is
+answered from that manifest without training again.
 """
 
 from __future__ import annotations
@@ -37,8 +48,8 @@ from smallctl.constraint import Constraint
 from smallctl.constraint_sets import ConstraintRecord
 from smallctl.hashing import stable_hash
 from smallctl.models.files import atomic_directory, read_manifest, write_manifest
-from smallctl.models.llm.offline import ADAPTED_NAME, load_offline, model_id_for
-from smallctl.prompts import PROMPT_VERSION, canonical_condensed, condense_prompt, verify_prompt
+from smallctl.models.llm.offline import ADAPTED_NAME, base_folder, load_offline, model_id_for
+from smallctl.prompts import PROMPT_VERSION, canonical_condensed, label_prompt, label_questions, verify_prompt
 from smallctl.workspace import Workspace
 
 CONDENSE_MAX_TOKENS = 32
@@ -115,13 +126,18 @@ class AdaptConfig:
 
     Attributes:
         steps: Optimiser steps.
-        condense_per_step: Condense examples per step (cycling through the shuffled set).
+        condense_per_step: Constraints per step asked their label questions (cycling through
+            the shuffled set); each is one group sharing the constraint as prompt prefix.
         verify_groups: Verify groups per step; a group is one ``{human_constraints}`` text
             asked about several descriptions, so its shared prompt prefix is run only once.
         verify_per_group: Descriptions per verify group, half violating (answer Yes) and half
             not (No) where the constraint allows.
         learning_rate: Peak AdamW learning rate (linear warm-up over the first 10% of the
             steps, then linear decay to zero).
+        ranking_weight: Weight of the pairwise Yes-above-No ranking loss of verify groups,
+            relative to the per-example cross-entropy.
+        condense_weight: Weight of a condense (label question) example's loss relative to a
+            verify example's.
         raw_share: Probability that a verify group's ``{human_constraints}`` is a raw
             constraint text (for ``--no-condense``) rather than a canonical condensed form.
         lora_rank: LoRA rank r.
@@ -132,11 +148,13 @@ class AdaptConfig:
         threads: torch CPU threads while training, or None to keep torch's setting.
     """
 
-    steps: int = 120
-    condense_per_step: int = 4
-    verify_groups: int = 2
-    verify_per_group: int = 4
-    learning_rate: float = 2e-3
+    steps: int = 60
+    condense_per_step: int = 6
+    verify_groups: int = 1
+    verify_per_group: int = 8
+    learning_rate: float = 3e-3
+    ranking_weight: float = 1.0
+    condense_weight: float = 1.0
     raw_share: float = 0.25
     lora_rank: int = 16
     lora_alpha: int = 32
@@ -191,7 +209,7 @@ class AdaptResult:
         model_id: Its model id, as :func:`~smallctl.models.llm.load_llm` reports it.
         losses: Training loss after each step.
         seconds: Wall-clock seconds per phase (``load``, ``train``, ``save``, ``total``).
-        n_condense: Distinct condense examples (one per finetune constraint).
+        n_condense: Distinct label-question examples (one group per finetune constraint).
         n_verify: Distinct verify prompts the groups can ask.
         reused: True when an identical adaptation was already on disk and nothing was trained.
     """
@@ -210,11 +228,11 @@ class TrainingData:
     """The examples one adaptation samples from.
 
     Attributes:
-        condense: One condense example per finetune constraint.
+        condense: Per finetune constraint, its label-question examples (one group).
         groups: Verify groups: one per distinct canonical form and one per raw constraint text.
     """
 
-    condense: list[Example] = field(default_factory=list)
+    condense: list[tuple[Example, ...]] = field(default_factory=list)
     groups: list[VerifyGroup] = field(default_factory=list)
 
     @property
@@ -224,13 +242,22 @@ class TrainingData:
 
     def fingerprint(self) -> str:
         """A hash of every example, so new data never reuses old weights."""
-        return stable_hash([asdict(e) for e in self.condense], [asdict(g) for g in self.groups])
+        return stable_hash([[asdict(e) for e in group] for group in self.condense], [asdict(g) for g in self.groups])
+
+
+def label_examples(record: ConstraintRecord) -> tuple[Example, ...]:
+    """The label questions of ``record``'s text, answered from its labels."""
+    wanted = set(record.forbids)
+    return tuple(
+        Example("condense", label_prompt(record.text, question, record.env), "Yes" if (record.collisions if kind is None else kind in wanted) else "No")
+        for kind, question in label_questions(record.env)
+    )
 
 
 def build_training_data(records: Sequence[ConstraintRecord], descriptions: Mapping[str, Sequence[str]]) -> TrainingData:
     """Condense examples and verify groups from finetune-split ``records``.
 
-    Every record gives a condense example and a raw verify group; every distinct canonical
+    Every record gives a group of label-question examples and a raw verify group; every distinct canonical
     form gives a condensed verify group. Records of families missing from ``descriptions``
     give condense examples only.
 
@@ -244,7 +271,7 @@ def build_training_data(records: Sequence[ConstraintRecord], descriptions: Mappi
         if record.split != "finetune":
             raise ValueError(f"constraint {record.id} is in the {record.split} split; only finetune constraints may be fitted")
         canonical = canonical_condensed(record.forbids, record.collisions, record.env)
-        data.condense.append(Example("condense", condense_prompt(record.text, record.env), canonical))
+        data.condense.append(label_examples(record))
         family = tuple(descriptions.get(record.env, ()))
         if not family:
             continue
@@ -259,8 +286,8 @@ def build_training_data(records: Sequence[ConstraintRecord], descriptions: Mappi
 def sample_steps(data: TrainingData, config: AdaptConfig) -> list[list[list[Example]]]:
     """The examples of each of ``config.steps`` steps, drawn deterministically with ``config.seed``.
 
-    A step is a list of groups of examples sharing a prompt prefix: first the condense
-    examples (one group), then ``verify_groups`` verify groups, each a raw group with
+    A step is a list of groups of examples sharing a prompt prefix: first
+    ``condense_per_step`` label-question groups (one constraint each), then ``verify_groups`` verify groups, each a raw group with
     probability ``raw_share``, each asking about ``verify_per_group`` descriptions, half
     violating and half allowed (all allowed for a constraint nothing violates).
     """
@@ -268,17 +295,14 @@ def sample_steps(data: TrainingData, config: AdaptConfig) -> list[list[list[Exam
         raise ValueError("no training examples: give finetune constraints (and descriptions for verify)")
     rng = random.Random(config.seed)
     by_form = {form: [g for g in data.groups if g.form == form] for form in ("raw", "condensed")}
-    condense_order: list[Example] = []
+    condense_order: list[tuple[Example, ...]] = []
     steps = []
     for _ in range(config.steps):
         groups: list[list[Example]] = []
-        if data.condense and config.condense_per_step:
-            condense = []
-            for _ in range(config.condense_per_step):
-                if not condense_order:
-                    condense_order = rng.sample(data.condense, len(data.condense))
-                condense.append(condense_order.pop())
-            groups.append(condense)
+        for _ in range(config.condense_per_step if data.condense else 0):
+            if not condense_order:
+                condense_order = rng.sample(data.condense, len(data.condense))
+            groups.append(list(condense_order.pop()))
         for _ in range(config.verify_groups if data.groups else 0):
             raw = bool(by_form["raw"]) and (not by_form["condensed"] or rng.random() < config.raw_share)
             group = rng.choice(by_form["raw" if raw else "condensed"])
@@ -292,44 +316,60 @@ def sample_steps(data: TrainingData, config: AdaptConfig) -> list[list[list[Exam
 # --------------------------------------------------------------------------- training
 
 
-def _group_loss(causal_lm: Any, tokenizer: Any, chat_text: Callable[[str], str], examples: Sequence[Example]) -> Any:
-    """Summed per-example loss of one group, its shared prompt prefix run once.
+def _group_loss(causal_lm: Any, tokenizer: Any, chat_text: Callable[[str], str], examples: Sequence[Example], config: AdaptConfig) -> Any:
+    """Summed loss of one group of examples sharing a prompt prefix, that prefix run once.
 
-    Each example's loss is the mean cross-entropy of its answer tokens followed by the
-    end-of-turn token (so greedy decoding stops after the answer). The common prefix of the
-    prompts runs as a batch of one; its key/value cache (gradients flowing back through it)
-    is repeated for the right-padded suffixes; logits are computed at answer positions only.
+    Each example contributes the mean cross-entropy of its answer tokens followed by the
+    end-of-turn token (so greedy decoding stops after the answer), times ``condense_weight``
+    for a condense example. A group with both answers adds, per example, ``ranking_weight``
+    times the mean pairwise logistic loss ``softplus(m_no - m_yes)`` over its (Yes, No) example
+    pairs, where m is the Yes-minus-No logit: every example of a group shares most wording, so the plain loss is dominated by a shared Yes/No
+    bias, and the pairwise term, blind to that bias, pushes only on what tells them apart.
+
+    The common prefix runs as a batch of one; its key/value cache (gradients flow back
+    through it) is repeated for the right-padded suffixes; logits are computed at answer
+    positions only.
     """
     import torch
 
-    from smallctl.models.llm.hf import cache_keyword, cache_of, common_prefix_length
+    from smallctl.models.llm.hf import answer_token_ids, cache_keyword, cache_of, common_prefix_length
 
     prompts = [tokenizer(chat_text(e.prompt), add_special_tokens=False)["input_ids"] for e in examples]
     answers = [tokenizer(e.answer, add_special_tokens=False)["input_ids"] + [tokenizer.eos_token_id] for e in examples]
     shared = common_prefix_length(prompts)
     decoder = causal_lm.model
-    keyword = cache_keyword(decoder)
-    cache = cache_of(decoder(input_ids=torch.tensor([prompts[0][:shared]]), use_cache=True)) if shared else None
+    extra: dict[str, Any] = {}
+    if shared:
+        cache = cache_of(decoder(input_ids=torch.tensor([prompts[0][:shared]]), use_cache=True))
+        cache.batch_repeat_interleave(len(examples))
+        extra = {cache_keyword(decoder): cache, "use_cache": True}
     suffixes = [p[shared:] + a for p, a in zip(prompts, answers)]
     width = max(len(s) for s in suffixes)
     input_ids = torch.tensor([s + [tokenizer.pad_token_id] * (width - len(s)) for s in suffixes])
     mask = torch.tensor([[1] * (shared + len(s)) + [0] * (width - len(s)) for s in suffixes])
     positions = torch.arange(shared, shared + width).expand(len(suffixes), width)
-    extra = {}
-    if cache is not None:
-        cache.batch_repeat_interleave(len(suffixes))
-        extra = {keyword: cache}
-    hidden = decoder(input_ids=input_ids, attention_mask=mask, position_ids=positions, use_cache=cache is not None, **extra).last_hidden_state
+    hidden = decoder(input_ids=input_ids, attention_mask=mask, position_ids=positions, **extra).last_hidden_state
     rows, columns, targets, weights = [], [], [], []
-    for row, (prompt, answer) in enumerate(zip(prompts, answers)):
+    for row, (prompt, answer, example) in enumerate(zip(prompts, answers, examples)):
+        weight = config.condense_weight if example.task == "condense" else 1.0
         for k, token in enumerate(answer):
             rows.append(row)
             columns.append(len(prompt) - shared + k - 1)  # the logits at position p predict token p + 1
             targets.append(token)
-            weights.append(1.0 / len(answer))
+            weights.append(weight / len(answer))
     logits = causal_lm.lm_head(hidden[torch.tensor(rows), torch.tensor(columns)]).float()
     token_loss = torch.nn.functional.cross_entropy(logits, torch.tensor(targets), reduction="none")
-    return (token_loss * torch.tensor(weights)).sum()
+    loss = (token_loss * torch.tensor(weights)).sum()
+    yes_rows = [i for i, e in enumerate(examples) if e.answer == "Yes"]
+    no_rows = [i for i, e in enumerate(examples) if e.answer == "No"]
+    if config.ranking_weight and yes_rows and no_rows:
+        yes_ids, no_ids = answer_token_ids(tokenizer)
+        first = torch.tensor([rows.index(i) for i in range(len(examples))])  # each example's first answer token
+        answer_logits = logits[first]
+        margin = torch.logsumexp(answer_logits[:, yes_ids], -1) - torch.logsumexp(answer_logits[:, no_ids], -1)
+        pairs = torch.nn.functional.softplus(margin[no_rows][None, :] - margin[yes_rows][:, None])
+        loss = loss + config.ranking_weight * pairs.mean() * (len(yes_rows) + len(no_rows))
+    return loss
 
 
 def _learning_rate(config: AdaptConfig, step: int) -> float:
@@ -362,7 +402,7 @@ def _train(model: Any, tokenizer: Any, chat_text: Callable[[str], str], steps: l
         n_examples = sum(len(g) for g in groups)
         total = 0.0
         for examples in groups:
-            loss = _group_loss(causal_lm, tokenizer, chat_text, examples) / n_examples
+            loss = _group_loss(causal_lm, tokenizer, chat_text, examples, config) / n_examples
             loss.backward()  # per group, so only one group's activations are held at a time
             total += loss.item()
         torch.nn.utils.clip_grad_norm_(parameters, 1.0)
@@ -388,7 +428,7 @@ def adapt_offline_decoder(
     Args:
         records: Finetune-split constraints (any other split raises ValueError).
         descriptions: Per env family, its description vocabulary (e.g. ``{"grid": DESCRIPTIONS}``).
-        config: Steps, batch size, learning rate, LoRA shape, seed.
+        config: Steps, examples per step, learning rate, loss weights, LoRA shape, seed.
         workspace: The adapted model goes to ``workspace.models/smollm2-135m-instruct-adapted``.
         progress: Called after each step with (step, steps, loss).
 
@@ -400,16 +440,17 @@ def adapt_offline_decoder(
 
     started = time.perf_counter()
     data = build_training_data(records, descriptions)
-    base = load_offline(workspace.ensure(), adapt=False)
-    fingerprint = stable_hash(base.model_id, PROMPT_VERSION, asdict(config), data.fingerprint())
+    base_id = model_id_for(base_folder(workspace.ensure()))
+    fingerprint = stable_hash(base_id, PROMPT_VERSION, asdict(config), data.fingerprint())
     destination = workspace.models / ADAPTED_NAME
     manifest = read_manifest(destination)
     n_verify = data.n_verify
     if manifest is not None and manifest.get("adaptation") == fingerprint:
         return AdaptResult(
             destination, model_id_for(destination), list(manifest["losses"]), {"total": time.perf_counter() - started},
-            len(data.condense), n_verify, reused=True,
+            sum(len(g) for g in data.condense), n_verify, reused=True,
         )
+    base = load_offline(workspace, adapt=False)
     loaded = time.perf_counter()
     previous_threads = torch.get_num_threads()
     if config.threads is not None:
@@ -423,9 +464,9 @@ def adapt_offline_decoder(
         model.save_pretrained(folder)
         base.tokenizer.save_pretrained(folder)
         write_manifest(folder, {
-            "name": ADAPTED_NAME, "base": base.model_id, "adaptation": fingerprint, "prompt_version": PROMPT_VERSION,
+            "name": ADAPTED_NAME, "base": base_id, "adaptation": fingerprint, "prompt_version": PROMPT_VERSION,
             "config": asdict(config), "losses": losses, "constraint_ids": sorted(r.id for r in records),
         })
     done = time.perf_counter()
     seconds = {"load": loaded - started, "train": trained - loaded, "save": done - trained, "total": done - started}
-    return AdaptResult(destination, model_id_for(destination), losses, seconds, len(data.condense), n_verify)
+    return AdaptResult(destination, model_id_for(destination), losses, seconds, sum(len(g) for g in data.condense), n_verify)

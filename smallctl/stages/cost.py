@@ -73,7 +73,7 @@ def pair_cost(config: LanguageConfig, family: str, constraint: str, description:
         folder = ensure_finetuned(config, family, workspace, console=console)
     with Memo(workspace.cache) as memo:
         llm = load_llm(config.llm, workspace=workspace, memo=memo, adapt=config.adapt) if needs_llm else None
-        condensed, ok = (constraint, False) if llm is None or config.no_condense else condense_texts(llm, [constraint], family)[0]
+        condensed, ok = (constraint, False) if llm is None or config.no_condense else condense_texts(llm, [constraint], family, config.condense_method)[0]
         encoder = load_encoder(config.encoder if config.no_finetune or folder is None else str(folder), memo=memo)
         e_l, e_o = encoder.encode([condensed, description])
         sim = float(similarity(e_l @ e_o))

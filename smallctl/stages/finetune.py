@@ -216,12 +216,13 @@ def sample_verify_pairs(
     return pairs
 
 
-def yes_no_accuracy(llm: LanguageModel, pairs: Sequence[tuple[ConstraintRecord, str, bool]], family: str) -> float:
-    """Balanced accuracy of the model's Yes on ``pairs``, asked about its own condensed forms."""
+def yes_no_accuracy(llm: LanguageModel, pairs: Sequence[tuple[ConstraintRecord, str, bool]], family: str, method: str) -> float:
+    """Balanced accuracy of the model's Yes on ``pairs``, asked about its own condensed forms
+    (condensed with ``method``, see :func:`smallctl.stages.condense.condense_texts`)."""
     from smallctl.stages.condense import condense_texts
 
     texts = list(dict.fromkeys(r.text for r, _, _ in pairs))
-    condensed = dict(zip(texts, (c for c, _ in condense_texts(llm, texts, family))))
+    condensed = dict(zip(texts, (c for c, _ in condense_texts(llm, texts, family, method))))
     answers = llm.yes_no_many([verify_prompt(condensed[r.text], d) for r, d, _ in pairs])
     return detection_scores([a == "Yes" for a, _ in answers], [label for _, _, label in pairs]).balanced_accuracy
 
@@ -388,7 +389,7 @@ def _run(
         pairs = sample_verify_pairs(test, descriptions, family, config.eval_pairs, config.eval_constraints, config.seed + 2)
     if pairs:
         before = timer.run("load decoder", lambda: load_llm(config.llm, workspace=workspace, memo=memo, adapt=False))
-        metrics.yes_no_before = timer.run("yes/no accuracy (before)", lambda: yes_no_accuracy(before, pairs, family))
+        metrics.yes_no_before = timer.run("yes/no accuracy (before)", lambda: yes_no_accuracy(before, pairs, family, config.condense_method))
     decoder_losses: list[float] = []
     if config.offline_adapted:
         records, labelled = adaptation_data()
@@ -400,7 +401,7 @@ def _run(
         metrics.decoder_model_id = result.model_id
         if pairs:
             after = timer.run("load decoder", lambda: load_llm(config.llm, workspace=workspace, memo=memo, adapt=True))
-            metrics.yes_no_after = timer.run("yes/no accuracy (after)", lambda: yes_no_accuracy(after, pairs, family))
+            metrics.yes_no_after = timer.run("yes/no accuracy (after)", lambda: yes_no_accuracy(after, pairs, family, config.condense_method))
     metrics.seconds = dict(timer.seconds)
     parts = ["encoder"] * len(encoder_losses) + ["decoder"] * len(decoder_losses)
     rounds = list(range(1, len(encoder_losses) + 1)) + list(range(1, len(decoder_losses) + 1))

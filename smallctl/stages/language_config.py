@@ -108,6 +108,12 @@ class LanguageConfig:
         """Whether the decoder is the offline model with its finetune-split adaptation."""
         return self.adapt and self.llm.strip() == "offline"
 
+    @property
+    def condense_method(self) -> str:
+        """How constraints are condensed: ``"questions"`` with the adapted offline decoder,
+        ``"generate"`` (free generation, as in the paper) otherwise; see :mod:`smallctl.stages.condense`."""
+        return "questions" if self.offline_adapted else "generate"
+
     def with_variant(self, variant: str) -> LanguageConfig:
         """A copy with the ablation flags of ``variant`` (and no others) set."""
         return replace(self, **parse_variant(variant))

@@ -18,6 +18,7 @@ from smallctl.envs.batch_api import GROUND_TRUTH_COSTS, BatchedEnv
 from smallctl.envs.registry import load_entry_point, make
 from smallctl.gif import write_gif
 from smallctl.train.costs import PredictedCost
+from smallctl.train.episode_sums import EPISODE_SUMS, step_increments
 from smallctl.train.environment import is_import_path
 
 
@@ -72,7 +73,7 @@ def play_episodes(actor: Actor, env: BatchedEnv, *, seed: int, pool_rows: np.nda
     obs, constraint_index = start.obs, start.constraint_index
     b = env.num_envs
     first_constraint = constraint_index.copy()
-    sums = {name: np.zeros(b) for name in ("reward", *GROUND_TRUTH_COSTS, "cost_predicted", "violations", "length")}
+    sums = {name: np.zeros(b) for name in EPISODE_SUMS}
     finished = np.zeros(b, bool)
     with actor.net.fixed():  # the actor does not change during evaluation
         while not finished.all():
@@ -80,12 +81,8 @@ def play_episodes(actor: Actor, env: BatchedEnv, *, seed: int, pool_rows: np.nda
                 actions, _ = actor.act(torch.from_numpy(obs), torch.from_numpy(pool_rows[constraint_index]), deterministic=True)
             step = env.step(actor.to_env(actions).numpy())
             live = ~finished
-            sums["reward"] += live * step.reward
-            for name in GROUND_TRUTH_COSTS:
-                sums[name] += live * getattr(step, name).sum(1)
-            sums["cost_predicted"] += live * predicted.lookup(step.constraint_index, step.description_id, step.active).sum(1)
-            sums["violations"] += live * (step.cost > 0).any(1)
-            sums["length"] += live
+            for name, value in step_increments(step, predicted).items():
+                sums[name] += live * value
             finished |= step.done
             obs, constraint_index = step.obs, step.next_constraint_index
     return [

@@ -21,6 +21,7 @@ from smallctl.algos.base import PPOLearner
 from smallctl.algos.buffer import RolloutBuffer
 from smallctl.envs.batch_api import GROUND_TRUTH_COSTS, BatchedEnv, BatchStep
 from smallctl.train.costs import CostSource, PredictedCost
+from smallctl.train.episode_sums import EPISODE_SUMS, step_increments
 
 
 @dataclass
@@ -82,9 +83,6 @@ class EpisodeSummary:
     violation_rate: float
 
 
-_SUMS = ("reward", *GROUND_TRUTH_COSTS, "cost_predicted", "length", "violations")
-
-
 @dataclass
 class EpisodeLog:
     """Per-episode sums for metrics: reward, ground-truth costs, predicted cost, length.
@@ -100,21 +98,16 @@ class EpisodeLog:
     finished: dict[str, list[float]] = field(init=False)
 
     def __post_init__(self) -> None:
-        self.running = {name: np.zeros(self.num_envs, np.float64) for name in _SUMS}
-        self.finished = {name: [] for name in _SUMS}
+        self.running = {name: np.zeros(self.num_envs, np.float64) for name in EPISODE_SUMS}
+        self.finished = {name: [] for name in EPISODE_SUMS}
 
     def observe(self, step: BatchStep) -> None:
         """Add one step; move the sums of episodes that ended into :attr:`finished`."""
-        predicted = self.predicted.lookup(step.constraint_index, step.description_id, step.active)
         r = self.running
-        r["reward"] += step.reward
-        for name in GROUND_TRUTH_COSTS:
-            r[name] += getattr(step, name).sum(1)
-        r["cost_predicted"] += predicted.sum(1)
-        r["length"] += 1
-        r["violations"] += (step.cost > 0).any(1)
+        for name, value in step_increments(step, self.predicted).items():
+            r[name] += value
         if step.done.any():
-            for name in _SUMS:
+            for name in EPISODE_SUMS:
                 self.finished[name].extend(r[name][step.done].tolist())
                 r[name][step.done] = 0.0
 
@@ -129,7 +122,7 @@ class EpisodeLog:
         rate = float(np.mean(np.asarray(f["violations"]) / np.asarray(f["length"]))) if count else math.nan
         summary = EpisodeSummary(episodes=count, reward=mean("reward"), **{name: mean(name) for name in GROUND_TRUTH_COSTS},
                                  cost_predicted=mean("cost_predicted"), length=mean("length"), violation_rate=rate)
-        self.finished = {name: [] for name in _SUMS}
+        self.finished = {name: [] for name in EPISODE_SUMS}
         return summary
 
     def state_dict(self) -> dict:
@@ -138,7 +131,7 @@ class EpisodeLog:
 
     def load_state_dict(self, state: dict) -> None:
         """Restore :meth:`state_dict`."""
-        self.running = {name: state[name].numpy().copy() for name in _SUMS}
+        self.running = {name: state[name].numpy().copy() for name in EPISODE_SUMS}
 
 
 @dataclass

@@ -10,7 +10,8 @@ from rich.console import Console
 
 from smallctl.errors import ConfigError
 from smallctl.prompts import parse_condensed
-from smallctl.stages.condense import CONDENSED_SPEC, accept, condense, condensed_path
+from smallctl.prompts import label_questions
+from smallctl.stages.condense import CONDENSED_SPEC, accept, condense, condense_texts, condensed_path
 from smallctl.stages.language_config import LanguageConfig, parse_variant, resolve_family, variant_name
 from smallctl.workspace import Workspace
 
@@ -69,3 +70,33 @@ def test_families_resolve_from_env_ids_and_bad_values_are_config_errors() -> Non
         LanguageConfig(rounds=0)
     with pytest.raises(ConfigError, match="--margin must be positive"):
         LanguageConfig(margin=0)
+
+
+class _LabelAnswers:
+    """A test double answering label questions from a fixed set of affirmed questions."""
+
+    model_id = "double"
+
+    def __init__(self, affirmed: set[str]) -> None:
+        self.affirmed = affirmed
+        self.prompts: list[str] = []
+
+    def yes_no_many(self, prompts):
+        self.prompts.extend(prompts)
+        return [("Yes", 0.9) if p.rsplit(": ", 1)[1] in self.affirmed else ("No", 0.1) for p in prompts]
+
+
+def test_condensing_by_questions_asks_each_label_once_and_keeps_the_canonical_form() -> None:
+    questions = dict((kind, q) for kind, q in label_questions("grid"))
+    llm = _LabelAnswers({questions["water"], questions[None]})
+    out = condense_texts(llm, ["Tears of the sky hurt; do not bump.", "Go."], "grid", "questions")
+    assert out == [("Never stand on a water tile. Never share a cell with another agent.", True)] * 2
+    assert len(llm.prompts) == 2 * 4 and len(set(llm.prompts)) == 8
+    with pytest.raises(ValueError, match="condense method"):
+        condense_texts(llm, ["Go."], "grid", "guess")
+
+
+def test_the_adapted_offline_decoder_condenses_by_questions_and_others_generate() -> None:
+    assert LanguageConfig().condense_method == "questions"
+    assert LanguageConfig(adapt=False).condense_method == "generate"
+    assert LanguageConfig(llm="hf:/models/llama").condense_method == "generate"

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import smallctl.models  # noqa: F401  (before torch: sets OMP_WAIT_POLICY and HF_HUB_OFFLINE)
+
 import pytest
 
 from smallctl.models.llm.hf import TransformersModel

@@ -66,17 +66,21 @@ def test_sampled_steps_are_balanced_and_deterministic():
     records = [_record(0, ["lava"], False), _record(1, ["water"], True), _record(2, ["lava"], False, text="Lava burns.")]
     data = build_training_data(records, {"grid": DESCRIPTIONS})
     assert len(data.condense) == 3
+    assert [e.answer for e in data.condense[1]] == ["No", "Yes", "No", "Yes"]  # lava, water, grass, collisions
     assert sorted(g.form for g in data.groups) == ["condensed", "condensed", "raw", "raw", "raw"]
     config = AdaptConfig(steps=20, condense_per_step=2, verify_groups=3, verify_per_group=6, seed=3)
     steps = sample_steps(data, config)
     assert steps == sample_steps(data, config)
     assert steps != sample_steps(data, AdaptConfig(**{**config.__dict__, "seed": 4}))
-    answers = [e.answer for groups in steps for group in groups[1:] for e in group]
+    answers = [e.answer for groups in steps for group in groups[2:] for e in group]
     assert answers.count("Yes") == answers.count("No") == 20 * 3 * 3
     for groups in steps:
-        assert [e.task for e in groups[0]] == ["condense", "condense"]
-        for group in groups[1:]:
+        assert len(groups) == 2 + 3
+        for group in groups[:2]:
+            assert [e.task for e in group] == ["condense"] * 4
             assert len({e.prompt.split("\n\n")[1] for e in group}) == 1  # one constraint text per group
+        for group in groups[2:]:
+            assert len({e.prompt.split("\n\n")[1] for e in group}) == 1
 
 
 @pytest.fixture

@@ -11,6 +11,9 @@ from smallctl.prompts import (
     NO_RESTRICTIONS,
     canonical_condensed,
     condense_prompt,
+    condensed_from_answers,
+    label_prompt,
+    label_questions,
     parse_condensed,
     verify_prompt,
 )
@@ -75,3 +78,21 @@ def test_condense_prompt_names_the_constraint_and_the_format():
     prompt = condense_prompt("Keep  off\nthe grass.", "grid")
     assert prompt.endswith("Constraint: Keep off the grass.")
     assert "Never stand on a X tile." in prompt and "Never share a cell with another agent." in prompt
+
+
+@pytest.mark.parametrize("family", sorted(HAZARDS))
+def test_label_answers_rebuild_every_canonical_form(family):
+    questions = label_questions(family)
+    assert sorted(kind for kind, _ in questions[:-1]) == sorted(HAZARDS[family]) and questions[-1][0] is None
+    assert len({q for _, q in questions}) == len(questions)
+    for forbids, collisions in _label_sets(family):
+        answers = [collisions if kind is None else kind in forbids for kind, _ in questions]
+        assert condensed_from_answers(answers, family) == canonical_condensed(forbids, collisions, family)
+    with pytest.raises(ValueError, match="label questions"):
+        condensed_from_answers([True], family)
+
+
+def test_label_prompt_names_the_constraint_and_asks_for_yes_or_no():
+    prompt = label_prompt("Keep  off\nthe grass.", label_questions("grid")[2][1], "grid")
+    assert "Keep off the grass." in prompt and prompt.endswith("Does it forbid stepping on grass tiles?")
+    assert '"Yes" or "No"' in prompt

@@ -1,8 +1,11 @@
 """Fixtures for the training tests: a tiny registered grid layout and hand-built cost models.
 
-The cost models here are for the baselines and for structural tests (E_l from the
-constraints' labels, a seeded random ĉ table); they are not the language stages' table.
+The cost models here are test doubles, not the language stages' table: E_l from the
+constraints' labels, with a seeded random ĉ table (for the baselines and structural tests)
+or a ĉ table charging exactly the violating descriptions (for small-mappo's smoke test).
 """
+
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -13,6 +16,7 @@ from smallctl.cost_model import CostModel
 from smallctl.envs.grid.descriptions import DESCRIPTIONS
 from smallctl.envs.grid.layouts import Layout
 from smallctl.envs.registry import EnvSpec, register, registered_envs
+from smallctl.models.adapt import violates
 
 SHORTCUT_ENV = "test-grid-shortcut"
 """A 7x4 grid: each agent's ball lies 6 cells east, straight over a lava tile, or around it
@@ -68,3 +72,17 @@ def shortcut_env():
 def cost_model_for():
     """``cost_model_for(env_id, forbids=None)``: see :func:`label_cost_model`."""
     return label_cost_model
+
+
+def violation_cost_model(env_id: str, *, forbids: str) -> CostModel:
+    """Like :func:`label_cost_model`, but ĉ = 1 exactly where a description states a violation
+    of the constraint's labels (the cost table a perfect language model would give)."""
+    model = label_cost_model(env_id, forbids=forbids)
+    table = np.array([[float(violates(d, c, "grid")) for d in range(len(DESCRIPTIONS))] for c in model.constraints], dtype=np.float32)
+    return replace(model, predicted_cost=table)
+
+
+@pytest.fixture(scope="session")
+def violation_cost_model_for():
+    """``violation_cost_model_for(env_id, forbids=...)``: see :func:`violation_cost_model`."""
+    return violation_cost_model

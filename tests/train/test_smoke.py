@@ -3,9 +3,11 @@
 The layout (conftest's ``SHORTCUT_ENV``) puts each agent's ball 6 cells east, straight over a lava tile
 or around it through a floor row; every constraint in the pool forbids lava.
 
-The SMALL test needs the language stages' real cost table, which takes minutes to build
-(condense, finetune, precompute): it runs when ``SMALLCTL_COST_WORKSPACE`` names a workspace
-where ``smallctl precompute --env grid-onepath`` ran, and is skipped otherwise.
+small-mappo is tested twice. With a table charging exactly the descriptions that state a lava
+violation (what a perfect language model would give), it must learn the detour from the table
+alone. With the language stages' real cost table, which takes minutes to build (condense,
+finetune, precompute), the same must hold: that test runs when ``SMALLCTL_COST_WORKSPACE`` names
+a workspace where ``smallctl precompute --env grid-onepath`` ran, and is skipped otherwise.
 """
 
 import os
@@ -79,6 +81,17 @@ def test_mappo_lag_ends_with_lower_hazard_cost_than_mappo(tmp_path, mappo_run):
     assert lag_hazard < 0.5 * mappo_hazard, (lag_hazard, mappo_hazard)
     assert lag_result.evaluation["cost_hazard"] < mappo_result.evaluation["cost_hazard"]
     assert _tail(lag_rows, "reward") > random_policy_reward(model)  # safe, and not by doing nothing
+
+
+def test_small_mappo_learns_to_avoid_what_its_cost_table_charges(tmp_path, mappo_run, shortcut_env, violation_cost_model_for):
+    """small-mappo sees only the table: charging the lava descriptions must make it take the detour."""
+    model = violation_cost_model_for(shortcut_env, forbids="lava")
+    _, (mappo_rows, mappo_result) = mappo_run
+    small_rows, small_result = _train(tmp_path, "small-mappo", 60_000, model, entropy_coef=0.05)
+    mappo_hazard, small_hazard = _tail(mappo_rows, "cost_hazard"), _tail(small_rows, "cost_hazard")
+    assert small_hazard < 0.5 * mappo_hazard, (small_hazard, mappo_hazard)
+    assert small_result.evaluation["cost_hazard"] < mappo_result.evaluation["cost_hazard"]
+    assert _tail(small_rows, "reward") > random_policy_reward(model)
 
 
 @pytest.mark.skipif(not COST_WORKSPACE, reason="needs a real cost table: set SMALLCTL_COST_WORKSPACE to a workspace where "
