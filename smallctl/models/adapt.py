@@ -52,9 +52,6 @@ from smallctl.models.llm.offline import ADAPTED_NAME, base_folder, load_offline,
 from smallctl.prompts import PROMPT_VERSION, canonical_condensed, label_prompt, label_questions, verify_prompt
 from smallctl.workspace import Workspace
 
-CONDENSE_MAX_TOKENS = 32
-"""Token budget for a condense answer (the longest grid canonical form is 20 tokens)."""
-
 LORA_TARGETS = ("q_proj", "k_proj", "v_proj", "o_proj", "gate_proj", "up_proj", "down_proj")
 
 

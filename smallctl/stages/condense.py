@@ -48,7 +48,6 @@ from rich.console import Console
 from smallctl.artifacts import Artifact, ArtifactSpec, run_stage
 from smallctl.constraint_sets import ConstraintRecord
 from smallctl.memo import Memo
-from smallctl.models.adapt import CONDENSE_MAX_TOKENS
 from smallctl.models.llm import LanguageModel, load_llm
 from smallctl.prompts import PROMPT_VERSION, condense_prompt, condensed_from_answers, label_prompt, label_questions, parse_condensed
 from smallctl.stages.language_config import LanguageConfig, constraint_records, records_digest
@@ -59,8 +58,8 @@ CONDENSED_SPEC = ArtifactSpec(
     columns=("id", "text", "condensed", "model_id", "ok", "split", "source", "style", "forbids", "collisions", "matches_labels"),
     made_by="smallctl condense",
 )
-MAX_TOKENS = CONDENSE_MAX_TOKENS
-"""Longest answer asked for: the adaptation's budget, so its answers are memoised under the same key."""
+MAX_TOKENS = 32
+"""Longest freely generated condensed form asked for (the longest grid canonical form is 20 tokens)."""
 
 
 def condensed_path(workspace: Workspace, family: str) -> Path:
@@ -96,7 +95,7 @@ def condense_texts(llm: LanguageModel, texts: Sequence[str], family: str, method
     :func:`accept`-ed) or ``"questions"`` (:func:`condense_by_questions`; always kept).
     """
     if method == "questions":
-        return [(" ".join(c.split()), True) for c in condense_by_questions(llm, texts, family)]
+        return [(condensed, True) for condensed in condense_by_questions(llm, texts, family)]
     if method != "generate":
         raise ValueError(f"unknown condense method {method!r}; expected 'generate' or 'questions'")
     answers = llm.generate_many([condense_prompt(t, family) for t in texts], MAX_TOKENS)
