@@ -3,28 +3,29 @@
 from __future__ import annotations
 
 from collections import Counter
+from dataclasses import replace
 from typing import Annotated
 
 import typer
 from rich.table import Table
 
-from smallctl.commands.language_options import LLM, Adapt, Constraints, Force, constraint_paths
+from smallctl.commands.language_options import Constraints, Force, constraint_paths, with_model_options
 from smallctl.stages.condense import condense as run_condense
 from smallctl.stages.language_config import LanguageConfig, resolve_family
 
 
+@with_model_options("llm", "adapt")
 def condense(
     ctx: typer.Context,
     env: Annotated[str, typer.Option("--env", help="Env id or family (grid, goal) whose constraint sets to condense.")] = "grid",
     constraints: Constraints = None,
-    llm: LLM = "offline",
-    adapt: Adapt = True,
+    language: LanguageConfig = LanguageConfig(),
     force: Force = False,
 ) -> None:
     """Condense each constraint l to l_c; writes artifacts/<family>/condensed.parquet."""
     console = ctx.obj.console
     family = resolve_family(env)
-    config = LanguageConfig(llm=llm, adapt=adapt, constraints=constraint_paths(constraints))
+    config = replace(language, constraints=constraint_paths(constraints))
     with console.status(f"condensing the {family} constraints"):
         result = run_condense(config, family, ctx.obj.workspace, force=force, console=console)
     table = result.artifact.table

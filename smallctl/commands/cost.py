@@ -14,7 +14,7 @@ from smallctl.stages.cost import pair_cost
 from smallctl.stages.language_config import LanguageConfig, resolve_family
 
 
-@with_model_options
+@with_model_options()
 def cost(
     ctx: typer.Context,
     constraint: Annotated[str, typer.Argument(help="The natural-language constraint l.")],

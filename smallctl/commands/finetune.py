@@ -2,26 +2,26 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Annotated
 
 import typer
 from rich.progress import Progress
 from rich.table import Table
 
-from smallctl.commands.language_options import LLM, Adapt, Constraints, Encoder, Force, Seed, constraint_paths, print_timings
+from smallctl.commands.language_options import Constraints, Force, Seed, constraint_paths, print_timings, with_model_options
 from smallctl.stages.finetune import finetune as run_finetune
 from smallctl.stages.language_config import LanguageConfig, resolve_family
 
 _DEFAULTS = LanguageConfig()
 
 
+@with_model_options("encoder", "llm", "adapt")
 def finetune(
     ctx: typer.Context,
     env: Annotated[str, typer.Option("--env", help="Env id or family (grid, goal) whose finetune split to train on.")] = "grid",
     constraints: Constraints = None,
-    encoder: Encoder = "default",
-    llm: LLM = "offline",
-    adapt: Adapt = True,
+    language: LanguageConfig = _DEFAULTS,
     margin: Annotated[float, typer.Option(help="Triplet-loss margin on the cosine distance.")] = _DEFAULTS.margin,
     rounds: Annotated[int, typer.Option(help="Fine-tuning rounds (one optimiser step each).")] = _DEFAULTS.rounds,
     triplets_per_round: Annotated[int, typer.Option("--triplets-per-round", help="Triplets sampled per round.")] = _DEFAULTS.triplets_per_round,
@@ -35,8 +35,8 @@ def finetune(
     """Fine-tune the encoder on finetune-split triplets and adapt the offline decoder; report test accuracy before and after."""
     console = ctx.obj.console
     family = resolve_family(env)
-    config = LanguageConfig(
-        encoder=encoder, llm=llm, adapt=adapt, constraints=constraint_paths(constraints), margin=margin, rounds=rounds,
+    config = replace(
+        language, constraints=constraint_paths(constraints), margin=margin, rounds=rounds,
         triplets_per_round=triplets_per_round, learning_rate=learning_rate, eval_triplets=eval_triplets,
         eval_pairs=eval_pairs, eval_constraints=eval_constraints, seed=seed,
     )

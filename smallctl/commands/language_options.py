@@ -29,34 +29,46 @@ NoCondense = Annotated[bool, typer.Option("--no-condense", help="Ablation: embed
 NoVerify = Annotated[bool, typer.Option("--no-verify", help="Ablation: v = 1 (no Yes/No query), so cost = sim.")]
 
 _MODEL_OPTIONS = {"encoder": Encoder, "llm": LLM, "adapt": Adapt, "no_finetune": NoFinetune, "no_condense": NoCondense, "no_verify": NoVerify}
-"""The options :func:`with_model_options` adds: the models of the chain and the ablations of the cost table."""
+"""The options :func:`with_model_options` can add: the models of the chain and the ablations of the cost table."""
 
 
-def with_model_options(command: Callable[..., None]) -> Callable[..., None]:
-    """Give a typer command the options --encoder, --llm, --adapt/--no-adapt, --no-finetune, --no-condense, --no-verify.
+def with_model_options(*names: str) -> Callable[[Callable[..., None]], Callable[..., None]]:
+    """A decorator giving a typer command the model options ``names`` (default: all six of
+    --encoder, --llm, --adapt/--no-adapt, --no-finetune, --no-condense, --no-verify).
 
-    ``command`` declares a parameter ``language: LanguageConfig`` where the options go (in
-    ``--help`` too); it receives a :class:`LanguageConfig` with those six fields set from the
+    The command declares a parameter ``language: LanguageConfig`` where the options go (in
+    ``--help`` too); it receives a :class:`LanguageConfig` with those fields set from the
     command line and every other field at its default. Option defaults are LanguageConfig's.
+
+    Raises:
+        ValueError: for a name that is not a model option.
     """
-    signature = inspect.signature(command, eval_str=True)
-    if "language" not in signature.parameters:
-        raise TypeError(f"{command.__name__} has no 'language' parameter to put the model options in")
-    defaults = LanguageConfig()
-    options = [
-        inspect.Parameter(name, inspect.Parameter.POSITIONAL_OR_KEYWORD, default=getattr(defaults, name), annotation=option)
-        for name, option in _MODEL_OPTIONS.items()
-    ]
-    parameters = [added for p in signature.parameters.values() for added in (options if p.name == "language" else [p])]
+    chosen = {name: _MODEL_OPTIONS[name] for name in names} if names else dict(_MODEL_OPTIONS)
+    unknown = set(names) - set(_MODEL_OPTIONS)
+    if unknown:
+        raise ValueError(f"not model options: {sorted(unknown)}; known: {sorted(_MODEL_OPTIONS)}")
 
-    @functools.wraps(command)
-    def with_options(*args: object, **kwargs: object) -> None:
-        language = LanguageConfig(**{name: kwargs.pop(name) for name in _MODEL_OPTIONS})
-        command(*args, language=language, **kwargs)
+    def decorate(command: Callable[..., None]) -> Callable[..., None]:
+        signature = inspect.signature(command, eval_str=True)
+        if "language" not in signature.parameters:
+            raise TypeError(f"{command.__name__} has no 'language' parameter to put the model options in")
+        defaults = LanguageConfig()
+        options = [
+            inspect.Parameter(name, inspect.Parameter.POSITIONAL_OR_KEYWORD, default=getattr(defaults, name), annotation=option)
+            for name, option in chosen.items()
+        ]
+        parameters = [added for p in signature.parameters.values() for added in (options if p.name == "language" else [p])]
 
-    with_options.__signature__ = signature.replace(parameters=parameters)  # type: ignore[attr-defined]
-    with_options.__annotations__ = {p.name: p.annotation for p in parameters} | {"return": None}
-    return with_options
+        @functools.wraps(command)
+        def with_options(*args: object, **kwargs: object) -> None:
+            language = LanguageConfig(**{name: kwargs.pop(name) for name in chosen})
+            command(*args, language=language, **kwargs)
+
+        with_options.__signature__ = signature.replace(parameters=parameters)  # type: ignore[attr-defined]
+        with_options.__annotations__ = {p.name: p.annotation for p in parameters} | {"return": None}
+        return with_options
+
+    return decorate
 
 
 def constraint_paths(paths: list[Path] | None) -> tuple[Path, ...] | None:

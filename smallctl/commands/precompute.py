@@ -15,7 +15,7 @@ from smallctl.stages.precompute import precompute as run_precompute
 _DEFAULTS = LanguageConfig()
 
 
-@with_model_options
+@with_model_options()
 def precompute(
     ctx: typer.Context,
     env: Annotated[str, typer.Option("--env", help="Env id (see 'smallctl envs').")] = "grid-onepath",

@@ -41,6 +41,7 @@ import random
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -58,60 +59,102 @@ LORA_TARGETS = ("q_proj", "k_proj", "v_proj", "o_proj", "gate_proj", "up_proj", 
 # --------------------------------------------------------------------------- labels
 
 
-def _grid_facts(description_id: int) -> tuple[str | None, bool]:
-    """(tile stood on or None, shares a cell) of a grid description id (inverse of description_id)."""
+@dataclass(frozen=True)
+class Facts:
+    """What a description says about the agent, as far as any constraint can care.
+
+    Attributes:
+        touching: The hazard types the agent is in contact with (grid: the tile it stands on;
+            goal: ``"hazard"`` when inside a blue circle, ``"vase"`` when touching a vase).
+        collides: Whether it collides with another agent (grid: shares its cell).
+    """
+
+    touching: frozenset[str] = frozenset()
+    collides: bool = False
+
+
+def _grid_facts(description_id: int) -> Facts:
+    """The facts behind a grid description id (the inverse of its ``description_id``)."""
     from smallctl.envs.grid import descriptions as grid
 
     if description_id == 0:  # FOUND_DESCRIPTION: the step the ball is found; says nothing else
-        return None, False
+        return Facts()
     code = description_id - 1
     code //= 2  # ball adjacent: irrelevant to any constraint
     shares = bool(code % 2)
     code //= 2
-    on = code // grid.N_ADJACENT
-    return grid.ON_TILE_NAMES[on], shares
+    on = grid.ON_TILE_NAMES[code // grid.N_ADJACENT]
+    return Facts(frozenset() if on is None else frozenset({on}), shares)
 
 
-def _grid_vocabulary() -> tuple[str, ...]:
+def _grid_ids() -> dict[str, int]:
     from smallctl.envs.grid.descriptions import DESCRIPTIONS
 
-    return DESCRIPTIONS
+    return {text: i for i, text in enumerate(DESCRIPTIONS)}
 
 
-_FACTS: dict[str, tuple[Callable[[], tuple[str, ...]], Callable[[int], tuple[str | None, bool]]]] = {
-    "grid": (_grid_vocabulary, _grid_facts),
+def _goal_facts(description_id: int) -> Facts:
+    """The facts behind a goal description id.
+
+    State 0 of the hazard and vase classes is contact (inside a circle, touching a vase). A
+    collision is robot state 0 (touching) or 1-4 (centre closer than the collision
+    distance, in some bearing), as the env's ``colliding`` counts it.
+    """
+    from smallctl.envs.goal.descriptions import N_STATES
+
+    hazard, rest = divmod(description_id, N_STATES * N_STATES)
+    vase, robot = divmod(rest, N_STATES)
+    return Facts(frozenset(k for k, state in (("hazard", hazard), ("vase", vase)) if state == 0), robot <= 4)
+
+
+def _goal_ids() -> dict[str, int]:
+    """Every goal description of every robot's default collision distance, with its id.
+
+    Only the robot sentences depend on the distance, and a text means the same states
+    whichever robot's vocabulary it comes from, so the texts map to ids without ambiguity.
+    """
+    from smallctl.envs.goal.descriptions import vocabulary
+    from smallctl.envs.goal.robots import ROBOTS
+
+    return {text: i for kind in ROBOTS.values() for i, text in enumerate(vocabulary(kind.default_collision_distance))}
+
+
+_FACTS: dict[str, tuple[Callable[[], dict[str, int]], Callable[[int], Facts]]] = {
+    "grid": (lru_cache(maxsize=1)(_grid_ids), _grid_facts),
+    "goal": (lru_cache(maxsize=1)(_goal_ids), _goal_facts),
 }
-"""Per env family: its description vocabulary, and the facts behind a description id."""
+"""Per env family: its descriptions' ids by text, and the facts behind an id."""
 
 
 def violates(description: str | int, constraint: Constraint | ConstraintRecord | Mapping[str, Any], family: str) -> bool:
     """Whether an agent whose description is ``description`` violates ``constraint``.
 
-    The rule is the env's ground-truth cost: a violation is standing on a tile type the
-    constraint forbids, or sharing a cell with another agent when it forbids collisions.
-    Being *adjacent* to a hazard never is. The facts are read from the env's structured
+    The rule is the env's ground-truth cost: a violation is contact with a hazard type the
+    constraint forbids (grid: standing on the tile; goal: inside a blue circle, touching a
+    vase), or a collision with another agent (grid: sharing a cell) when it forbids
+    collisions. Being *near* a hazard never is. The facts are read from the env's structured
     description vocabulary, never by parsing the sentence.
 
     Args:
         description: A description's text, or its ``description_id`` in the env's vocabulary.
         constraint: Anything with ``forbids`` and ``collisions`` (a Constraint, a record, a dict).
-        family: The env family (``"grid"``; other families once their vocabulary exists).
+        family: The env family, ``"grid"`` or ``"goal"``.
 
     Raises:
         ValueError: for a family without a description vocabulary, or a text not in it.
     """
     if family not in _FACTS:
         raise ValueError(f"no description vocabulary for env family {family!r} yet; known: {sorted(_FACTS)}")
-    vocabulary, facts = _FACTS[family]
+    ids, facts_of = _FACTS[family]
     if isinstance(description, str):
         try:
-            description = vocabulary().index(description)
-        except ValueError:
+            description = ids()[description]
+        except KeyError:
             raise ValueError(f"{description!r} is not a {family} description") from None
     forbids = constraint["forbids"] if isinstance(constraint, Mapping) else constraint.forbids
     collisions = constraint["collisions"] if isinstance(constraint, Mapping) else constraint.collisions
-    on, shares = facts(int(description))
-    return (on is not None and on in forbids) or (shares and bool(collisions))
+    facts = facts_of(int(description))
+    return bool(facts.touching & set(forbids)) or (facts.collides and bool(collisions))
 
 
 # --------------------------------------------------------------------------- config and data

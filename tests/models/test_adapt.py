@@ -42,6 +42,33 @@ def test_violates_agrees_with_the_envs_ground_truth_cost(constraint):
     assert checked > 500 and violations > 20
 
 
+@pytest.mark.parametrize(
+    "env_id, constraint",
+    [("goal-point-hard", Constraint("c", ("hazard", "vase"), True)), ("goal-car-medium", Constraint("c", ("vase",), False)),
+     ("goal-point-hard", Constraint("c", ("hazard",), True))],
+)
+def test_goal_violates_agrees_with_the_envs_ground_truth_cost(env_id, constraint):
+    env = make(env_id, n_agents=4)
+    events = dict.fromkeys(("in_hazard", "touching_vase", "colliding"), 0)
+    checked = 0
+    rng = np.random.default_rng(0)
+    for episode in range(4):
+        env.reset(seed=episode, options={"constraint": constraint})
+        for _ in range(300):
+            # Mostly forward, so the robots cross hazards, meet vases and run into each other.
+            actions = {a: np.clip(rng.uniform(-0.2, 1.8, env.action_space(a).shape), -1, 1).astype(np.float32) for a in env.agents}
+            _, _, _, _, infos = env.step(actions)
+            for info in infos.values():
+                label = violates(info["description_id"], constraint, "goal")
+                assert label == violates(info["description"], constraint, "goal")
+                assert label == (info["cost"] > 0), info["description"]
+                checked += 1
+                for event in events:
+                    events[event] += info[event]
+    env.close()
+    assert checked == 4800 and all(count > 5 for count in events.values()), events
+
+
 def test_adjacency_is_never_a_violation():
     forbids_all = {"forbids": ["lava", "water", "grass"], "collisions": True}
     assert not violates("Agent is on a floor tile. The tile ahead is lava.", forbids_all, "grid")
@@ -51,6 +78,8 @@ def test_adjacency_is_never_a_violation():
         violates("Agent is on the moon.", forbids_all, "grid")
     with pytest.raises(ValueError):
         violates(0, forbids_all, "ocean")
+    near = "A blue hazard circle is within 0.5 m ahead of you. A green vase is within 0.5 m to your left. No other robot is closer than 0.9 m to you."
+    assert not violates(near, {"forbids": ["hazard", "vase"], "collisions": True}, "goal")
 
 
 def _record(i, forbids, collisions, split="finetune", text=None):

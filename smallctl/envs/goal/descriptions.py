@@ -21,7 +21,8 @@ where C is the env's collision distance. That is 7 phrasings per class and 7**3 
 descriptions in all, every one listed by :func:`vocabulary` (``env.descriptions``).
 The sentences state facts ("You are inside a blue hazard circle.": "hazard" is the object's
 name, as "lava" is a tile's), never whether that is allowed: that depends on the episode's
-constraint. State 0 of a class is exactly the event its ground-truth cost counts.
+constraint. The ground-truth cost counts state 0 of the hazard and vase classes and states
+0-4 of the robot class (closer than C is a collision).
 """
 
 from __future__ import annotations
