@@ -43,10 +43,10 @@ def with_model_options(*names: str) -> Callable[[Callable[..., None]], Callable[
     Raises:
         ValueError: for a name that is not a model option.
     """
-    chosen = {name: _MODEL_OPTIONS[name] for name in names} if names else dict(_MODEL_OPTIONS)
     unknown = set(names) - set(_MODEL_OPTIONS)
     if unknown:
         raise ValueError(f"not model options: {sorted(unknown)}; known: {sorted(_MODEL_OPTIONS)}")
+    chosen = {name: _MODEL_OPTIONS[name] for name in names} if names else dict(_MODEL_OPTIONS)
 
     def decorate(command: Callable[..., None]) -> Callable[..., None]:
         signature = inspect.signature(command, eval_str=True)
