@@ -30,6 +30,9 @@ GRID_POINTS = 200
 MAX_COLUMNS = 4
 """Panels per figure row."""
 
+LEGEND_ENTRY_INCHES = 2.0
+"""Width budget of one legend entry (marker and a label like "small-happo (n=3)" at 9 pt)."""
+
 ALGO_COLORS = {
     "mappo": "#1f77b4", "happo": "#ff7f0e", "mappo-lag": "#9467bd", "happo-lag": "#8c564b",
     "small-mappo": "#2ca02c", "small-happo": "#d62728",
@@ -117,9 +120,11 @@ def learning_curves(runs: Sequence[RunData], path: Path, *, title: str = "") -> 
                 handles.append(handle)
                 labels.append(label)
     if handles:
-        figure.legend(handles, labels, loc="outside lower center", ncol=min(len(labels), 6), fontsize=9)
+        # About LEGEND_ENTRY_INCHES per entry, so the legend wraps into rows that fit the figure.
+        per_row = max(1, int(figure.get_figwidth() // LEGEND_ENTRY_INCHES))
+        figure.legend(handles, labels, loc="outside lower center", ncol=min(len(labels), per_row), fontsize=9)
     if title:
         figure.suptitle(title, fontsize=11)
     with atomic_path(Path(path)) as tmp:
-        figure.savefig(tmp, format="png", dpi=110)
+        figure.savefig(tmp, format="png", dpi=110, bbox_inches="tight")
     return Path(path)
