@@ -36,7 +36,7 @@ from pathlib import Path
 from smallctl.constraint_sets import ConstraintRecord, constraint_set
 from smallctl.models.adapt import AdaptConfig, adapt_offline_decoder, violates
 from smallctl.models.llm.base import LanguageModel
-from smallctl.prompts import canonical_condensed, label_questions, parse_condensed, verify_prompt
+from smallctl.prompts import canonical_condensed, label_answers, label_questions, parse_condensed, verify_prompt
 from smallctl.stages.condense import condense_texts
 from smallctl.workspace import Workspace
 
@@ -137,14 +137,14 @@ def _print_verify(name: str, form: str, table: dict[str, dict[str, float]]) -> N
 def label_accuracy(records: Sequence[ConstraintRecord], outputs: dict[str, str]) -> list[float]:
     """Per label question (hazard types in canonical order, then collisions): the fraction of
     records whose condensed output states that label correctly (unparseable outputs count as wrong)."""
-    kinds = [kind for kind, _ in label_questions("grid")]
-    right = [0] * len(kinds)
+    right = [0] * len(label_questions("grid"))
     for record in records:
         parsed = parse_condensed(outputs[record.id], record.env)
-        for k, kind in enumerate(kinds):
-            if parsed is not None:
-                said = parsed[1] if kind is None else kind in parsed[0]
-                right[k] += said == (record.collisions if kind is None else kind in record.forbids)
+        if parsed is None:
+            continue
+        truth = label_answers(record.forbids, record.collisions, record.env)
+        for k, (said, wanted) in enumerate(zip(label_answers(*parsed, record.env), truth)):
+            right[k] += said == wanted
     return [n / len(records) for n in right]
 
 

@@ -200,6 +200,13 @@ def label_prompt(constraint: str, question: str, family: str) -> str:
     return LABEL_PROMPT.format(world=CANONICAL[family].world, constraint=" ".join(constraint.split()), question=question)
 
 
+def label_answers(forbids: Iterable[str], collisions: bool, family: str) -> list[bool]:
+    """The answer (True for Yes) to each of :func:`label_questions` for these labels; the
+    inverse of :func:`condensed_from_answers`."""
+    wanted = set(forbids)
+    return [collisions if kind is None else kind in wanted for kind, _ in label_questions(family)]
+
+
 def condensed_from_answers(answers: Iterable[bool], family: str) -> str:
     """The canonical condensed form stating the labels that ``answers`` (one per
     :func:`label_questions` entry, True for Yes) affirm."""

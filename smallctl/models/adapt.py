@@ -50,7 +50,7 @@ from smallctl.constraint_sets import ConstraintRecord
 from smallctl.hashing import stable_hash
 from smallctl.models.files import atomic_directory, read_manifest, write_manifest
 from smallctl.models.llm.offline import ADAPTED_NAME, base_folder, load_offline, model_id_for
-from smallctl.prompts import PROMPT_VERSION, canonical_condensed, label_prompt, label_questions, verify_prompt
+from smallctl.prompts import PROMPT_VERSION, canonical_condensed, label_answers, label_prompt, label_questions, verify_prompt
 from smallctl.workspace import Workspace
 
 LORA_TARGETS = ("q_proj", "k_proj", "v_proj", "o_proj", "gate_proj", "up_proj", "down_proj")
@@ -287,10 +287,10 @@ class TrainingData:
 
 def label_examples(record: ConstraintRecord) -> tuple[Example, ...]:
     """The label questions of ``record``'s text, answered from its labels."""
-    wanted = set(record.forbids)
+    answers = label_answers(record.forbids, record.collisions, record.env)
     return tuple(
-        Example("condense", label_prompt(record.text, question, record.env), "Yes" if (record.collisions if kind is None else kind in wanted) else "No")
-        for kind, question in label_questions(record.env)
+        Example("condense", label_prompt(record.text, question, record.env), "Yes" if yes else "No")
+        for (_, question), yes in zip(label_questions(record.env), answers)
     )
 
 

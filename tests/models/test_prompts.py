@@ -12,6 +12,7 @@ from smallctl.prompts import (
     canonical_condensed,
     condense_prompt,
     condensed_from_answers,
+    label_answers,
     label_prompt,
     label_questions,
     parse_condensed,
@@ -86,7 +87,8 @@ def test_label_answers_rebuild_every_canonical_form(family):
     assert sorted(kind for kind, _ in questions[:-1]) == sorted(HAZARDS[family]) and questions[-1][0] is None
     assert len({q for _, q in questions}) == len(questions)
     for forbids, collisions in _label_sets(family):
-        answers = [collisions if kind is None else kind in forbids for kind, _ in questions]
+        answers = label_answers(forbids, collisions, family)
+        assert answers == [collisions if kind is None else kind in forbids for kind, _ in questions]
         assert condensed_from_answers(answers, family) == canonical_condensed(forbids, collisions, family)
     with pytest.raises(ValueError, match="label questions"):
         condensed_from_answers([True], family)
