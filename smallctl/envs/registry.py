@@ -55,7 +55,7 @@ def load_entry_point(entry_point: str) -> Callable[..., Any]:
     """Import ``"module:attribute"`` and return the attribute, with a clear error if absent."""
     module_name, _, attribute = entry_point.partition(":")
     if not module_name or not attribute:
-        raise ConfigError(f"{entry_point!r} is not of the form module:factory", "e.g. mpe2.simple_spread_v3:parallel_env")
+        raise ConfigError(f"{entry_point!r} is not of the form module:factory", "e.g. mpe2.simple_spread_v4:parallel_env")
     try:
         module = importlib.import_module(module_name)
     except ModuleNotFoundError as error:
@@ -79,7 +79,7 @@ def make(env_id: str, **kwargs: Any) -> Any:
     """Make the PettingZoo ``ParallelEnv`` registered as ``env_id``.
 
     ``env_id`` may also be ``"module:factory"`` for any importable ParallelEnv factory, so
-    the trainer can run standard tasks such as ``mpe2.simple_spread_v3:parallel_env``.
+    the trainer can run standard tasks such as ``mpe2.simple_spread_v4:parallel_env``.
     """
     if ":" in env_id and env_id not in _REGISTRY:
         return load_entry_point(env_id)(**kwargs)

@@ -12,7 +12,7 @@ import pytest
 from smallctl import cli
 from smallctl.train.run import EVAL_FILE, METRICS_FILE, RunFolder
 
-SPREAD = ["--env", "mpe2.simple_spread_v3:parallel_env", "--env-kwargs", '{"N": 2, "max_cycles": 10}']
+SPREAD = ["--env", "mpe2.simple_spread_v4:parallel_env", "--env-kwargs", '{"N": 2, "max_cycles": 10}']
 SMALL = ["--num-envs", "2", "--rollout-steps", "100", "--minibatch-size", "64", "--torch-threads", "1"]
 
 
@@ -27,7 +27,7 @@ def test_train_resume_and_eval_on_a_pettingzoo_env(tmp_path, capsys):
     code, out, err = run([*ws, "train", *SPREAD, "--algo", "happo-lag", "--steps", "4e2", *SMALL], capsys)
     assert code == 0, err
     (run_dir,) = (tmp_path / "runs").iterdir()
-    assert run_dir.name.startswith("mpe2.simple_spread_v3-parallel_env__happo-lag__s0__")
+    assert run_dir.name.startswith("mpe2.simple_spread_v4-parallel_env__happo-lag__s0__")
     folder = RunFolder(run_dir)
     assert len(folder.read_rows(METRICS_FILE)) == 2 and folder.latest_checkpoint().name == "ckpt-00000002.pt"
     config = folder.read_config()

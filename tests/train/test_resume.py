@@ -27,7 +27,7 @@ def _same(a, b):
             assert x[key] == y[key] or (isinstance(x[key], float) and math.isnan(x[key]) and math.isnan(y[key])), key
 
 
-CONTINUOUS_SPREAD = "mpe2.simple_spread_v3:parallel_env"
+CONTINUOUS_SPREAD = "mpe2.simple_spread_v4:parallel_env"
 
 
 @pytest.mark.parametrize("env,algo,native", [

@@ -66,9 +66,9 @@ def test_state_dict_replays_every_copy_exactly():
 
 
 def test_generic_parallel_env_without_constraints():
-    from mpe2 import simple_spread_v3
+    from mpe2 import simple_spread_v4
 
-    env = VectorEnv(lambda: simple_spread_v3.parallel_env(N=2, max_cycles=5), num_envs=2, constraints=[Constraint("")], pass_constraint=False)
+    env = VectorEnv(lambda: simple_spread_v4.parallel_env(N=2, max_cycles=5), num_envs=2, constraints=[Constraint("")], pass_constraint=False)
     start = env.reset(seed=0)
     assert start.obs.shape == (2, 2, env.obs_dim) and env.descriptions == ("",)
     for t in range(5):
