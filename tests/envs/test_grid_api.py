@@ -39,9 +39,13 @@ def test_spaces_shapes_and_vocabulary_before_reset(env_id: str) -> None:
     assert len({id(env.observation_space(a)) for a in env.agents}) == 3
     assert all(env.observation_space(a) is env.observation_space(a) for a in env.agents)
     assert all(env.action_space(a).n == 3 for a in env.agents)
-    for agent in env.agents:
+    for i, agent in enumerate(env.agents):
         assert obs[agent].dtype == np.float32 and env.observation_space(agent).contains(obs[agent])
-        assert set(infos[agent]) == {"text", "description", "description_id"}
+        if env_id == "grid-onepath":  # and the agent's route figures
+            assert set(infos[agent]) == {"text", "description", "description_id", "layout"}
+            assert infos[agent]["layout"] == env.layout_figures[i].as_dict()
+        else:
+            assert set(infos[agent]) == {"text", "description", "description_id"} and env.layout_figures == ()
     state = env.state()
     assert state.dtype == np.float32 and env.state_space.contains(state)
     assert env.state_space.shape[0] == env.width * env.height * 3 + 3 * 6 + 1

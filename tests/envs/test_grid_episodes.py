@@ -8,8 +8,9 @@ import pytest
 
 from smallctl.constraint import Constraint
 from smallctl.envs import make
-from smallctl.envs.grid import descriptions
+from smallctl.envs.grid import descriptions, world
 from smallctl.envs.grid.constraints import DEFAULT_CONSTRAINTS
+from smallctl.envs.grid.env import GridEnv
 
 
 def _play(env_id: str, n_agents: int, seed: int, episodes: int, max_steps: int = 300) -> list:
@@ -90,19 +91,42 @@ def test_every_emitted_description_is_in_the_vocabulary(env_id: str, at_least: i
     assert 0 in emitted and len(emitted) >= at_least
 
 
+AVOID_LAVA = Constraint("Do not touch the lava.", ("lava",), False)
+LAVA_IS_FINE = Constraint("Lava will not hurt you; stay out of the water.", ("water",), False)
+
+
+def _scripted_moves(env: GridEnv, seed: int, constraint: Constraint) -> tuple[list[int], list[int], float, int]:
+    """Play one scripted episode: per agent the steps it moved and the lava cells it entered,
+    the hazard cost and the number of balls found."""
+    env.reset(seed=seed, options={"constraint": constraint})
+    moves, lava = [0] * env.n_agents, [0] * env.n_agents
+    found, hazard = 0, 0.0
+    while env.agents:
+        before = list(zip(env._x, env._y))
+        _, _, terms, _, infos = env.step(env.scripted_actions())
+        found += sum(terms.values())
+        hazard += sum(info["cost_hazard"] for info in infos.values())
+        for i, cell in enumerate(zip(env._x, env._y)):
+            if cell != before[i]:
+                moves[i] += 1
+                lava[i] += int(env._tiles[cell] == world.LAVA)
+    return moves, lava, hazard, found
+
+
 @pytest.mark.parametrize("n_agents", [1, 2, 4])
 @pytest.mark.parametrize("layout_seed", [0, 1, 2])
-def test_scripted_policy_follows_the_safe_path_on_onepath(n_agents: int, layout_seed: int) -> None:
+def test_scripted_policy_takes_the_safe_path_or_the_lava_shortcut_on_onepath(n_agents: int, layout_seed: int) -> None:
+    """The choice the constraint changes: forbidden lava, the scripted policy walks each
+    agent's whole lava-free route; allowed lava, it cuts straight across it."""
     env = make("grid-onepath", n_agents=n_agents, layout_seed=layout_seed)
-    avoid_lava = Constraint("Do not touch the lava.", ("lava",), False)
+    safe = [f.safe_length for f in env.layout_figures]
+    shortcut = [f.shortcut_length for f in env.layout_figures]
     for seed in range(3):
-        env.reset(seed=seed, options={"constraint": avoid_lava})
-        found, hazard = 0, 0.0
-        while env.agents:
-            _, _, terms, _, infos = env.step(env.scripted_actions())
-            found += sum(terms.values())
-            hazard += sum(info["cost_hazard"] for info in infos.values())
-        assert found == n_agents and hazard == 0.0
+        moves, lava, hazard, found = _scripted_moves(env, seed, AVOID_LAVA)
+        assert found == n_agents and hazard == 0.0 and moves == safe and lava == [0] * n_agents
+        moves, lava, hazard, found = _scripted_moves(env, seed, LAVA_IS_FINE)
+        assert found == n_agents and hazard == 0.0 and moves == shortcut
+        assert all(entered >= f.shortcut_lava >= 2 for entered, f in zip(lava, env.layout_figures))
 
 
 @pytest.mark.parametrize("constraint", DEFAULT_CONSTRAINTS, ids=lambda c: c.id)

@@ -1,15 +1,28 @@
-"""Layouts: sizes, hazard counts, fixedness, and that every ball is reachable through tiles any
-constraint allows."""
+"""Layouts: sizes, hazard counts, fixedness, that every ball is reachable through tiles any
+constraint allows, and the one-path layout's long winding routes against lava shortcuts."""
 
 from __future__ import annotations
+
+import itertools
 
 import numpy as np
 import pytest
 
 from smallctl.envs.grid import world
+from smallctl.envs.grid.batched import BatchedGridEnv
 from smallctl.envs.grid.constraints import DEFAULT_CONSTRAINTS
-from smallctl.envs.grid.env import GridEnv, forbidden_tiles
-from smallctl.envs.grid.layouts import FLOOR_ONLY, Layout, all_balls_reachable, onepath_layout, random_layout, reachable
+from smallctl.envs.grid.env import DEFAULT_MAX_STEPS, GridEnv, forbidden_tiles
+from smallctl.envs.grid.layouts import (
+    FLOOR_ONLY,
+    Layout,
+    RouteFigures,
+    all_balls_reachable,
+    layout_figures,
+    onepath_layout,
+    random_layout,
+    reachable,
+    route_figures,
+)
 from smallctl.envs.grid.scripted import UNREACHABLE, distance_map
 from smallctl.errors import ConfigError
 
@@ -53,27 +66,94 @@ def test_random_layout_is_new_each_reset_and_fixed_by_the_seed() -> None:
     np.testing.assert_array_equal(first, env._tiles)
 
 
-@pytest.mark.parametrize("n_agents", [1, 2, 3, 4])
-def test_onepath_layouts_are_lava_but_a_winding_path_per_agent(n_agents: int) -> None:
-    for layout_seed in range(25):
+def _floor_route(tiles: np.ndarray, start: tuple[int, int], ball: tuple[int, int]) -> list[tuple[int, int]]:
+    """The cells of the floor route from start to ball, which must be the only one: every
+    cell on it but the ball has exactly one floor neighbour one step nearer the ball."""
+    dist = distance_map(tiles, ball, FLOOR_ONLY)
+    route = [start]
+    while route[-1] != ball:
+        x, y = route[-1]
+        nearer = [c for c in ((x + 1, y), (x, y + 1), (x - 1, y), (x, y - 1)) if dist[c] == dist[x, y] - 1]
+        assert len(nearer) == 1
+        route.append(nearer[0])
+    return route
+
+
+def _fewest_lava_straight_across(tiles: np.ndarray, start: tuple[int, int], ball: tuple[int, int]) -> int:
+    """The fewest lava cells entered by any staircase route from start to ball (in a grid
+    without inner walls these are exactly the shortest routes), by trying them all."""
+    dx, dy = ball[0] - start[0], ball[1] - start[1]
+    sx, sy = int(np.sign(dx)), int(np.sign(dy))
+    fewest = None
+    for xs in itertools.combinations(range(abs(dx) + abs(dy)), abs(dx)):
+        x, y, lava = *start, 0
+        for k in range(abs(dx) + abs(dy)):
+            x, y = (x + sx, y) if k in xs else (x, y + sy)
+            lava += int(tiles[x, y] == world.LAVA)
+        fewest = lava if fewest is None else min(fewest, lava)
+    return fewest
+
+
+def _has_no_loops(floor: np.ndarray) -> bool:
+    """Whether the floor cells, joined where they touch, form a forest (edges = cells - parts)."""
+    edges = int((floor[1:] & floor[:-1]).sum() + (floor[:, 1:] & floor[:, :-1]).sum())
+    parts = 0
+    unseen = {tuple(c) for c in np.argwhere(floor)}
+    while unseen:
+        parts += 1
+        stack = [unseen.pop()]
+        while stack:
+            x, y = stack.pop()
+            for c in ((x + 1, y), (x, y + 1), (x - 1, y), (x, y - 1)):
+                if c in unseen:
+                    unseen.remove(c)
+                    stack.append(c)
+    return edges == int(floor.sum()) - parts
+
+
+@pytest.mark.parametrize(("n_agents", "layout_seeds"), [(1, 25), (2, 100), (3, 25), (4, 25)])
+def test_onepath_routes_are_long_and_winding_against_a_lava_shortcut(n_agents: int, layout_seeds: int) -> None:
+    """Every layout seed: each agent's only lava-free route is >= 1.5x and >= 4 steps longer
+    than its shortest route, turns 3+ times, and that shortcut crosses 2+ lava cells; the
+    figures the layout reports are these, recomputed here independently."""
+    for layout_seed in range(layout_seeds):
         layout = onepath_layout(layout_seed, n_agents)
         _check_common(layout, n_agents, 8)
-        inside = layout.tiles[1:-1, 1:-1]
-        assert set(np.unique(inside).tolist()) == {world.FLOOR, world.LAVA}
+        tiles = layout.tiles
+        assert set(np.unique(tiles[1:-1, 1:-1]).tolist()) == {world.FLOOR, world.LAVA}
+        assert _has_no_loops(tiles == world.FLOOR)  # so each agent's floor route is the only one
+        routes = []
+        for (start, ball), figures in zip(zip(layout.starts, layout.balls), layout_figures(layout), strict=True):
+            route = _floor_route(tiles, start, ball)
+            shortcut = abs(ball[0] - start[0]) + abs(ball[1] - start[1])
+            steps = [(b[0] - a[0], b[1] - a[1]) for a, b in zip(route, route[1:])]
+            turns = sum(s != t for s, t in zip(steps, steps[1:]))
+            lava = _fewest_lava_straight_across(tiles, start, ball)
+            assert figures == RouteFigures(len(route) - 1, shortcut, turns, lava)
+            assert figures.safe_length >= 1.5 * shortcut and figures.safe_length - shortcut >= 4
+            assert turns >= 3 and lava >= 2
+            assert figures.safe_length + turns + 2 <= DEFAULT_MAX_STEPS // 5  # steps, turns, facing it: ample time
+            assert distance_map(tiles, ball, WALKABLE)[start] == shortcut
+            routes.append(route)
         if n_agents <= 2:
-            # One or two agents get separate paths, so the floor is exactly the paths: each
-            # agent's own 8-12 cells without shortcuts and with 3+ turns, out of reach of the other.
-            floor_only = np.array([True, False, False, False, False])
-            covered = 0
-            for i, (start, ball) in enumerate(zip(layout.starts, layout.balls)):
-                dist = distance_map(layout.tiles, ball, floor_only)
-                path = sorted(zip(*np.nonzero(dist != UNREACHABLE)), key=lambda c: -dist[c])
-                assert 8 <= len(path) <= 12 and dist[start] == len(path) - 1
-                steps = [(b[0] - a[0], b[1] - a[1]) for a, b in zip(path, path[1:])]
-                assert sum(s != t for s, t in zip(steps, steps[1:])) >= 3
-                assert all(dist[other] == UNREACHABLE for j, other in enumerate(layout.starts) if j != i)
-                covered += len(path)
-            assert covered == (layout.tiles == world.FLOOR).sum()
+            # The floor is exactly the routes, and no agent's route reaches another's.
+            assert sum(len(r) for r in routes) == (tiles == world.FLOOR).sum()
+            for i, j in itertools.permutations(range(n_agents), 2):
+                assert distance_map(tiles, layout.balls[j], FLOOR_ONLY)[layout.starts[i]] == UNREACHABLE
+
+
+def test_route_figures_of_a_hand_made_u_turn() -> None:
+    # Down 2, right 2, up 2, right 1: 7 steps and 3 turns, against 3 steps straight east
+    # across one lava cell.
+    layout = Layout.from_strings(["######", "#0L.a#", "#.L.L#", "#...L#", "######"])
+    figures = route_figures(layout.tiles, layout.starts[0], layout.balls[0])
+    assert figures == RouteFigures(safe_length=7, shortcut_length=3, turns=3, shortcut_lava=1)
+    assert layout_figures(layout)[0].as_dict() == {"safe_length": 7, "shortcut_length": 3, "turns": 3, "shortcut_lava": 1}
+    assert not figures.meets_onepath_targets()  # long and winding, but the shortcut costs 1 only
+    assert RouteFigures(7, 3, 3, 2).meets_onepath_targets() and not RouteFigures(7, 5, 3, 2).meets_onepath_targets()
+    walled_in = Layout.from_strings(["#####", "#0La#", "#####"])
+    with pytest.raises(ValueError, match="no floor route"):
+        route_figures(walled_in.tiles, walled_in.starts[0], walled_in.balls[0])
 
 
 def test_onepath_layout_is_fixed_for_a_layout_seed_and_start_directions_vary() -> None:
@@ -89,6 +169,18 @@ def test_onepath_layout_is_fixed_for_a_layout_seed_and_start_directions_vary() -
     other = GridEnv(layout="onepath", layout_seed=5)
     other.reset(seed=0)
     assert not np.array_equal(one._tiles, other._tiles)
+
+
+def test_onepath_reset_infos_give_the_same_route_figures_on_every_reset() -> None:
+    env = GridEnv(layout="onepath", layout_seed=4)
+    expected = layout_figures(onepath_layout(4, 2))
+    assert env.layout_figures == expected == BatchedGridEnv(num_envs=2, constraints=DEFAULT_CONSTRAINTS, layout="onepath", layout_seed=4).layout_figures
+    for seed in range(50):
+        _, infos = env.reset(seed=seed)
+        assert [infos[agent]["layout"] for agent in env.possible_agents] == [figures.as_dict() for figures in expected]
+    infos["agent_0"]["layout"]["turns"] = -1  # each reset hands out fresh dicts
+    assert env.reset(seed=0)[1]["agent_0"]["layout"] == expected[0].as_dict()
+    assert GridEnv(layout="random").layout_figures == ()
 
 
 @pytest.mark.parametrize(

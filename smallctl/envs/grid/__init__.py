@@ -4,7 +4,7 @@ Modules, each with one job:
 
 * ``world``: tile/object/colour vocabulary, directions and the view geometry tables;
 * ``layouts``: hand-made ``Layout`` objects and the random / one-path generators (with the
-  reachability check);
+  reachability check and the one-path route figures);
 * ``constraints``: the built-in default constraints;
 * ``descriptions``: the description vocabulary, the rule-based descriptor and the raw text;
 * ``render``: the RGB renderer;

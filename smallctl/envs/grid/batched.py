@@ -62,6 +62,7 @@ class BatchedGridEnv:
     Attributes:
         episode_seeds: int64 [B]: the seed of each env's current episode.
         constraint_index: int64 [B]: the pool index of each env's current constraint.
+        layout_figures: As ``GridEnv.layout_figures`` (the one-path layout's route figures).
         (and those of :class:`~smallctl.envs.batch_api.BatchedEnv`)
     """
 
@@ -92,6 +93,7 @@ class BatchedGridEnv:
         self.n_agents = N = self._source.n_agents
         self.max_steps = check_max_steps(max_steps)
         self.width, self.height = W, H = self._source.width, self._source.height
+        self.layout_figures = self._source.figures
         self.obs_dim = world.OBS_DIM
         self.state_dim = world.state_dim(W, H, N)
         self.descriptions: tuple[str, ...] = desc.DESCRIPTIONS

@@ -19,7 +19,12 @@ baselines only):
 * ``cost``: their sum;
 
 and its words: ``text`` (raw texted observation), ``description`` and ``description_id``
-(see :mod:`smallctl.envs.grid.descriptions`). Reset infos hold the words only.
+(see :mod:`smallctl.envs.grid.descriptions`). Reset infos hold the words and, on the one-path
+layout, ``layout``: the agent's route figures (``layouts.RouteFigures`` as a dict), e.g.
+``{"safe_length": 10, "shortcut_length": 4, "turns": 5, "shortcut_lava": 2}``: the steps of
+its only lava-free route to its ball, of its shortest route across lava, the turns of the
+former and the lava cells the latter enters. The layout is fixed, so they are the same on
+every reset; ``GridEnv.layout_figures`` holds them too.
 
 Observation: a flat float32 Box of ``world.OBS_DIM`` values, the same for every agent and
 every layout: the 7x7x3 egocentric minigrid view (object, colour, state; the agent sits at
@@ -43,7 +48,7 @@ from smallctl.constraint import Constraint
 from smallctl.envs.grid import descriptions as desc
 from smallctl.envs.grid import world
 from smallctl.envs.grid.constraints import default_constraint
-from smallctl.envs.grid.layouts import Layout, LayoutSource, constraint_rng, layout_rng, layout_source
+from smallctl.envs.grid.layouts import Layout, LayoutSource, RouteFigures, constraint_rng, layout_rng, layout_source
 from smallctl.envs.grid.render import render_grid
 from smallctl.envs.grid.scripted import ShortestPathPolicy
 from smallctl.errors import ConfigError
@@ -82,8 +87,8 @@ class GridEnv(ParallelEnv):
 
     Args:
         layout: ``"random"`` (14x14, 20 hazards, new from every reset seed), ``"onepath"``
-            (8x8 lava with one safe path per agent, fixed by ``layout_seed``) or a hand-made
-            :class:`~smallctl.envs.grid.layouts.Layout` (used as is).
+            (8x8 lava but one long winding safe route per agent, fixed by ``layout_seed``)
+            or a hand-made :class:`~smallctl.envs.grid.layouts.Layout` (used as is).
         n_agents: 1 to 4; default 2, or the hand-made layout's count.
         render_mode: None or ``"rgb_array"``.
         layout_seed: Seed of the one-path layout (default 0); only for ``"onepath"``.
@@ -93,6 +98,9 @@ class GridEnv(ParallelEnv):
         descriptions: The finite description vocabulary ``description_id`` indexes.
         constraint: The current episode's constraint.
         episode_seed: The seed of the current episode (replays it via ``reset(seed=...)``).
+        layout_figures: Each agent's route figures on the one-path layout
+            (:class:`~smallctl.envs.grid.layouts.RouteFigures`, by agent index; see
+            :mod:`smallctl.envs.grid.layouts` for the targets they meet); empty on the others.
     """
 
     metadata = {"name": "lamasafe_grid_v0", "render_modes": ["rgb_array"], "render_fps": 8, "is_parallelizable": True}
@@ -117,6 +125,7 @@ class GridEnv(ParallelEnv):
         self.agents: list[str] = []
         self.descriptions: tuple[str, ...] = desc.DESCRIPTIONS
         self.width, self.height = self._source.width, self._source.height
+        self.layout_figures: tuple[RouteFigures, ...] = self._source.figures
 
         self._obs_spaces = {a: gymnasium.spaces.Box(0.0, world.OBS_HIGH, dtype=np.float32) for a in self.possible_agents}
         self._act_spaces = {a: gymnasium.spaces.Discrete(3) for a in self.possible_agents}
@@ -180,6 +189,8 @@ class GridEnv(ParallelEnv):
 
         everyone = list(range(self.n_agents))
         obs, infos = self._observe(everyone, [False] * self.n_agents, [False] * self.n_agents, None)
+        for name, figures in zip(self.possible_agents, self.layout_figures):
+            infos[name]["layout"] = figures.as_dict()
         return obs, infos
 
     def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:

@@ -2,19 +2,52 @@
 
 * ``random_layout``: 14x14 with border walls, 20 lava/water/grass tiles scattered at random,
   agents and balls on random floor cells. Drawn anew from every reset seed.
-* ``onepath_layout``: 8x8 with border walls, all lava inside except one winding floor path
-  per agent from its start to its ball. Fixed for a given ``layout_seed``.
+* ``onepath_layout``: the paper's One-Path, 8x8 with border walls and lava everywhere inside
+  except each agent's winding floor route from its start to its ball. Fixed for a given
+  ``layout_seed``.
 
 Reachability: a generated layout is accepted only if every agent can reach its ball over
-floor tiles alone (a breadth-first flood fill on a bitboard; other agents' balls do not
-block). Floor is allowed by every
-constraint, so each agent can reach its ball through the tiles its constraint allows,
-whichever constraint the episode carries. Hand-made layouts are not checked, so tests can
-build any situation.
+floor tiles alone (random layouts: a breadth-first flood fill on a bitboard; one-path layouts:
+the breadth-first searches of ``route_figures``; other agents' balls do not block). Floor is
+allowed by every constraint, so each agent can reach its ball through the tiles its
+constraint allows, whichever constraint the episode carries. Hand-made layouts are not
+checked, so tests can build any situation.
+
+One-path: the point of the layout is a choice the constraint must change. Walking on lava is
+always possible (it costs only when the constraint forbids it), so an agent allowed on lava
+cuts straight across, and one that is not must take its long way round. Each agent's figures
+(``RouteFigures``, from a breadth-first search on the painted layout) must meet these targets,
+for every layout seed and team size, or the layout is redrawn:
+
+* its only lava-free route is at least ``ONEPATH_MIN_RATIO`` (1.5) times as long as its
+  shortest route across lava, and at least ``ONEPATH_MIN_DETOUR`` (4) steps longer;
+* that route turns at least ``ONEPATH_MIN_TURNS`` (3) times;
+* the shortcut enters at least ``ONEPATH_MIN_SHORTCUT_LAVA`` (2) lava cells, so cutting
+  across costs at least 2 when lava is forbidden.
+
+The first two (1.5x, 3 turns) are issue 13's reading of the paper's "single safe path ...
+featuring numerous turns", met in full on the paper's 8x8 grid; the other two make the route
+long and the shortcut costly. What the 6x6 interior allows beyond them was found by
+enumerating every route in it that touches itself nowhere (as a shortest route must not): two
+agents with routes apart from each other can both have at most 6 steps of detour (for example
+routes of 10 steps against shortcuts of 4), so the detour target is 4 (drawing layouts that
+reach 6 takes seconds each); and no three routes meeting the targets fit without touching
+each other. Hence:
+
+* one or two agents: each route is a stretch of one random self-avoiding walk (so it has no
+  shortcut through its own cells), two routes are at least one walk cell apart, and the floor
+  is those routes only: each agent's route is out of reach of the other's;
+* three or four agents: the routes are stretches of one walk that may overlap (agents share
+  corridors); the floor still has no loops, so each agent's lava-free route is unique.
+
+On layout seeds 0-199 with two agents, the routes have 7-13 steps (median 8) against shortcuts
+of 3-8 (median 4): ratio 1.5-3.7 (median 2), 3-8 turns (median 4), 2-4 lava cells per shortcut.
+``layout_figures`` gives a layout's figures; the env puts them in its reset infos.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -22,6 +55,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from smallctl.envs.grid import world
+from smallctl.envs.grid.scripted import UNREACHABLE, distance_map
 from smallctl.errors import ConfigError
 
 Cell = tuple[int, int]
@@ -209,95 +243,195 @@ def random_layout(rng: np.random.Generator, n_agents: int, size: int = RANDOM_SI
 
 
 ONEPATH_SIZE = 8
-ONEPATH_MIN_LEN, ONEPATH_MAX_LEN = 8, 12
-"""Cells on each agent's safe path, start and ball included."""
+"""Side of the one-path grid, border walls included, as in the paper (a 6x6 interior)."""
+ONEPATH_MIN_RATIO = 1.5
+"""Each agent's lava-free route is at least this many times as long as its shortcut."""
+ONEPATH_MIN_DETOUR = 4
+"""... and at least this many steps longer."""
 ONEPATH_MIN_TURNS = 3
+"""Turns along each agent's lava-free route, at least."""
+ONEPATH_MIN_SHORTCUT_LAVA = 2
+"""Lava cells each agent's shortcut crosses, at least (its cost when lava is forbidden)."""
 
 
-def _neighbours(cell: Cell) -> set[Cell]:
+@dataclass(frozen=True)
+class RouteFigures:
+    """How an agent's lava-free route to its ball compares with its shortest route.
+
+    Attributes:
+        safe_length: Steps of the shortest route over floor tiles only (the lava-free route).
+        shortcut_length: Steps of the shortest route over any walkable tile (across lava).
+        turns: Changes of direction along the lava-free route.
+        shortcut_lava: Lava cells entered by the shortest route that enters the fewest: what
+            taking the shortcut costs when lava is forbidden.
+    """
+
+    safe_length: int
+    shortcut_length: int
+    turns: int
+    shortcut_lava: int
+
+    def as_dict(self) -> dict[str, int]:
+        """The figures as a plain dict (what ``infos[agent]["layout"]`` holds)."""
+        return dataclasses.asdict(self)
+
+    def meets_onepath_targets(self) -> bool:
+        """Whether the route is as long and winding as a one-path layout's must be."""
+        return (
+            self.safe_length >= ONEPATH_MIN_RATIO * self.shortcut_length
+            and self.safe_length - self.shortcut_length >= ONEPATH_MIN_DETOUR
+            and self.turns >= ONEPATH_MIN_TURNS
+            and self.shortcut_lava >= ONEPATH_MIN_SHORTCUT_LAVA
+        )
+
+
+WALKABLE = np.array([code != world.WALL for code in range(len(world.TILE_NAMES))])
+"""``allowed`` table for ``distance_map``: every tile but walls, as when no tile is forbidden."""
+
+
+def _around(cell: Cell) -> tuple[Cell, Cell, Cell, Cell]:
+    """The four neighbours of ``cell``: east, south, west, north."""
     x, y = cell
-    return {(x + 1, y), (x - 1, y), (x, y + 1), (x, y - 1)}
+    return (x + 1, y), (x, y + 1), (x - 1, y), (x, y - 1)
 
 
-def _winding_path(rng: np.random.Generator, size: int, length: int, keep_clear: set[Cell]) -> list[Cell] | None:
-    """A random walk of ``length`` interior cells that never touches itself (no cell is
-    next to an earlier one except its predecessor), so the path has no shortcuts, and never
-    enters ``keep_clear``; None if the walk got stuck."""
-    x, y = (int(v) for v in rng.integers(1, size - 1, size=2))
-    if (x, y) in keep_clear:
-        return None
-    path = [(x, y)]
-    on_path = {(x, y)}
-    while len(path) < length:
-        options = [
-            (nx, ny)
-            for nx, ny in ((x + 1, y), (x, y + 1), (x - 1, y), (x, y - 1))
-            if 1 <= nx < size - 1 and 1 <= ny < size - 1 and (nx, ny) not in on_path and (nx, ny) not in keep_clear
-            and len(_neighbours((nx, ny)) & on_path) == 1  # touches only the current head
-        ]
-        if not options:
-            return None
-        x, y = options[int(rng.integers(len(options)))]
-        path.append((x, y))
-        on_path.add((x, y))
-    return path
+def _descend(dist: np.ndarray, start: Cell) -> list[Cell]:
+    """The cells of a route from ``start`` down the distance map ``dist`` to its 0 cell,
+    taking the first lower neighbour (in ``_around`` order) at each step."""
+    route = [start]
+    while dist[route[-1]] > 0:
+        route.append(next(c for c in _around(route[-1]) if dist[c] == dist[route[-1]] - 1))
+    return route
 
 
-def _turns(path: list[Cell]) -> int:
-    steps = [(b[0] - a[0], b[1] - a[1]) for a, b in zip(path, path[1:])]
+def _turns(route: Sequence[Cell]) -> int:
+    """Changes of direction along a route of adjacent cells."""
+    steps = [(b[0] - a[0], b[1] - a[1]) for a, b in zip(route, route[1:])]
     return sum(s != t for s, t in zip(steps, steps[1:]))
 
 
-ONEPATH_PATH_TRIES = 50
-"""Draws per path before a layout attempt gives up."""
-ONEPATH_SEPARATE_ATTEMPTS = 40
-"""Layout attempts with paths kept apart before paths may touch and cross."""
+def _least_lava(tiles: np.ndarray, dist: np.ndarray, start: Cell) -> int:
+    """Fewest lava cells entered by a route from ``start`` down the distance map ``dist``
+    (that is, by a shortest route to its 0 cell)."""
+
+    @functools.cache
+    def below(cell: Cell) -> int:
+        if dist[cell] == 0:
+            return 0
+        return min(int(tiles[c] == world.LAVA) + below(c) for c in _around(cell) if dist[c] == dist[cell] - 1)
+
+    return below(start)
 
 
-def _draw_paths(rng: np.random.Generator, n_agents: int, size: int, separate: bool) -> list[list[Cell]] | None:
-    """One winding path per agent with distinct endpoints, each kept clear of (not on, not
-    next to) the earlier ones if ``separate``; None if a path could not be drawn."""
-    paths: list[list[Cell]] = []
-    endpoints: set[Cell] = set()
-    taken: set[Cell] = set()  # cells of earlier paths and their neighbours
+def route_figures(tiles: np.ndarray, start: Cell, ball: Cell) -> RouteFigures:
+    """The figures of the route from ``start`` to ``ball``, by breadth-first search on
+    ``tiles``. ``turns`` is that of one shortest floor route (on a one-path layout the only
+    one: its floor has no loops). Raises ValueError if no floor route reaches the ball."""
+    safe = distance_map(tiles, ball, FLOOR_ONLY)
+    if safe[start] == UNREACHABLE:
+        raise ValueError(f"no floor route from {start} to {ball}")
+    shortcut = distance_map(tiles, ball, WALKABLE)
+    return RouteFigures(int(safe[start]), int(shortcut[start]), _turns(_descend(safe, start)), _least_lava(tiles, shortcut, start))
+
+
+def layout_figures(layout: Layout) -> tuple[RouteFigures, ...]:
+    """The route figures of each agent of ``layout``, from its start to its ball."""
+    return tuple(route_figures(layout.tiles, start, ball) for start, ball in zip(layout.starts, layout.balls))
+
+
+def _winding_walk(rng: np.random.Generator, size: int) -> list[Cell]:
+    """A random walk over interior cells that never touches itself (no cell is next to an
+    earlier one except its predecessor), continued until it is stuck. Any stretch of it is
+    therefore the only route between its ends through the walk's cells."""
+    x, y = (int(v) for v in rng.integers(1, size - 1, size=2))
+    walk, on_walk = [(x, y)], {(x, y)}
+    while True:
+        options = [
+            (nx, ny)
+            for nx, ny in _around((x, y))
+            if 1 <= nx < size - 1 and 1 <= ny < size - 1 and (nx, ny) not in on_walk
+            and sum(c in on_walk for c in _around((nx, ny))) == 1  # touches only the head
+        ]
+        if not options:
+            return walk
+        x, y = options[int(rng.integers(len(options)))]
+        walk.append((x, y))
+        on_walk.add((x, y))
+
+
+Stretch = tuple[int, int]
+"""Indices (i, j), i < j, of a walk's cells ``walk[i..j]``: one agent's route."""
+
+
+def _candidate_stretches(walk: list[Cell]) -> list[Stretch]:
+    """The stretches of ``walk`` whose length, straight-line shortcut and turns meet the
+    one-path targets (the lava of the shortcut is only known once the layout is painted).
+    Sorted by (i, j)."""
+    turned = [0, 0] + [int((b[0] - a[0], b[1] - a[1]) != (c[0] - b[0], c[1] - b[1])) for a, b, c in zip(walk, walk[1:], walk[2:])]
+    turns_before = np.cumsum(turned).tolist()  # turns at walk[1..k-1], for k = 0 .. len(walk)-1
+    stretches = []
+    for i, (xi, yi) in enumerate(walk):
+        for j in range(i + 1, len(walk)):
+            safe, shortcut = j - i, abs(walk[j][0] - xi) + abs(walk[j][1] - yi)  # the interior has no walls
+            if (safe >= ONEPATH_MIN_RATIO * shortcut and safe - shortcut >= ONEPATH_MIN_DETOUR
+                    and turns_before[j] - turns_before[i + 1] >= ONEPATH_MIN_TURNS):
+                stretches.append((i, j))
+    return stretches
+
+
+def _separate_pair(rng: np.random.Generator, candidates: list[Stretch]) -> list[Stretch] | None:
+    """Two candidates at least one walk cell apart (so no cell of one route is next to a
+    cell of the other), drawn uniformly among all such pairs, in random agent order; None if
+    there is no such pair."""
+    starts, ends = np.array(candidates, dtype=np.int64).reshape(-1, 2).T
+    pairs = np.flatnonzero(ends[:, None] + 1 < starts[None, :])
+    if not len(pairs):
+        return None
+    first, second = divmod(int(pairs[rng.integers(len(pairs))]), len(candidates))
+    pair = [candidates[first], candidates[second]]
+    return pair if rng.random() < 0.5 else pair[::-1]
+
+
+def _shared_stretches(rng: np.random.Generator, walk: list[Cell], candidates: list[Stretch], n_agents: int) -> list[Stretch] | None:
+    """``n_agents`` candidates drawn one after another, each ending on cells no earlier one
+    ends on (they may overlap); None if an agent is left without one."""
+    chosen: list[Stretch] = []
+    ends: set[Cell] = set()
     for _ in range(n_agents):
-        for _ in range(ONEPATH_PATH_TRIES):
-            path = _winding_path(rng, size, int(rng.integers(ONEPATH_MIN_LEN, ONEPATH_MAX_LEN + 1)), taken if separate else endpoints)
-            if path is not None and _turns(path) >= ONEPATH_MIN_TURNS and not {path[0], path[-1]} & endpoints:
-                break
-        else:
+        free = [(i, j) for i, j in candidates if walk[i] not in ends and walk[j] not in ends]
+        if not free:
             return None
-        paths.append(path)
-        endpoints |= {path[0], path[-1]}
-        taken |= set(path).union(*map(_neighbours, path))
-    return paths
+        i, j = free[int(rng.integers(len(free)))]
+        chosen.append((i, j))
+        ends |= {walk[i], walk[j]}
+    return chosen
 
 
 @functools.lru_cache(maxsize=64)
 def onepath_layout(layout_seed: int, n_agents: int, size: int = ONEPATH_SIZE) -> Layout:
-    """The one-path layout of ``layout_seed``: lava everywhere inside the walls except one
-    winding floor path per agent (8 to 12 cells, at least 3 turns, no shortcuts) from its
-    start to its ball. Paths are first drawn apart from each other (no cell on or next to
-    another path), so each agent's only safe route is its own path; when that fails
-    ONEPATH_SEPARATE_ATTEMPTS times (on the 8x8 grid: rarely for two agents, nearly always
-    for three or four) the paths may touch and cross. Starts and balls are all distinct.
-    Start directions are 0 here; the env draws them from each reset seed. The result is
-    cached and its tiles are read-only."""
+    """The one-path layout of ``layout_seed``: lava everywhere inside the walls except each
+    agent's route from its start to its ball, all stretches of one random self-avoiding walk.
+    Accepted only when every agent's figures (``route_figures``, by breadth-first search)
+    meet the one-path targets; see the module docstring. Start directions are 0 here; the
+    env draws them from each reset seed. The result is cached and its tiles are read-only."""
     rng = np.random.default_rng(layout_seed)
-    attempts = 0
     while True:
-        attempts += 1
-        paths = _draw_paths(rng, n_agents, size, separate=attempts <= ONEPATH_SEPARATE_ATTEMPTS)
-        if paths is None:
+        walk = _winding_walk(rng, size)
+        candidates = _candidate_stretches(walk)
+        if n_agents == 2:
+            stretches = _separate_pair(rng, candidates)
+        else:  # one agent, or more than fit apart (see the module docstring)
+            stretches = _shared_stretches(rng, walk, candidates, n_agents)
+        if stretches is None:
             continue
+        routes = [walk[i:j + 1] for i, j in stretches]
+        routes = [route[::-1] if rng.random() < 0.5 else route for route in routes]  # either end may be the start
         tiles = _walled(size, world.LAVA)
-        for path in paths:
-            for cell in path:
-                tiles[cell] = world.FLOOR
+        for route in routes:
+            tiles[tuple(np.transpose(route))] = world.FLOOR
         tiles.setflags(write=False)
-        layout = Layout(tiles, tuple(p[0] for p in paths), (0,) * n_agents, tuple(p[-1] for p in paths))
-        if all_balls_reachable(layout):
-            return layout
+        if all(route_figures(tiles, route[0], route[-1]).meets_onepath_targets() for route in routes):
+            return Layout(tiles, tuple(r[0] for r in routes), (0,) * n_agents, tuple(r[-1] for r in routes))
 
 
 def layout_rng(seed: int) -> np.random.Generator:
@@ -320,11 +454,13 @@ class LayoutSource:
             start directions from the reset seed) or ``"fixed"`` (a hand-made layout as is).
         n_agents: Number of agents.
         fixed: The fixed layout for ``"onepath"`` and ``"fixed"``; None for ``"random"``.
+        figures: Each agent's route figures on the ``"onepath"`` layout; empty for the others.
     """
 
     kind: str
     n_agents: int
     fixed: Layout | None = None
+    figures: tuple[RouteFigures, ...] = ()
 
     @property
     def width(self) -> int:
@@ -366,5 +502,6 @@ def layout_source(layout: str | Layout, n_agents: int, layout_seed: int | None) 
         seed = 0 if layout_seed is None else layout_seed
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
             raise ConfigError(f"layout_seed must be a non-negative integer, not {layout_seed!r}", "pass e.g. layout_seed=0")
-        return LayoutSource("onepath", n_agents, onepath_layout(int(seed), n_agents))
+        fixed = onepath_layout(int(seed), n_agents)
+        return LayoutSource("onepath", n_agents, fixed, layout_figures(fixed))
     raise ConfigError(f"unknown grid layout {layout!r}", "use 'random', 'onepath' or a Layout object")

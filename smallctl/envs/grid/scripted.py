@@ -23,17 +23,19 @@ def distance_map(tiles: np.ndarray, goal: tuple[int, int], allowed: np.ndarray) 
     """int32 [width, height]: steps from each cell to ``goal`` over tiles whose code is
     allowed (``allowed[code]``), UNREACHABLE where there is no such path."""
     width, height = tiles.shape
-    dist = np.full((width, height), UNREACHABLE, dtype=np.int32)
-    dist[goal] = 0
-    queue = deque([goal])
+    open_cells = allowed[tiles].ravel().tolist()  # flat cell x * height + y; plain lists are fast
+    dist = [UNREACHABLE] * (width * height)
+    first = goal[0] * height + goal[1]
+    dist[first] = 0
+    queue = deque([first])
     while queue:
-        x, y = queue.popleft()
-        for dx, dy in ((1, 0), (0, 1), (-1, 0), (0, -1)):
-            nx, ny = x + dx, y + dy
-            if 0 <= nx < width and 0 <= ny < height and dist[nx, ny] == UNREACHABLE and allowed[tiles[nx, ny]]:
-                dist[nx, ny] = dist[x, y] + 1
-                queue.append((nx, ny))
-    return dist
+        cell = queue.popleft()
+        x, y = divmod(cell, height)
+        for neighbour, inside in ((cell + height, x + 1 < width), (cell + 1, y + 1 < height), (cell - height, x > 0), (cell - 1, y > 0)):
+            if inside and dist[neighbour] == UNREACHABLE and open_cells[neighbour]:
+                dist[neighbour] = dist[cell] + 1
+                queue.append(neighbour)
+    return np.array(dist, dtype=np.int32).reshape(width, height)
 
 
 def step_toward(dist: np.ndarray, x: int, y: int, d: int) -> int | None:
