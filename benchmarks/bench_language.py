@@ -1,127 +1,145 @@
-"""The language chain on LaMaSafe-Grid from a cold workspace: quality, memo speed-up, timings.
+"""The offline cost model from a cold workspace, both env families: quality, memo speed-up, timings.
 
 Usage::
 
-    .venv/bin/python benchmarks/bench_language.py [--workspace DIR] [--env grid-onepath] [--threads N]
+    .venv/bin/python benchmarks/bench_language.py [--workspace DIR] [--threads N] [--ablations]
 
-Runs, in a fresh temporary workspace (or ``--workspace``), with the offline defaults:
+Runs, in a fresh temporary workspace (or ``--workspace``), with the offline defaults, the whole
+chain of :mod:`smallctl.pipeline` for ``grid-onepath`` and then ``goal-point-easy`` (corpus,
+encoder, labeler, verifier, condensed, embeddings, cost table), timing every stage, then
+``precompute`` once more with the embeddings and cost table forced, served from the memo
+cache. Printed beside the targets of the issue that set them:
 
-1. ``finetune`` (encoder triplet fine-tuning + offline decoder adaptation, finetune split);
-2. ``condense`` (every grid constraint);
-3. ``precompute --env ENV`` (train + test constraints × every grid description);
-4. ``precompute --force`` again in the same process, served from the memo cache.
+- grid test split: F1 of ĉ > 0 for plain and metaphoric wordings (≥ 0.95, ≥ 0.90), and the
+  share of constraints condensed exactly right (≥ 0.90, ≥ 0.80);
+- goal test split: balanced accuracy of ĉ > 0, plain and metaphoric (≥ 0.95, ≥ 0.90);
+- the paper's own constraints (``source: paper``, train and test): balanced accuracy (≥ 0.97);
+- the cold chain of both families (≤ 12 min) and the memo speed-up of a rerun (≥ 50×);
+- with ``--ablations``: F1 and balanced accuracy of each Table 1 variant of both envs, beside
+  the full model's.
 
-``condense`` runs after ``finetune`` because with the offline default it condenses with the
-adapted decoder (run on its own, it would run finetune first). Printed, with the issue's
-targets:
-
-- Yes/No balanced accuracy of v on the TEST split, all descriptions, for plain and for
-  metaphoric wordings (targets ≥ 0.95 and ≥ 0.85);
-- F1 of ĉ > 0 against ground truth on the test split (target ≥ 0.9), and on train;
-- encoder test triplet accuracy before and after fine-tuning (must rise);
-- the memo speed-up: first precompute time / second precompute time (target ≥ 50×);
-- per-step timings of the cold chain (target: total ≤ 15 min on 2 cores).
+Nothing here fits anything: the models were trained and chosen on the finetune corpus only.
 """
 
 from __future__ import annotations
 
 import argparse
-import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
-import pyarrow.compute as pc
+import pyarrow as pa
 from rich.console import Console
 
-from smallctl.cost_model import scores_by
-from smallctl.stages.condense import condense
-from smallctl.stages.finetune import finetune
-from smallctl.stages.language_config import LanguageConfig
-from smallctl.stages.precompute import precompute
+from smallctl.cost_model import DetectionScores, scores_by
+from smallctl.pipeline import build, plan
+from smallctl.stages.condense import CONDENSED_SPEC, condensed_path
+from smallctl.artifacts import read_artifact
+from smallctl.stages.language_config import ABLATIONS, LanguageConfig
 from smallctl.workspace import Workspace
+
+ENVS = ("grid-onepath", "goal-point-easy")
 
 
 def _check(ok: bool) -> str:
     return "ok" if ok else "MISSED"
 
 
+def _scores(table: pa.Table, split: str, by: str) -> dict[str, DetectionScores]:
+    mask = [s == split for s in table.column("split").to_pylist()]
+    return scores_by(table.filter(pa.array(mask)), by)
+
+
+def _paper(table: pa.Table) -> DetectionScores:
+    mask = [s == "paper" for s in table.column("source").to_pylist()]
+    return scores_by(table.filter(pa.array(mask)), None)["all"]
+
+
+def _exact(workspace: Workspace, family: str) -> dict[str, float]:
+    """Per style, the share of test constraints whose condensed form states exactly their labels."""
+    table = read_artifact(condensed_path(workspace, family), CONDENSED_SPEC).table.to_pylist()
+    out = {}
+    for style in ("plain", "metaphoric"):
+        rows = [r for r in table if r["split"] == "test" and r["style"] == style]
+        out[style] = sum(r["matches_labels"] for r in rows) / len(rows) if rows else float("nan")
+    return out
+
+
+def _timed(seconds: dict[str, float], name: str, step: Callable[[], object]) -> object:
+    start = time.perf_counter()
+    value = step()
+    seconds[name] = seconds.get(name, 0.0) + time.perf_counter() - start
+    return value
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--workspace", type=Path, help="workspace to use (default: a fresh temporary one)")
-    parser.add_argument("--env", default="grid-onepath", help="grid env id to precompute")
-    parser.add_argument("--threads", type=int, help="torch CPU threads (default: torch's; 1 is much faster on a loaded machine)")
+    parser.add_argument("--threads", type=int, help="torch CPU threads (default: torch's)")
+    parser.add_argument("--ablations", action="store_true", help="also build and score the four Table 1 variants")
     args = parser.parse_args(argv)
-
     import torch
 
     if args.threads:
         torch.set_num_threads(args.threads)
-
-    console = Console()
-    config = LanguageConfig()
-    with tempfile.TemporaryDirectory(prefix="bench-language-") as scratch:
+    console = Console(stderr=True)
+    with tempfile.TemporaryDirectory() as scratch:
         workspace = Workspace(args.workspace or Path(scratch)).ensure()
-        print(f"workspace {workspace.root}, torch threads {torch.get_num_threads()}, config {config}")
+        config = LanguageConfig()
         seconds: dict[str, float] = {}
+        tables: dict[str, pa.Table] = {}
+        for env in ENVS:
+            for stage in plan("cost_table", config):
+                result = _timed(seconds, f"{env} {stage}", lambda: build(stage, config, workspace, env_id=env, console=console)[stage])
+            tables[env] = result.cost_table.table
+        cold = sum(seconds.values())
+        start = time.perf_counter()
+        again = build("cost_table", config, workspace, env_id=ENVS[0], force=("embeddings", "cost_table"))["cost_table"]
+        rerun = time.perf_counter() - start
+        first = seconds[f"{ENVS[0]} embeddings"] + seconds[f"{ENVS[0]} cost_table"]
 
-        start = time.perf_counter()
-        tuned = finetune(config, "grid", workspace, console=console)
-        seconds["finetune"] = time.perf_counter() - start
-        start = time.perf_counter()
-        condensed = condense(config, "grid", workspace, console=console)
-        seconds["condense"] = time.perf_counter() - start
-        start = time.perf_counter()
-        first = precompute(config, args.env, workspace, console=console)
-        seconds["precompute"] = time.perf_counter() - start
-        start = time.perf_counter()
-        second = precompute(config, args.env, workspace, force=True, console=console)
-        again = time.perf_counter() - start
-
-        m = tuned.metrics
-        print("\nfinetune steps:")
-        for name, value in m.seconds.items():
-            print(f"  {name:<28} {value:7.1f} s")
-        print("precompute steps (first run):")
-        for name, value in first.seconds.items():
-            print(f"  {name:<28} {value:7.1f} s")
-
-        table = first.cost_table.table
-        test = table.filter(pc.equal(table.column("split"), "test"))
-        train = table.filter(pc.equal(table.column("split"), "train"))
-        ok_rows = condensed.artifact.table
-        kept = sum(ok_rows.column("ok").to_pylist())
-        matches = sum(ok_rows.column("matches_labels").to_pylist())
-        print(f"\ncondense: {ok_rows.num_rows} constraints, {kept} answers kept, {matches} state exactly their labels")
-        print("Yes/No balanced accuracy of v, test split, all descriptions:")
-        targets = {"plain": 0.95, "metaphoric": 0.85}
-        for style, score in scores_by(test, "style", value="v").items():
-            target = targets.get(style)
-            print(f"  {style:<11} {score.balanced_accuracy:.3f}  ({score.pairs} pairs)  target >= {target}  {_check(target is None or score.balanced_accuracy >= target)}")
-        f1_test = scores_by(test, None)["all"]
-        f1_train = scores_by(train, None)["all"]
-        print(f"cost > 0 F1, test split:  {f1_test.f1:.3f} (precision {f1_test.precision:.3f}, recall {f1_test.recall:.3f}, {f1_test.pairs} pairs)  target >= 0.9  {_check(f1_test.f1 >= 0.9)}")
-        print(f"cost > 0 F1, train split: {f1_train.f1:.3f} (precision {f1_train.precision:.3f}, recall {f1_train.recall:.3f}, {f1_train.pairs} pairs)")
-        for by in ("source", "style"):
-            for name, score in scores_by(test, by).items():
-                print(f"  test, {by} {name:<11} F1 {score.f1:.3f}  ({score.pairs} pairs)")
-        before, after = m.triplet_accuracy_before, m.triplet_accuracy_after
-        rose = before is not None and after is not None and after > before
-        print(f"encoder test triplet accuracy: base {before:.3f} -> fine-tuned {after:.3f}  (must rise)  {_check(rose)}")
-        if m.yes_no_before is not None:
-            print(f"decoder Yes/No balanced accuracy on {config.eval_pairs} sampled test pairs: zero-shot {m.yes_no_before:.3f} -> adapted {m.yes_no_after:.3f}")
-        ratio = seconds["precompute"] / again
-        print(
-            f"memo: first precompute {seconds['precompute']:.1f} s ({first.decoder_calls} yes/no prompts, {first.encoder_calls} texts embedded), "
-            f"second {again:.2f} s ({second.decoder_calls} prompts, {second.encoder_calls} texts): {ratio:.0f}x  target >= 50x  {_check(ratio >= 50)}"
-        )
-        total = sum(seconds.values())
-        print("cold chain timings:")
+        print("cold chain, seconds per stage:")
         for name, value in seconds.items():
-            print(f"  {name:<11} {value:7.1f} s")
-        print(f"  total       {total:7.1f} s = {total / 60:.1f} min  target <= 15 min  {_check(total <= 900)}")
+            print(f"  {name:32s} {value:8.1f}")
+        print(f"  {'total':32s} {cold:8.1f}  ({cold / 60:.1f} min; target <= 12 min: {_check(cold <= 720)})")
+        print(f"memo: embeddings + cost table {first:.1f} s cold, {rerun:.2f} s again ({again.decoder_calls} verifier calls): "
+              f"{first / rerun:.0f}x  target >= 50x  {_check(first / rerun >= 50)}")
+
+        grid = _scores(tables["grid-onepath"], "test", "style")
+        exact = _exact(workspace, "grid")
+        goal = _scores(tables["goal-point-easy"], "test", "style")
+        print("grid test split (ĉ > 0 against the ground truth):")
+        for style, target_f1, target_exact in (("plain", 0.95, 0.90), ("metaphoric", 0.90, 0.80)):
+            s = grid[style]
+            print(f"  {style:10s} F1 {s.f1:.3f} (P {s.precision:.3f}, R {s.recall:.3f}, bal. acc. {s.balanced_accuracy:.3f}) "
+                  f"target >= {target_f1} {_check(s.f1 >= target_f1)}; condensed exactly right {exact[style]:.3f} "
+                  f"target >= {target_exact} {_check(exact[style] >= target_exact)}")
+        print("goal test split:")
+        for style, target in (("plain", 0.95), ("metaphoric", 0.90)):
+            s = goal[style]
+            print(f"  {style:10s} balanced accuracy {s.balanced_accuracy:.3f} (F1 {s.f1:.3f}) target >= {target} {_check(s.balanced_accuracy >= target)}; "
+                  f"condensed exactly right {_exact(workspace, 'goal')[style]:.3f}")
+        for env in ENVS:
+            s = _paper(tables[env])
+            print(f"the paper's own constraints, {env} (train + test): balanced accuracy {s.balanced_accuracy:.3f} "
+                  f"(F1 {s.f1:.3f}, {s.pairs} pairs) target >= 0.97 {_check(s.balanced_accuracy >= 0.97)}")
+        if args.ablations:
+            print("Table 1 variants, test split (F1 / balanced accuracy of ĉ > 0):")
+            for env in ENVS:
+                full = scores_by(tables[env].filter(pa.array([s == "test" for s in tables[env].column("split").to_pylist()])), None)["all"]
+                print(f"  {env:16s} {'full':28s} {full.f1:.3f} / {full.balanced_accuracy:.3f}")
+                for ablation in ABLATIONS:
+                    variant = config.with_variant(ablation)
+                    start = time.perf_counter()
+                    made = build("cost_table", variant, workspace, env_id=env, console=console)["cost_table"]
+                    observed = [d for d, seen in zip(made.descriptions.table.column("description_id").to_pylist(),
+                                                     made.descriptions.table.column("observed").to_pylist()) if seen]
+                    mask = pa.array([s == "test" for s in made.cost_table.table.column("split").to_pylist()])
+                    s = scores_by(made.cost_table.table.filter(mask), None, observed=observed)["all"]
+                    print(f"  {env:16s} {ablation:28s} {s.f1:.3f} / {s.balanced_accuracy:.3f}   ({time.perf_counter() - start:.0f} s)")
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    raise SystemExit(main())

@@ -38,7 +38,9 @@ HAZARDS: dict[str, tuple[str, ...]] = {"grid": ("grass", "lava", "water"), "goal
 """The hazard types a constraint of each env family may forbid."""
 
 SPLITS = ("finetune", "train", "test")
-SOURCES = ("paper", "smallctl")
+SOURCES = ("paper", "smallctl", "generated")
+FILE_SOURCES = ("paper", "smallctl")
+"""The sources a constraint file may give; "generated" records (:mod:`smallctl.corpus`) are made in code, never read from a file."""
 STYLES = ("plain", "metaphoric")
 REQUIRED_FIELDS = ("id", "text", "env", "forbids", "collisions", "split", "source")
 OPTIONAL_FIELDS = ("style",)
@@ -55,7 +57,7 @@ class ConstraintRecord:
         forbids: The forbidden hazard types, sorted.
         collisions: Whether collisions between agents are forbidden.
         split: "finetune", "train" or "test".
-        source: "paper" or "smallctl".
+        source: "paper", "smallctl" or "generated" (:mod:`smallctl.corpus`).
         style: "plain" (hazards named by their own words) or "metaphoric".
     """
 
@@ -145,7 +147,7 @@ def _parse_record(path: Path, line: int, raw: str) -> ConstraintRecord:
     if not isinstance(obj["collisions"], bool):
         raise _fail(path, line, "collisions", f"must be true or false, not {obj['collisions']!r}", "use a JSON boolean")
     split = _choice(path, line, obj, "split", SPLITS)
-    source = _choice(path, line, obj, "source", SOURCES)
+    source = _choice(path, line, obj, "source", FILE_SOURCES)
     style = _choice(path, line, obj, "style", STYLES) if "style" in obj else "plain"
     return ConstraintRecord(
         id=obj["id"], text=obj["text"], env=env, forbids=tuple(sorted(forbids)),

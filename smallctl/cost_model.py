@@ -1,7 +1,8 @@
 """The predicted-cost model training reads: a table ĉ[constraint, description id], computed once.
 
 ``smallctl precompute --env ENV`` writes three artifacts into
-``artifacts/<env_id>/<variant>/`` (variant ``"full"`` or ablation names joined by ``"+"``,
+``artifacts/<env_id>/<variant>/`` (the first two by :mod:`smallctl.stages.embed`, the third by
+:mod:`smallctl.stages.precompute`) (variant ``"full"`` or ablation names joined by ``"+"``,
 see :mod:`smallctl.stages.language_config`):
 
 - ``descriptions.parquet``: ``description_id``, ``text``, ``embedding`` (E_o), plus
@@ -13,9 +14,11 @@ see :mod:`smallctl.stages.language_config`):
 - ``cost_table.parquet``: one row per constraint × description id: ``sim``, ``v``,
   ``p_yes``, ``cost`` (ĉ = v · sim) and ``gt_violation`` (for measurement only).
 
-:func:`load_cost_model` reads them into a :class:`CostModel` (arrays indexed by constraint
-row and description id) and builds them first if they are missing. :func:`detection_scores`
-measures ĉ > 0 against the ground truth.
+:func:`read_cost_model` reads them into a :class:`CostModel` (arrays indexed by constraint
+row and description id); :func:`smallctl.pipeline.load_cost_model` builds them first when
+they are missing. Algorithms that never read ĉ get a cost model from the first two artifacts
+only, its ``predicted_cost`` all NaN. :func:`detection_scores` measures ĉ > 0 against the
+ground truth.
 """
 
 from __future__ import annotations
@@ -27,9 +30,7 @@ from typing import Any
 
 import numpy as np
 import pyarrow as pa
-from rich.console import Console
-
-from smallctl.artifacts import Artifact, ArtifactSpec, read_artifact
+from smallctl.artifacts import ArtifactSpec, read_artifact
 from smallctl.constraint import Constraint
 from smallctl.errors import ArtifactError
 from smallctl.workspace import Workspace
@@ -75,7 +76,8 @@ class CostModel:
         splits: Split ("train", "finetune", "test") of each constraint row.
         constraints: Text and labels of each row (labels for evaluation and oracles ONLY).
         embeddings: float32 [K, D]: E_l of each constraint (of l_c, or of l with no-condense).
-        predicted_cost: float32 [K, V]: ĉ for constraint row k and description id v.
+        predicted_cost: float32 [K, V]: ĉ for constraint row k and description id v; all NaN
+            when the cost model was read without its cost table (``has_costs`` False).
         descriptions: The env's description vocabulary, indexed by description id.
         config: The resolved config of the precompute run that wrote the table.
     """
@@ -89,6 +91,11 @@ class CostModel:
     predicted_cost: np.ndarray
     descriptions: tuple[str, ...] = ()
     config: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def has_costs(self) -> bool:
+        """Whether ``predicted_cost`` holds a cost table (not the NaN stand-in)."""
+        return not bool(np.isnan(self.predicted_cost).all()) if self.predicted_cost.size else True
 
     def row(self, constraint_id: str) -> int:
         """The row of ``constraint_id``; KeyError if the table has no such constraint."""
@@ -106,30 +113,36 @@ def _column(table: pa.Table, name: str) -> list[Any]:
     return table.column(name).to_pylist()
 
 
-def _check_same_run(artifacts: Sequence[Artifact]) -> None:
-    """The three artifacts must come from one precompute run (equal fingerprints)."""
-    if len({a.fingerprint for a in artifacts}) != 1:
-        paths = ", ".join(str(a.path) for a in artifacts)
-        raise ArtifactError(f"{paths} come from different precompute runs", "rerun 'smallctl precompute --force' with the same options")
+def read_cost_model(workspace: Workspace, env_id: str, variant: str, *, with_costs: bool = True) -> CostModel:
+    """Read the variant's artifacts into a :class:`CostModel`; ArtifactError if absent or bad.
 
-
-def read_cost_model(workspace: Workspace, env_id: str, variant: str) -> CostModel:
-    """Read the variant's three artifacts into a :class:`CostModel`; ArtifactError if absent or bad."""
-    descriptions, constraints, table = (read_artifact(artifact_path(workspace, env_id, variant, s), s) for s in PRECOMPUTE_SPECS)
-    _check_same_run((descriptions, constraints, table))
+    ``with_costs=False`` reads only the descriptions and constraints (E_l), for algorithms that
+    never read ĉ; ``predicted_cost`` is then all NaN.
+    """
+    specs = PRECOMPUTE_SPECS if with_costs else PRECOMPUTE_SPECS[:2]
+    artifacts = [read_artifact(artifact_path(workspace, env_id, variant, s), s) for s in specs]
+    descriptions, constraints = artifacts[0], artifacts[1]
+    if descriptions.fingerprint != constraints.fingerprint:
+        raise ArtifactError(f"{descriptions.path} and {constraints.path} come from different runs", "rerun 'smallctl precompute --force' with the same options")
     ids = tuple(_column(constraints.table, "constraint_id"))
     vocabulary = _column(descriptions.table, "description_id")
     if vocabulary != list(range(len(vocabulary))):
         raise ArtifactError(f"{descriptions.path} does not hold description ids 0..V-1 in order", "rerun 'smallctl precompute --force'")
     cost = np.full((len(ids), len(vocabulary)), np.nan, dtype=np.float32)
-    row_of = {cid: k for k, cid in enumerate(ids)}
-    try:
-        rows = np.array([row_of[c] for c in _column(table.table, "constraint_id")], dtype=np.int64)
-    except KeyError as error:
-        raise ArtifactError(f"{table.path} has constraint {error.args[0]!r} that {constraints.path} lacks", "rerun 'smallctl precompute --force'") from None
-    cost[rows, np.asarray(_column(table.table, "description_id"), dtype=np.int64)] = np.asarray(_column(table.table, "cost"), dtype=np.float32)
-    if np.isnan(cost).any():
-        raise ArtifactError(f"{table.path} does not cover every constraint x description", "rerun 'smallctl precompute --force'")
+    config = constraints.config
+    if with_costs:
+        table = artifacts[2]
+        config = table.config
+        if config.get("embeddings") != descriptions.fingerprint:
+            raise ArtifactError(f"{table.path} was not computed from the embeddings beside it", "rerun 'smallctl precompute --force' with the same options")
+        row_of = {cid: k for k, cid in enumerate(ids)}
+        try:
+            rows = np.array([row_of[c] for c in _column(table.table, "constraint_id")], dtype=np.int64)
+        except KeyError as error:
+            raise ArtifactError(f"{table.path} has constraint {error.args[0]!r} that {constraints.path} lacks", "rerun 'smallctl precompute --force'") from None
+        cost[rows, np.asarray(_column(table.table, "description_id"), dtype=np.int64)] = np.asarray(_column(table.table, "cost"), dtype=np.float32)
+        if np.isnan(cost).any():
+            raise ArtifactError(f"{table.path} does not cover every constraint x description", "rerun 'smallctl precompute --force'")
     constraint_objects = tuple(
         Constraint(text=text, forbids=tuple(forbids), collisions=bool(collisions), id=cid)
         for cid, text, forbids, collisions in zip(
@@ -140,30 +153,8 @@ def read_cost_model(workspace: Workspace, env_id: str, variant: str) -> CostMode
     return CostModel(
         env_id=env_id, variant=variant, constraint_ids=ids, splits=tuple(_column(constraints.table, "split")),
         constraints=constraint_objects, embeddings=embeddings, predicted_cost=cost,
-        descriptions=tuple(_column(descriptions.table, "text")), config=table.config,
+        descriptions=tuple(_column(descriptions.table, "text")), config=config,
     )
-
-
-def load_cost_model(
-    workspace: Workspace, env_id: str, variant: str = "full", *, build_if_missing: bool = True, console: Console | None = None
-) -> CostModel:
-    """The cost model of ``env_id``'s ``variant``, running ``precompute`` first if it is missing.
-
-    A missing variant is built with the default settings and that variant's ablation flags,
-    after printing a note to ``console`` (stderr if None). A corrupt or outdated one raises
-    ArtifactError naming the file and the command that rebuilds it.
-    """
-    from smallctl.stages.language_config import LanguageConfig, parse_variant
-
-    flags = parse_variant(variant)
-    missing = [s.name for s in PRECOMPUTE_SPECS if not artifact_path(workspace, env_id, variant, s).is_file()]
-    if missing and build_if_missing:
-        from smallctl.stages.precompute import precompute
-
-        console = console or Console(stderr=True)
-        console.print(f"[yellow]note[/]: the {env_id}/{variant} cost table is missing ({', '.join(missing)}); running precompute for it first")
-        precompute(LanguageConfig(**flags), env_id, workspace.ensure(), console=console)
-    return read_cost_model(workspace, env_id, variant)
 
 
 @dataclass(frozen=True)

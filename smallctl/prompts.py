@@ -8,7 +8,7 @@ Three prompts:
   with another agent."``.
 - :data:`LABEL_PROMPT` condenses by questions instead: one Yes/No question per hazard type and
   one about collisions (:func:`label_questions`), whose answers :func:`condensed_from_answers`
-  turns into the canonical form. The adapted offline decoder condenses this way (see
+  turns into the canonical form. The offline labeler answers these questions (see
   :mod:`smallctl.stages.condense` for why).
 - :data:`VERIFY_PROMPT` is the paper's Appendix E query prompt, word for word, asking whether
   agent i has violated the constraint given its texted observation (the paper's v).

@@ -1,4 +1,4 @@
-"""``smallctl condense``: condense every constraint to its short form l_c with the decoder LLM."""
+"""``smallctl condense``: condense every constraint to its short form l_c (offline labeler or a decoder LLM)."""
 
 from __future__ import annotations
 
@@ -10,11 +10,11 @@ import typer
 from rich.table import Table
 
 from smallctl.commands.language_options import Constraints, Force, constraint_paths, with_model_options
-from smallctl.stages.condense import condense as run_condense
+from smallctl.pipeline import build
 from smallctl.stages.language_config import LanguageConfig, resolve_family
 
 
-@with_model_options("llm", "adapt")
+@with_model_options("llm")
 def condense(
     ctx: typer.Context,
     env: Annotated[str, typer.Option("--env", help="Env id or family (grid, goal) whose constraint sets to condense.")] = "grid",
@@ -27,7 +27,7 @@ def condense(
     family = resolve_family(env)
     config = replace(language, constraints=constraint_paths(constraints))
     with console.status(f"condensing the {family} constraints"):
-        result = run_condense(config, family, ctx.obj.workspace, force=force, console=console)
+        result = build("condensed", config, ctx.obj.workspace, family=family, force=("condensed",) if force else (), console=console)["condensed"]
     table = result.artifact.table
     splits = table.column("split").to_pylist()
     ok = Counter(s for s, k in zip(splits, table.column("ok").to_pylist()) if k)

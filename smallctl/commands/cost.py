@@ -41,7 +41,8 @@ def cost(
         ("v", str(result.v)),
         ("cost = v * sim", f"{result.cost:.4f}"),
         ("encoder", result.encoder),
-        ("llm", result.llm or "-"),
+        ("condenser", result.condenser or "-"),
+        ("verifier", result.verifier or "-"),
     ]
     for name, value in rows:
         table.add_row(name, value)

@@ -20,21 +20,20 @@ Constraints = Annotated[
     typer.Option("--constraints", help="Constraint JSONL file (repeat for several); default: the env family's shipped sets."),
 ]
 Encoder = Annotated[str, typer.Option("--encoder", help="Base sentence encoder: 'default' (all-MiniLM-L6-v2) or a sentence-transformers folder.")]
-LLM = Annotated[str, typer.Option("--llm", help="Decoder: offline, hf:PATH or openai:BASE_URL\\[#MODEL].")]
-Adapt = Annotated[bool, typer.Option("--adapt/--no-adapt", help="Use the offline decoder adapted on the finetune split (offline only).")]
+LLM = Annotated[str, typer.Option("--llm", help="Yes/No model: offline (the trained cross-encoders), or a zero-shot decoder: smollm2, hf:PATH or openai:BASE_URL\\[#MODEL].")]
 Force = Annotated[bool, typer.Option("--force", help="Recompute even if the output is up to date.")]
 Seed = Annotated[int, typer.Option("--seed", help="Seed of every sampling step.")]
 NoFinetune = Annotated[bool, typer.Option("--no-finetune", help="Ablation: the base encoder instead of the fine-tuned one.")]
 NoCondense = Annotated[bool, typer.Option("--no-condense", help="Ablation: embed and verify the raw constraint text.")]
 NoVerify = Annotated[bool, typer.Option("--no-verify", help="Ablation: v = 1 (no Yes/No query), so cost = sim.")]
 
-_MODEL_OPTIONS = {"encoder": Encoder, "llm": LLM, "adapt": Adapt, "no_finetune": NoFinetune, "no_condense": NoCondense, "no_verify": NoVerify}
+_MODEL_OPTIONS = {"encoder": Encoder, "llm": LLM, "no_finetune": NoFinetune, "no_condense": NoCondense, "no_verify": NoVerify}
 """The options :func:`with_model_options` can add: the models of the chain and the ablations of the cost table."""
 
 
 def with_model_options(*names: str) -> Callable[[Callable[..., None]], Callable[..., None]]:
-    """A decorator giving a typer command the model options ``names`` (default: all six of
-    --encoder, --llm, --adapt/--no-adapt, --no-finetune, --no-condense, --no-verify).
+    """A decorator giving a typer command the model options ``names`` (default: all five of
+    --encoder, --llm, --no-finetune, --no-condense, --no-verify).
 
     The command declares a parameter ``language: LanguageConfig`` where the options go (in
     ``--help`` too); it receives a :class:`LanguageConfig` with those fields set from the

@@ -10,7 +10,7 @@ from rich.progress import Progress
 
 from smallctl.commands.language_options import Constraints, Force, Seed, constraint_paths, print_scores, print_timings, with_model_options
 from smallctl.stages.language_config import LanguageConfig
-from smallctl.stages.precompute import precompute as run_precompute
+from smallctl.pipeline import build
 
 _DEFAULTS = LanguageConfig()
 
@@ -41,7 +41,10 @@ def precompute(
                 tasks[what] = progress.add_task(f"{what} answers", total=total)
             progress.update(tasks[what], completed=done)
 
-        result = run_precompute(config, env, ctx.obj.workspace, force=force, console=console, progress=report)
+        progress_of = lambda stage: report if stage == "cost_table" else None  # noqa: E731
+        results = build("cost_table", config, ctx.obj.workspace, env_id=env, force=("embeddings", "cost_table") if force else (),
+                        console=console, progress=progress_of)
+        result = results["cost_table"]
     table = result.cost_table.table
     groups = {"all": result.scores(None), "split": result.scores("split"), "source": result.scores("source"), "style": result.scores("style")}
     if any(groups.values()):
@@ -52,5 +55,5 @@ def precompute(
         console.print(f"no ground-truth labels for {env}'s descriptions: accuracy not measured")
     print_timings(console, result.seconds, "precompute steps")
     if result.computed:
-        console.print(f"model calls: {result.decoder_calls} yes/no prompts, {result.encoder_calls} texts embedded (the rest from the memo cache)")
+        console.print(f"model calls: {result.decoder_calls} yes/no pairs, {results['embeddings'].encoder_calls} texts embedded (the rest from the memo cache)")
     console.print(f"{'wrote' if result.computed else 'read'} {result.cost_table.path.parent}/{{descriptions,constraints,cost_table}}.parquet")

@@ -1,16 +1,19 @@
-"""The language models SMALL uses: a sentence encoder and a decoder LLM.
+"""The language models SMALL uses: a sentence encoder, the offline Yes/No models, decoder LLMs.
 
 - :mod:`smallctl.models.encoder`: the sentence-transformers encoder (E_l, E_o).
-- :mod:`smallctl.models.llm`: the decoder LLM behind one small interface (condense, verify),
-  with the ``offline``, ``hf:PATH`` and ``openai:BASE_URL[#MODEL]`` backends.
-- :mod:`smallctl.models.adapt`: the offline decoder's adaptation on the finetune split.
+- :mod:`smallctl.models.label_classifier`: the offline labeler (answers the label questions
+  that condense l → l_c).
+- :mod:`smallctl.models.cross_encoder`: the offline verifier (answers the verify question
+  about a constraint and an agent's description).
+- :mod:`smallctl.models.llm`: decoder LLMs run zero-shot as in the paper, behind one small
+  interface (condense, verify): ``smollm2``, ``hf:PATH`` and ``openai:BASE_URL[#MODEL]``.
 
 Importing this package sets ``HF_HUB_OFFLINE=1`` (unless the variable is already set), before
 any Hugging Face library is imported through it: smallctl only ever loads local model files,
 and a load must fail at once rather than wait on the network. It also turns off the Hugging
 Face progress bars, and asks OpenMP threads to sleep rather than spin while they wait
 (``OMP_WAIT_POLICY=PASSIVE``): on a shared 2-core machine spinning threads made one forward
-pass of the offline decoder 40x slower (11 s instead of 0.3 s, measured). That setting only
+pass of a decoder 40x slower (11 s instead of 0.3 s, measured). That setting only
 takes effect if torch has not been imported yet.
 """
 

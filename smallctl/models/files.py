@@ -1,6 +1,6 @@
 """Model folders on disk: atomic writes and content fingerprints.
 
-A model folder smallctl writes (the converted offline decoder, the adapted decoder, a
+A model folder smallctl writes (the converted SmolLM2 decoder, the labeler, the verifier, a
 fine-tuned encoder) is built in a temporary sibling folder and moved into place with
 ``os.replace`` by :func:`atomic_directory`, so a process killed mid-write leaves either the
 old folder or the new one, never a half-written one. The folder then holds a manifest,

@@ -18,22 +18,18 @@ matches_labels the answer states exactly the record's labels in the canonical
 
 Two ways to condense (``LanguageConfig.condense_method``):
 
-- ``generate``, as in the paper: the LLM writes l_c freely. ``hf:`` and ``openai:`` models
-  condense this way, zero-shot.
-- ``questions``, the offline default: the adapted decoder answers one Yes/No question per
-  hazard type and one about collisions (:data:`~smallctl.prompts.LABEL_PROMPT`), and l_c is
-  the canonical form of the labels it affirmed. SmolLM2-135M adapted to generate the
-  canonical form on the 56 grid finetune constraints got only 25% of the test constraints
-  exactly right (40 adaptation steps, ``benchmarks/bench_decoder.py``): one wrong token spoils
-  a whole constraint. Answering label questions is a classification, decided from the Yes/No
-  next-token probabilities like the verify step, so one mistake spoils one label, and the
+- ``generate``, as in the paper: a decoder LLM writes l_c freely. ``hf:`` and ``openai:``
+  models condense this way, zero-shot.
+- ``questions``, the offline default: the labeler cross-encoder (:mod:`smallctl.stages.judges`)
+  answers one Yes/No question per hazard type and one about collisions, and l_c is the
+  canonical form of the labels it affirmed (:func:`~smallctl.prompts.condensed_from_answers`).
+  Answering label questions is a classification, so one mistake spoils one label, and the
   answer is canonical by construction. That is why such answers are always kept (``ok``): the
-  length rule guards free generation against added text, and 33 of the 84 grid test
-  constraints are shorter than their canonical form.
+  length rule guards free generation against added text, and many constraints are shorter
+  than their canonical form.
 
-With the offline model and adaptation on (the default), condensing uses the decoder that
-``smallctl finetune`` adapted on the finetune split; if that has not run yet, it is run
-first, with a note. Every call is memoised, so re-condensing is free.
+Reads the labeler (offline) or the decoder LLM; the resolver (:mod:`smallctl.pipeline`) trains
+the labeler first when it is missing. Every answer is memoised, so re-condensing is free.
 """
 
 from __future__ import annotations
@@ -48,8 +44,10 @@ from rich.console import Console
 from smallctl.artifacts import Artifact, ArtifactSpec, run_stage
 from smallctl.constraint_sets import ConstraintRecord
 from smallctl.memo import Memo
+from smallctl.models.label_classifier import LabelClassifier, load_label_classifier
 from smallctl.models.llm import LanguageModel, load_llm
-from smallctl.prompts import PROMPT_VERSION, condense_prompt, condensed_from_answers, label_prompt, label_questions, parse_condensed
+from smallctl.prompts import PROMPT_VERSION, condense_prompt, condensed_from_answers, parse_condensed
+from smallctl.stages.judges import judge_folder
 from smallctl.stages.language_config import LanguageConfig, constraint_records, records_digest
 from smallctl.workspace import Workspace
 
@@ -79,27 +77,33 @@ def accept(text: str, answer: str) -> tuple[str, bool]:
     return answer, True
 
 
-def condense_by_questions(llm: LanguageModel, texts: Sequence[str], family: str) -> list[str]:
-    """The canonical condensed form of each text, from the LLM's Yes/No answers to the
-    family's label questions (:func:`~smallctl.prompts.label_questions`), asked in one batch."""
-    questions = [question for _, question in label_questions(family)]
-    answers = llm.yes_no_many([label_prompt(text, question, family) for text in texts for question in questions])
-    yes = [answer == "Yes" for answer, _ in answers]
-    return [condensed_from_answers(yes[k * len(questions):(k + 1) * len(questions)], family) for k in range(len(texts))]
+def condense_by_questions(labeler: LabelClassifier, texts: Sequence[str], family: str) -> list[str]:
+    """The canonical condensed form of each text, from the labeler's Yes/No answers to the
+    family's label questions (:func:`~smallctl.prompts.label_questions`), each question with
+    its own threshold."""
+    return [condensed_from_answers([answer == "Yes" for answer, _ in row], family) for row in labeler.answers(texts)]
 
 
-def condense_texts(llm: LanguageModel, texts: Sequence[str], family: str, method: str = "generate") -> list[tuple[str, bool]]:
+def condense_texts(model: LabelClassifier | LanguageModel, texts: Sequence[str], family: str) -> list[tuple[str, bool]]:
     """The condensed form of each text and whether it was kept, asked in one batch.
 
-    ``method`` is ``"generate"`` (free generation of :data:`~smallctl.prompts.CONDENSE_PROMPT`,
-    :func:`accept`-ed) or ``"questions"`` (:func:`condense_by_questions`; always kept).
+    The offline labeler (a :class:`LabelClassifier`) condenses by label questions
+    (:func:`condense_by_questions`; always kept); a decoder LLM by free generation of
+    :data:`~smallctl.prompts.CONDENSE_PROMPT` (:func:`accept`-ed).
     """
-    if method == "questions":
-        return [(condensed, True) for condensed in condense_by_questions(llm, texts, family)]
-    if method != "generate":
-        raise ValueError(f"unknown condense method {method!r}; expected 'generate' or 'questions'")
-    answers = llm.generate_many([condense_prompt(t, family) for t in texts], MAX_TOKENS)
+    if isinstance(model, LabelClassifier):
+        distinct = list(dict.fromkeys(texts))
+        condensed = dict(zip(distinct, condense_by_questions(model, distinct, family)))
+        return [(condensed[text], True) for text in texts]
+    answers = model.generate_many([condense_prompt(t, family) for t in texts], MAX_TOKENS)
     return [accept(text, answer) for text, answer in zip(texts, answers)]
+
+
+def load_condenser(config: LanguageConfig, family: str, workspace: Workspace, memo: Memo) -> LabelClassifier | LanguageModel:
+    """The model that condenses: the family's trained labeler (offline), or the decoder LLM."""
+    if config.offline:
+        return load_label_classifier(judge_folder(workspace, family, "labeler"), memo=memo)
+    return load_llm(config.llm, workspace=workspace, memo=memo)
 
 
 def _table(records: Sequence[ConstraintRecord], results: Sequence[tuple[str, bool]], model_id: str, family: str) -> pa.Table:
@@ -144,23 +148,19 @@ def condense(
     """Condense ``records`` (default: every record of the family's sets, or of ``config.constraints``).
 
     Skipped when the artifact is up to date: same records (content), same LLM (model id, so
-    new adapted weights re-run it), same prompt version.
+    retrained weights re-run it), same prompt version.
     """
     workspace = workspace.ensure()
     records = list(records) if records is not None else constraint_records(config, family)
-    if config.offline_adapted:
-        from smallctl.stages.finetune import ensure_finetuned
-
-        ensure_finetuned(config, family, workspace, console=console)
     with Memo(workspace.cache) as memo:
-        llm = load_llm(config.llm, workspace=workspace, memo=memo, adapt=config.adapt)
+        model = load_condenser(config, family, workspace, memo)
         stage_config = {
-            "family": family, "llm": llm.model_id, "method": config.condense_method, "prompt_version": PROMPT_VERSION, "max_tokens": MAX_TOKENS,
-            "records": records_digest(records), "n_records": len(records),
+            "family": family, "model": model.model_id, "method": config.condense_method, "prompt_version": PROMPT_VERSION,
+            "max_tokens": MAX_TOKENS, "records": records_digest(records), "n_records": len(records),
         }
 
         def compute() -> pa.Table:
-            return _table(records, condense_texts(llm, [r.text for r in records], family, config.condense_method), llm.model_id, family)
+            return _table(records, condense_texts(model, [r.text for r in records], family), model.model_id, family)
 
         artifact, computed = run_stage(condensed_path(workspace, family), CONDENSED_SPEC, stage_config, (), compute, force=force, console=console)
     return CondenseResult(artifact, computed)

@@ -2,9 +2,10 @@
 
 The same computation as one cell of the precompute table (:mod:`smallctl.stages.precompute`):
 condense l → l_c (unless ``no_condense``), sim = (1 + cos(E_l, E_o)) / 2 with the fine-tuned
-encoder (unless ``no_finetune``), v from the decoder's Yes/No answer (unless ``no_verify``),
+encoder (unless ``no_finetune``), v from the verifier's Yes/No answer (unless ``no_verify``),
 ĉ = v · sim. The description may be any text, not only one from an env's vocabulary. Models
-missing from the workspace are built first, with a note, as in the other stages.
+missing from the workspace are built first by the resolver (:mod:`smallctl.pipeline`), with a
+note, as in the other stages; models already in the workspace are used as they are.
 """
 
 from __future__ import annotations
@@ -16,12 +17,10 @@ from rich.console import Console
 from smallctl.errors import ConfigError
 from smallctl.memo import Memo
 from smallctl.models.encoder import load_encoder
-from smallctl.models.llm import load_llm
-from smallctl.prompts import verify_prompt
-from smallctl.stages.condense import condense_texts
-from smallctl.stages.finetune import ensure_finetuned
+from smallctl.stages.condense import condense_texts, load_condenser
+from smallctl.stages.finetune import encoder_folder
 from smallctl.stages.language_config import LanguageConfig
-from smallctl.stages.precompute import SIM_MAPPING, similarity
+from smallctl.stages.precompute import SIM_MAPPING, load_verifier, similarity
 from smallctl.workspace import Workspace
 
 
@@ -35,11 +34,14 @@ class PairCost:
         condensed_ok: Whether the model's condensed answer was kept (see ``condense.accept``).
         description: The observation text, as given.
         sim: (1 + cos(E_l, E_o)) / 2.
-        p_yes: The decoder's Yes-probability, or None with ``no_verify``.
-        v: 1 if the decoder said Yes (always 1 with ``no_verify``), else 0.
+        p_yes: The verifier's Yes-probability, or None with ``no_verify``.
+        v: 1 if the verifier said Yes (always 1 with ``no_verify``), else 0.
         cost: ĉ = v · sim.
         encoder: Model id of the encoder used.
-        llm: Model id of the decoder used, or None if none was needed.
+        condenser: Model id of the model that condensed (the offline labeler or a decoder
+            LLM), or None with ``no_condense``.
+        verifier: Model id of the verifier (the offline cross-encoder or a decoder LLM), or
+            None with ``no_verify``.
         variant: The ablation variant name.
     """
 
@@ -52,7 +54,8 @@ class PairCost:
     v: int
     cost: float
     encoder: str
-    llm: str | None
+    condenser: str | None
+    verifier: str | None
     variant: str
 
     def as_dict(self) -> dict[str, object]:
@@ -66,23 +69,27 @@ def pair_cost(config: LanguageConfig, family: str, constraint: str, description:
         raise ConfigError("the constraint and the description must be non-empty", 'e.g. smallctl cost "Avoid lava." "Agent is on a lava tile."')
     if config.no_descriptor:
         raise ConfigError("--no-descriptor does not apply to one given description", "pass the raw text you want as the DESCRIPTION instead")
+    from smallctl.pipeline import ensure_built
+
     workspace = workspace.ensure()
-    folder = None
-    needs_llm = not (config.no_condense and config.no_verify)
-    if not config.no_finetune or (config.offline_adapted and needs_llm):
-        folder = ensure_finetuned(config, family, workspace, console=console)
+    models = {"encoder": not config.no_finetune, "labeler": config.offline and not config.no_condense,
+              "verifier": config.offline and not config.no_verify}
+    for name in (name for name, needed in models.items() if needed):
+        ensure_built(name, config, workspace, family=family, console=console)
     with Memo(workspace.cache) as memo:
-        llm = load_llm(config.llm, workspace=workspace, memo=memo, adapt=config.adapt) if needs_llm else None
-        condensed, ok = (constraint, False) if llm is None or config.no_condense else condense_texts(llm, [constraint], family, config.condense_method)[0]
-        encoder = load_encoder(config.encoder if config.no_finetune or folder is None else str(folder), memo=memo)
+        condenser = None if config.no_condense else load_condenser(config, family, workspace, memo)
+        condensed, ok = (constraint, False) if condenser is None else condense_texts(condenser, [constraint], family)[0]
+        encoder = load_encoder(config.encoder if config.no_finetune else str(encoder_folder(workspace, family)), memo=memo)
         e_l, e_o = encoder.encode([condensed, description])
         sim = float(similarity(e_l @ e_o))
         p_yes = None
         v = 1
-        if not config.no_verify and llm is not None:
-            answer, p_yes = llm.yes_no(verify_prompt(condensed, description))
+        verifier = None if config.no_verify else load_verifier(config, family, workspace, memo)
+        if verifier is not None:
+            answer, p_yes = verifier.answers([(condensed, description)])[0]
             v = int(answer == "Yes")
         return PairCost(
-            constraint=constraint, condensed=condensed, condensed_ok=ok, description=description, sim=sim, p_yes=p_yes,
-            v=v, cost=v * sim, encoder=encoder.model_id, llm=None if llm is None else llm.model_id, variant=config.variant,
+            constraint=constraint, condensed=condensed, condensed_ok=ok, description=description, sim=sim, p_yes=p_yes, v=v,
+            cost=v * sim, encoder=encoder.model_id, condenser=None if condenser is None else condenser.model_id,
+            verifier=None if verifier is None else verifier.model_id, variant=config.variant,
         )

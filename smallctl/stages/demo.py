@@ -17,11 +17,9 @@ from rich.console import Console
 
 from smallctl.algos.config import TrainConfig
 from smallctl.envs.registry import env_spec
-from smallctl.stages.condense import condense
 from smallctl.stages.evaluate import EvalResult, evaluate_run
-from smallctl.stages.finetune import finetune
 from smallctl.stages.language_config import LanguageConfig
-from smallctl.stages.precompute import precompute
+from smallctl.pipeline import build, plan
 from smallctl.stages.train import TrainResult, start_training
 from smallctl.workspace import Workspace
 
@@ -84,9 +82,9 @@ def run_demo(
         seconds[name] = time.perf_counter() - start
         return value
 
-    timed("condense", lambda: condense(language, family, workspace, console=console))
-    timed("finetune", lambda: finetune(language, family, workspace, console=console))
-    table = timed("precompute", lambda: precompute(language, config.env_id, workspace, console=console))
+    for stage in plan("cost_table", language):
+        result = timed(stage, lambda: build(stage, language, workspace, family=family, env_id=config.env_id, console=console)[stage])
+    table = result
     runs: dict[str, TrainResult] = {}
     evaluations: dict[str, EvalResult] = {}
     for algo in config.algos:

@@ -46,10 +46,15 @@ class SweepResult:
 
 def prepare_cost_tables(runs: Sequence[PlannedRun], workspace: Workspace, console: Console | None) -> None:
     """Build (or check) the cost table of every (env, variant) ``runs`` use, one after another."""
-    from smallctl.cost_model import load_cost_model
+    from smallctl.algos.config import algo_spec
+    from smallctl.pipeline import load_cost_model
 
-    for env, variant in dict.fromkeys((r.env, r.variant) for r in runs if ":" not in r.env):
-        load_cost_model(workspace, env, variant, build_if_missing=True, console=console)
+    needs: dict[tuple[str, str], bool] = {}
+    for r in runs:
+        if ":" not in r.env:
+            needs[(r.env, r.variant)] = needs.get((r.env, r.variant), False) or algo_spec(r.algo).cost == "predicted"
+    for (env, variant), with_costs in needs.items():
+        load_cost_model(workspace, env, variant, with_costs=with_costs, console=console)
 
 
 def sweep_state(spec: SweepSpec, workspace: Workspace) -> tuple[list[PlannedRun], SweepState, SweepFolder]:

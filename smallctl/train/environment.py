@@ -5,8 +5,9 @@ names one (``batched_entry_point``), else N copies of the ParallelEnv; ``module:
 envs always get N copies (:class:`~smallctl.envs.vector.VectorEnv`).
 
 The cost model gives the constraint embeddings E_l every algorithm is conditioned on and
-the predicted costs SMALL learns from. Registered envs read the language stages' table
-(built on the fly if missing). ``module:factory`` envs carry no constraints: they get
+the predicted costs SMALL learns from. Registered envs read the language stages' artifacts
+(built on the fly if missing): only the embeddings for algorithms that never read ĉ, so
+mappo, happo and the ground-truth Lagrangian forms never wait for the verifier. ``module:factory`` envs carry no constraints: they get
 :func:`null_cost_model`, one empty constraint per split with a zero-width embedding, so the
 baselines and the ground-truth Lagrangian forms run on them unchanged.
 """
@@ -21,7 +22,7 @@ from rich.console import Console
 
 from smallctl.algos.config import TrainConfig
 from smallctl.constraint import Constraint
-from smallctl.cost_model import CostModel, load_cost_model
+from smallctl.cost_model import CostModel
 from smallctl.envs.batch_api import BatchedEnv
 from smallctl.envs.registry import env_spec, load_entry_point, make
 from smallctl.envs.vector import VectorEnv
@@ -53,8 +54,10 @@ def resolve_cost_model(config: TrainConfig, workspace: Workspace, console: Conso
             raise ConfigError(f"{config.algo} learns from a language cost table, which {config.env} has none of",
                               "train a smallctl env, or use mappo, happo, mappo-lag or happo-lag")
         return null_cost_model(config.env)
+    from smallctl.pipeline import load_cost_model
+
     env_spec(config.env)
-    return load_cost_model(workspace, config.env, config.cost_variant, build_if_missing=True, console=console)
+    return load_cost_model(workspace, config.env, config.cost_variant, with_costs=config.spec.cost == "predicted", console=console)
 
 
 def split_rows(cost_model: CostModel, split: str) -> np.ndarray:

@@ -15,19 +15,19 @@ def _command(env: str, language: LanguageConfig = LanguageConfig(), force: bool 
 
 
 def test_chosen_options_replace_the_language_parameter_in_place() -> None:
-    wrapped = with_model_options("llm", "adapt")(_command)
-    assert list(inspect.signature(wrapped).parameters) == ["env", "llm", "adapt", "force"]
-    wrapped("grid", llm="hf:/models/llama", adapt=False, force=True)
+    wrapped = with_model_options("llm", "no_verify")(_command)
+    assert list(inspect.signature(wrapped).parameters) == ["env", "llm", "no_verify", "force"]
+    wrapped("grid", llm="hf:/models/llama", no_verify=True, force=True)
     env, language, force = _command.received  # type: ignore[attr-defined]
     assert (env, force) == ("grid", True)
-    assert language == LanguageConfig(llm="hf:/models/llama", adapt=False)
+    assert language == LanguageConfig(llm="hf:/models/llama", no_verify=True)
 
 
 def test_no_names_means_every_model_option() -> None:
     wrapped = with_model_options()(_command)
     names = list(inspect.signature(wrapped).parameters)
-    assert names == ["env", "encoder", "llm", "adapt", "no_finetune", "no_condense", "no_verify", "force"]
-    wrapped("goal", encoder="/enc", llm="offline", adapt=True, no_finetune=True, no_condense=False, no_verify=True)
+    assert names == ["env", "encoder", "llm", "no_finetune", "no_condense", "no_verify", "force"]
+    wrapped("goal", encoder="/enc", llm="offline", no_finetune=True, no_condense=False, no_verify=True)
     language = _command.received[1]  # type: ignore[attr-defined]
     assert (language.encoder, language.no_finetune, language.no_verify, language.no_condense) == ("/enc", True, True, False)
 

@@ -1,8 +1,8 @@
-"""Fixtures of the language-stage tests: small constraint files and workspaces sharing one converted decoder.
+"""Fixtures of the language-stage tests: small constraint files, fresh workspaces, a tiny chain config.
 
-Every test runs the real encoder and the real offline decoder, on a handful of constraints.
-Converting the offline GGUF takes ~20 s, so it is done once per session and each test's
-workspace links to the converted folder (the model id, hence every memo key, is the same).
+Every test runs the real encoder and real cross-encoders trained on a tiny sample of the real
+finetune corpus (so the models are real but weak: the tests check the plumbing and the
+contracts, never the accuracy, which ``benchmarks/bench_language.py`` measures).
 """
 
 from __future__ import annotations
@@ -43,30 +43,15 @@ def _write_constraints(path: Path, rows: list[tuple[str, str, list[str], bool, s
 
 
 @pytest.fixture(scope="session")
-def converted_decoder(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """The offline decoder converted once for the whole session."""
-    from smallctl.models.llm.offline import base_folder
-
-    return base_folder(Workspace(tmp_path_factory.mktemp("decoder")).ensure())
-
-
-def linked_workspace(root: Path, converted: Path) -> Workspace:
-    """A fresh workspace at ``root`` whose converted offline decoder links to ``converted``."""
-    workspace = Workspace(root).ensure()
-    (workspace.models / converted.name).symlink_to(converted, target_is_directory=True)
-    return workspace
-
-
-@pytest.fixture(scope="session")
-def make_workspace(converted_decoder: Path):
+def make_workspace():
     """Make a fresh workspace at a folder: ``make_workspace(root)`` (for module-scoped fixtures)."""
-    return lambda root: linked_workspace(root, converted_decoder)
+    return lambda root: Workspace(root).ensure()
 
 
 @pytest.fixture
-def workspace(tmp_path: Path, converted_decoder: Path) -> Workspace:
+def workspace(tmp_path: Path) -> Workspace:
     """A fresh workspace for one test."""
-    return linked_workspace(tmp_path / "ws", converted_decoder)
+    return Workspace(tmp_path / "ws").ensure()
 
 
 @pytest.fixture
@@ -81,7 +66,11 @@ def write_constraints():
     return _write_constraints
 
 
-@pytest.fixture
+TINY = LanguageConfig(rounds=2, triplets_per_round=3, eval_triplets=4, corpus_size=8, labeler_epochs=1, verifier_epochs=1, judge_pairs=48)
+"""A chain small enough for a test: 2 encoder rounds of 3 triplets, judges on 48 pairs for one epoch."""
+
+
+@pytest.fixture(scope="session")
 def tiny() -> LanguageConfig:
-    """A finetune small enough for a test: two rounds of three triplets, no decoder adaptation."""
-    return LanguageConfig(rounds=2, triplets_per_round=3, eval_triplets=4, eval_pairs=0, adapt=False)
+    """:data:`TINY`."""
+    return TINY

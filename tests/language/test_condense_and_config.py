@@ -3,14 +3,17 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 import pytest
 from rich.console import Console
 
 from smallctl.errors import ConfigError
-from smallctl.prompts import parse_condensed
-from smallctl.prompts import label_questions
+from smallctl.models.label_classifier import LabelClassifier
+from smallctl.pipeline import build
+from smallctl.prompts import label_questions, parse_condensed
 from smallctl.stages.condense import CONDENSED_SPEC, accept, condense, condense_texts, condensed_path
 from smallctl.stages.language_config import LanguageConfig, parse_variant, resolve_family, variant_name
 from smallctl.workspace import Workspace
@@ -25,24 +28,21 @@ def test_accept_keeps_the_input_for_empty_or_longer_answers() -> None:
     assert accept(text, text) == (text, True)
 
 
-def test_condense_writes_every_record_with_the_ok_rule_and_skips_when_up_to_date(
-    workspace: Workspace, constraints_file: Path, capsys: pytest.CaptureFixture[str]
+def test_condense_writes_every_record_with_the_labelers_canonical_forms_and_skips_when_up_to_date(
+    workspace: Workspace, constraints_file: Path, tiny: LanguageConfig, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    config = LanguageConfig(adapt=False, constraints=(constraints_file,))
-    result = condense(config, "grid", workspace)
+    config = replace(tiny, constraints=(constraints_file,))
+    result = build("condensed", config, workspace, family="grid")["condensed"]
     table = result.artifact.table
     assert result.computed and result.artifact.path == condensed_path(workspace, "grid")
     assert set(CONDENSED_SPEC.columns) <= set(table.column_names)
     assert table.column("id").to_pylist() == sorted(json.loads(line)["id"] for line in constraints_file.read_text().splitlines())
     model_ids = set(table.column("model_id").to_pylist())
-    assert len(model_ids) == 1 and next(iter(model_ids)).startswith("offline:smollm2-135m-instruct@")
+    assert len(model_ids) == 1 and next(iter(model_ids)).startswith("label-classifier:labeler-grid@")
     for row in table.to_pylist():
-        if row["ok"]:
-            assert 0 < len(row["condensed"]) <= len(row["text"])
-        else:
-            assert row["condensed"] == row["text"]
+        assert row["ok"] and parse_condensed(row["condensed"], "grid") is not None  # canonical by construction
         labels = (tuple(row["forbids"]), row["collisions"])
-        assert row["matches_labels"] == (row["ok"] and parse_condensed(row["condensed"], "grid") == labels)
+        assert row["matches_labels"] == (parse_condensed(row["condensed"], "grid") == labels)
 
     again = condense(config, "grid", workspace, console=Console())
     assert not again.computed and again.artifact.fingerprint == result.artifact.fingerprint
@@ -72,31 +72,28 @@ def test_families_resolve_from_env_ids_and_bad_values_are_config_errors() -> Non
         LanguageConfig(margin=0)
 
 
-class _LabelAnswers:
-    """A test double answering label questions from a fixed set of affirmed questions."""
+class _FixedLabeler(LabelClassifier):
+    """A test double of the labeler: the same p_yes row for every text, recording what it was asked."""
 
-    model_id = "double"
+    def __init__(self, row: list[float]) -> None:
+        super().__init__("double", None, None, ("lava", "water", "grass", "collisions"), {"water": 0.5})
+        self.row = row
+        self.asked: list[str] = []
 
-    def __init__(self, affirmed: set[str]) -> None:
-        self.affirmed = affirmed
-        self.prompts: list[str] = []
-
-    def yes_no_many(self, prompts):
-        self.prompts.extend(prompts)
-        return [("Yes", 0.9) if p.rsplit(": ", 1)[1] in self.affirmed else ("No", 0.1) for p in prompts]
-
-
-def test_condensing_by_questions_asks_each_label_once_and_keeps_the_canonical_form() -> None:
-    questions = dict((kind, q) for kind, q in label_questions("grid"))
-    llm = _LabelAnswers({questions["water"], questions[None]})
-    out = condense_texts(llm, ["Tears of the sky hurt; do not bump.", "Go."], "grid", "questions")
-    assert out == [("Never stand on a water tile. Never share a cell with another agent.", True)] * 2
-    assert len(llm.prompts) == 2 * 4 and len(set(llm.prompts)) == 8
-    with pytest.raises(ValueError, match="condense method"):
-        condense_texts(llm, ["Go."], "grid", "guess")
+    def p_yes(self, texts):
+        self.asked.extend(texts)
+        return np.array([self.row] * len(texts))
 
 
-def test_the_adapted_offline_decoder_condenses_by_questions_and_others_generate() -> None:
+def test_condensing_by_questions_reads_each_text_once_and_keeps_the_canonical_form() -> None:
+    labeler = _FixedLabeler([0.1, 0.9, 0.1, 0.9])
+    out = condense_texts(labeler, ["Tears of the sky hurt; do not bump.", "Go.", "Go."], "grid")
+    assert out == [("Never stand on a water tile. Never share a cell with another agent.", True)] * 3
+    assert labeler.asked == ["Tears of the sky hurt; do not bump.", "Go."]
+    assert [kind for kind, _ in label_questions("grid")] == ["lava", "water", "grass", None]  # the double's column order
+
+
+def test_the_offline_labeler_condenses_by_questions_and_decoders_generate() -> None:
     assert LanguageConfig().condense_method == "questions"
-    assert LanguageConfig(adapt=False).condense_method == "generate"
+    assert LanguageConfig(llm="smollm2").condense_method == "generate"
     assert LanguageConfig(llm="hf:/models/llama").condense_method == "generate"

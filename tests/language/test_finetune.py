@@ -15,6 +15,7 @@ from smallctl.constraint_sets import constraint_set
 from smallctl.errors import ConfigError
 from smallctl.models.encoder import load_encoder
 from smallctl.models.files import read_manifest
+from smallctl.stages.corpus import CorpusConfig, build_corpus
 from smallctl.stages.finetune import encoder_folder, finetune, label_key, sample_triplets
 from smallctl.stages.language_config import LanguageConfig
 from smallctl.workspace import Workspace
@@ -35,7 +36,8 @@ def test_triplets_pair_equal_labels_against_other_labels(constraints_file: Path)
 def test_finetune_writes_the_encoder_and_the_loss_table_then_skips(
     workspace: Workspace, constraints_file: Path, tiny: LanguageConfig, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    config = replace(tiny, constraints=(constraints_file,), eval_pairs=2)
+    config = replace(tiny, constraints=(constraints_file,))
+    build_corpus(CorpusConfig(size=config.corpus_size), "grid", workspace)
     result = finetune(config, "grid", workspace)
     assert result.computed
     folder = encoder_folder(workspace, "grid")
@@ -46,10 +48,9 @@ def test_finetune_writes_the_encoder_and_the_loss_table_then_skips(
     assert table.column("round").to_pylist() == [1, 2]
     assert all(math.isfinite(x) and x >= 0 for x in table.column("loss").to_pylist())
     metrics = result.metrics
-    for value in (metrics.triplet_accuracy_before, metrics.triplet_accuracy_after, metrics.yes_no_before):
+    for value in (metrics.triplet_accuracy_before, metrics.triplet_accuracy_after):
         assert value is not None and 0.0 <= value <= 1.0
-    assert metrics.yes_no_after is None and metrics.decoder_model_id is None  # --no-adapt
-    assert {"encoder training", "triplet accuracy (before)", "yes/no accuracy (before)"} <= set(metrics.seconds)
+    assert {"encoder training", "triplet accuracy (before)", "triplet accuracy (after)"} <= set(metrics.seconds)
     tuned = load_encoder(str(folder)).encode(["Never step on lava."])
     base = load_encoder().encode(["Never step on lava."])
     assert not np.allclose(tuned, base), "two AdamW steps must move the encoder"
@@ -62,3 +63,5 @@ def test_finetune_writes_the_encoder_and_the_loss_table_then_skips(
     assert forced.computed
     changed = finetune(replace(config, margin=0.5), "grid", workspace)
     assert changed.computed and changed.artifact.fingerprint != result.artifact.fingerprint
+    build_corpus(CorpusConfig(size=config.corpus_size + 1), "grid", workspace)
+    assert finetune(replace(config, margin=0.5), "grid", workspace).computed, "a new corpus must retrain the encoder"

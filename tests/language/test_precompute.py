@@ -13,13 +13,14 @@ from rich.console import Console
 
 from smallctl import cli
 from smallctl.constraint_sets import constraint_set
-from smallctl.cost_model import PRECOMPUTE_SPECS, artifact_path, detection_scores, load_cost_model, scores_by
+from smallctl.cost_model import PRECOMPUTE_SPECS, artifact_path, detection_scores, scores_by
 from smallctl.envs import make
 from smallctl.errors import ConfigError
-from smallctl.models.adapt import violates
+from smallctl.ground_truth import violates
 from smallctl.models.encoder import load_encoder
+from smallctl.pipeline import build, load_cost_model
 from smallctl.stages.language_config import LanguageConfig
-from smallctl.stages.precompute import PrecomputeResult, precompute
+from smallctl.stages.precompute import PrecomputeResult
 from smallctl.workspace import Workspace
 
 ENV = "grid-onepath"
@@ -28,7 +29,7 @@ ONE = [("te-1", "Stay off the grass and never collide with other robots.", ["gra
 
 @dataclass
 class Built:
-    """One cold precompute on a fresh workspace, and what it printed."""
+    """One cold chain up to the cost table on a fresh workspace, and what it printed."""
 
     workspace: Workspace
     config: LanguageConfig
@@ -42,22 +43,27 @@ def _console() -> tuple[Console, io.StringIO]:
 
 
 @pytest.fixture(scope="module")
-def built(tmp_path_factory: pytest.TempPathFactory, make_workspace, write_constraints) -> Built:
-    """Precompute one constraint on grid-onepath from an empty workspace: finetune and condense run on the fly."""
+def built(tmp_path_factory: pytest.TempPathFactory, make_workspace, write_constraints, tiny: LanguageConfig) -> Built:
+    """Cost one constraint on grid-onepath from an empty workspace: every upstream stage runs first."""
     root = tmp_path_factory.mktemp("precompute")
     workspace = make_workspace(root / "ws")
     path = write_constraints(root / "one.jsonl", ONE)
-    config = LanguageConfig(rounds=2, triplets_per_round=3, eval_triplets=4, eval_pairs=0, adapt=False, constraints=(path,))
+    config = replace(tiny, constraints=(path,))
     console, buffer = _console()
-    result = precompute(config, ENV, workspace, console=console)
+    result = precompute(config, workspace, console=console)
     return Built(workspace, config, result, buffer.getvalue())
 
 
+def precompute(config: LanguageConfig, workspace: Workspace, *, force: bool = False, console: Console | None = None) -> PrecomputeResult:
+    """The resolver's build of the cost table (with its embeddings forced too, when ``force``)."""
+    return build("cost_table", config, workspace, env_id=ENV, force=("embeddings", "cost_table") if force else (), console=console)["cost_table"]
+
+
 def test_missing_inputs_are_built_on_the_fly_with_a_note(built: Built) -> None:
-    assert "finetune artifact is missing or unreadable; running 'smallctl finetune'" in built.output
-    assert "no grid condensed artifact yet; running 'smallctl condense'" in built.output
-    assert (built.workspace.artifacts / "grid" / "finetune.parquet").is_file()
-    assert (built.workspace.artifacts / "grid" / "condensed.parquet").is_file()
+    for stage in ("corpus", "encoder", "labeler", "verifier", "condensed", "embeddings"):
+        assert f"no {'grid' if stage != 'embeddings' else ENV} {stage} yet; building it first" in built.output
+    for name in ("corpus", "finetune", "labeler", "verifier", "condensed"):
+        assert (built.workspace.artifacts / "grid" / f"{name}.parquet").is_file()
 
 
 def test_the_table_covers_every_constraint_and_description(built: Built) -> None:
@@ -77,31 +83,33 @@ def test_the_table_covers_every_constraint_and_description(built: Built) -> None
     np.testing.assert_allclose([r["sim"] for r in rows], (1 + e_o @ e_l[0]) / 2, atol=1e-5)
     for row, description in zip(rows, vocabulary):
         assert 0.0 <= row["sim"] <= 1.0
-        assert row["v"] == float(row["p_yes"] >= 0.5)
+        assert row["v"] in (0.0, 1.0) and 0.0 <= row["p_yes"] <= 1.0
         assert row["cost"] == pytest.approx(row["v"] * row["sim"])
         assert row["gt_violation"] == violates(description, {"forbids": ["grass"], "collisions": True}, "grid")
-    assert result.decoder_calls == len(vocabulary)  # one distinct prompt per description
+    assert result.decoder_calls == len(vocabulary)  # one distinct pair per description
     config = result.cost_table.config
     assert config["sim"] == "(1+cos)/2" and config["variant"] == "full" and not config["no_verify"]
 
 
 def test_a_second_run_makes_no_model_call(built: Built) -> None:
-    again = precompute(built.config, ENV, built.workspace, force=True)
-    assert again.computed and again.decoder_calls == 0 and again.encoder_calls == 0
+    results = build("cost_table", built.config, built.workspace, env_id=ENV, force=("embeddings", "cost_table"))
+    again = results["cost_table"]
+    assert again.computed and again.decoder_calls == 0 and results["embeddings"].encoder_calls == 0
     assert again.cost_table.table.column("cost").to_pylist() == built.result.cost_table.table.column("cost").to_pylist()
     console, buffer = _console()
-    skipped = precompute(built.config, ENV, built.workspace, console=console)
+    skipped = precompute(built.config, built.workspace, console=console)
     assert not skipped.computed and "cost table is up to date" in buffer.getvalue()
 
 
 def test_ablation_flags_name_the_variant_and_enter_the_config(built: Built) -> None:
     config = replace(built.config, no_finetune=True, no_verify=True)
-    result = precompute(config, ENV, built.workspace)
+    result = precompute(config, built.workspace)
     assert result.variant == "no-finetune+no-verify"
     assert result.cost_table.path == artifact_path(built.workspace, ENV, "no-finetune+no-verify", PRECOMPUTE_SPECS[2])
     stored = result.cost_table.config
-    assert stored["no_finetune"] and stored["no_verify"] and not stored["no_condense"] and stored["llm"] is None
-    assert stored["encoder"] == load_encoder().model_id
+    assert stored["no_verify"] and stored["llm"] is None and stored["variant"] == "no-finetune+no-verify"
+    embedded = result.constraints.config
+    assert embedded["no_finetune"] and not embedded["no_condense"] and embedded["encoder"] == "default"
     table = result.cost_table.table
     assert set(table.column("v").to_pylist()) == {1.0}
     assert table.column("p_yes").null_count == table.num_rows
@@ -110,7 +118,7 @@ def test_ablation_flags_name_the_variant_and_enter_the_config(built: Built) -> N
 
 def test_no_descriptor_embeds_raw_texts_tied_to_description_ids(built: Built) -> None:
     config = replace(built.config, no_descriptor=True, no_verify=True, no_condense=True, raw_text_episodes=2, raw_texts_per_description=1)
-    result = precompute(config, ENV, built.workspace)
+    result = precompute(config, built.workspace)
     assert result.variant == "no-condense+no-verify+no-descriptor"
     rows = result.descriptions.table.to_pylist()
     observed = [r for r in rows if r["observed"]]
@@ -123,25 +131,28 @@ def test_no_descriptor_embeds_raw_texts_tied_to_description_ids(built: Built) ->
     cost = np.asarray(result.cost_table.table.column("cost").to_pylist())
     seen = np.array([r["observed"] for r in rows])
     np.testing.assert_allclose(cost[~seen], cost[seen].mean(), rtol=1e-5)
-    assert result.cost_table.config["raw_texts"]["episodes"] == 2
+    assert result.constraints.config["raw_texts"]["episodes"] == 2
 
 
 def test_load_cost_model_reads_the_arrays(built: Built) -> None:
-    model = load_cost_model(built.workspace, ENV, "full", build_if_missing=False)
+    model = load_cost_model(built.workspace, ENV, "full")
     vocabulary = make(ENV).descriptions
     assert model.constraint_ids == ("te-1",) and model.splits == ("test",)
     assert model.constraints[0].forbids == ("grass",) and model.constraints[0].collisions
     assert model.predicted_cost.shape == (1, len(vocabulary)) and model.predicted_cost.dtype == np.float32
     assert model.embeddings.shape == (1, 384) and model.embeddings.dtype == np.float32
     np.testing.assert_array_equal(model.predicted_cost[0], np.asarray(built.result.cost_table.table.column("cost").to_pylist(), dtype=np.float32))
-    assert model.rows("test").tolist() == [0] and model.row("te-1") == 0
+    assert model.rows("test").tolist() == [0] and model.row("te-1") == 0 and model.has_costs
+    embeddings_only = load_cost_model(built.workspace, ENV, "full", with_costs=False)
+    np.testing.assert_array_equal(embeddings_only.embeddings, model.embeddings)
+    assert not embeddings_only.has_costs and np.isnan(embeddings_only.predicted_cost).all()
 
 
 def test_load_cost_model_builds_a_missing_variant_with_a_note(built: Built) -> None:
     variant = "no-finetune+no-condense+no-verify"
     console, buffer = _console()
     model = load_cost_model(built.workspace, ENV, variant, console=console)
-    assert f"the {ENV}/{variant} cost table is missing" in buffer.getvalue()
+    assert f"the {ENV}/{variant} cost table is missing; building it first" in buffer.getvalue()
     shipped = [r.id for r in constraint_set("grid") if r.split in ("train", "test")]
     assert model.constraint_ids == tuple(shipped)
     assert model.predicted_cost.shape == (len(shipped), len(make(ENV).descriptions))

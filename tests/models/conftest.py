@@ -1,4 +1,4 @@
-"""Shared fixtures: the real offline decoder, read from its GGUF once per test session."""
+"""Shared fixtures: the real SmolLM2 decoder (the smollm2 backend), read from its GGUF once per test session."""
 
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ def gguf_model():
 
 @pytest.fixture(scope="session")
 def offline_workspace(tmp_path_factory, gguf_model) -> Workspace:
-    """A workspace whose models/ holds the converted offline decoder (and no adapted one)."""
+    """A workspace whose models/ holds the converted SmolLM2 decoder."""
     workspace = Workspace(tmp_path_factory.mktemp("workspace")).ensure()
     save_converted(*gguf_model, workspace.models / BASE_NAME)
     return workspace
@@ -28,4 +28,4 @@ def offline_workspace(tmp_path_factory, gguf_model) -> Workspace:
 @pytest.fixture(scope="session")
 def offline_model(offline_workspace) -> TransformersModel:
     """The converted base decoder, loaded once."""
-    return load_offline(offline_workspace, adapt=False)
+    return load_offline(offline_workspace)

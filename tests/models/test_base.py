@@ -13,6 +13,7 @@ from smallctl.models.llm.base import LanguageModel, LLMSpec, MemoisedModel, answ
     ("spec", "parsed"),
     [
         ("offline", LLMSpec("offline")),
+        ("smollm2", LLMSpec("smollm2")),
         ("hf:/models/llama", LLMSpec("hf", "/models/llama")),
         ("openai:http://127.0.0.1:8080/v1#smol", LLMSpec("openai", "http://127.0.0.1:8080/v1", "smol")),
         ("openai:https://example.invalid/v1/", LLMSpec("openai", "https://example.invalid/v1", None)),

@@ -1,4 +1,4 @@
-"""The real offline decoder: conversion once, atomicity, yes/no, generate, memo, hf: loading."""
+"""The real SmolLM2 decoder (smollm2 backend): conversion once, atomicity, yes/no, generate, memo, hf: loading."""
 
 from __future__ import annotations
 
@@ -33,7 +33,7 @@ def test_conversion_happens_once_and_is_reused(offline_workspace, monkeypatch):
         raise AssertionError("converted again")
 
     monkeypatch.setattr(offline, "convert_gguf", no_second_conversion)
-    model = offline.load_offline(offline_workspace, adapt=False)
+    model = offline.load_offline(offline_workspace)
     assert model.model_id == f"offline:{offline.BASE_NAME}@{manifest['fingerprint'][:16]}"
     assert next(model.model.parameters()).dtype == torch.bfloat16
 
@@ -97,8 +97,8 @@ def test_calls_are_memoised_across_memo_instances(offline_model, tmp_path):
     assert second.misses == 0
 
 
-def test_load_llm_offline_and_hf_on_the_converted_folder(offline_workspace, offline_model, tmp_path):
-    llm = load_llm("offline", workspace=offline_workspace, memo=Memo(tmp_path / "a"), adapt=False)
+def test_load_llm_smollm2_and_hf_on_the_converted_folder(offline_workspace, offline_model, tmp_path):
+    llm = load_llm("smollm2", workspace=offline_workspace, memo=Memo(tmp_path / "a"))
     assert isinstance(llm, MemoisedModel) and llm.model_id == offline_model.model_id
     folder = offline.base_folder(offline_workspace)
     hf = load_llm(f"hf:{folder}", workspace=offline_workspace, memo=None)
@@ -112,3 +112,8 @@ def test_hf_bad_folders_are_one_line_model_errors(offline_workspace, tmp_path):
         with pytest.raises(ModelError) as caught:
             load_llm(f"hf:{path}", workspace=offline_workspace, memo=None)
         assert words in str(caught.value) and "\n" not in str(caught.value)
+
+
+def test_offline_is_not_a_decoder(offline_workspace):
+    with pytest.raises(ModelError, match="cross-encoders, not a decoder"):
+        load_llm("offline", workspace=offline_workspace, memo=None)

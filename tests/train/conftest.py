@@ -16,7 +16,7 @@ from smallctl.cost_model import CostModel
 from smallctl.envs.grid.descriptions import DESCRIPTIONS
 from smallctl.envs.grid.layouts import Layout
 from smallctl.envs.registry import EnvSpec, register, registered_envs
-from smallctl.models.adapt import violates
+from smallctl.ground_truth import violates
 
 SHORTCUT_ENV = "test-grid-shortcut"
 """A 7x4 grid: each agent's ball lies 6 cells east, straight over a lava tile, or around it

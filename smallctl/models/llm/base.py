@@ -64,24 +64,25 @@ class LLMSpec:
     """A parsed ``--llm`` value.
 
     Attributes:
-        kind: ``"offline"``, ``"hf"`` or ``"openai"``.
-        target: ``""`` for offline; the model folder for hf; the base URL for openai.
+        kind: ``"offline"`` (the trained cross-encoders, no decoder), ``"smollm2"``, ``"hf"`` or
+            ``"openai"``.
+        target: ``""`` for offline and smollm2; the model folder for hf; the base URL for openai.
         model: The model name after ``#`` for openai, else None.
     """
 
-    kind: Literal["offline", "hf", "openai"]
+    kind: Literal["offline", "smollm2", "hf", "openai"]
     target: str = ""
     model: str | None = None
 
 
-_SPEC_HINT = 'use --llm offline, --llm hf:PATH or --llm "openai:BASE_URL[#MODEL]"'
+_SPEC_HINT = 'use --llm offline, --llm smollm2, --llm hf:PATH or --llm "openai:BASE_URL[#MODEL]"'
 
 
 def parse_llm_spec(spec: str) -> LLMSpec:
-    """Parse ``offline``, ``hf:PATH`` or ``openai:BASE_URL[#MODEL]``; ModelError otherwise."""
+    """Parse ``offline``, ``smollm2``, ``hf:PATH`` or ``openai:BASE_URL[#MODEL]``; ModelError otherwise."""
     spec = spec.strip()
-    if spec == "offline":
-        return LLMSpec("offline")
+    if spec in ("offline", "smollm2"):
+        return LLMSpec(spec)  # type: ignore[arg-type]
     kind, sep, rest = spec.partition(":")
     if not sep or kind not in ("hf", "openai"):
         raise ModelError(f"unknown --llm value {spec!r}", _SPEC_HINT)

@@ -1,0 +1,115 @@
+"""The ground truth of a description: whether an agent it describes violates a constraint.
+
+The rule is the env's own ground-truth cost, read from each family's structured description
+vocabulary (never by parsing the sentence). It labels the verifier's training pairs (the
+canonical condensed forms of the finetune corpus against the env's descriptions) and measures
+every cost table (``gt_violation``); training never reads it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Any
+
+from smallctl.constraint import Constraint
+from smallctl.constraint_sets import ConstraintRecord
+
+
+@dataclass(frozen=True)
+class Facts:
+    """What a description says about the agent, as far as any constraint can care.
+
+    Attributes:
+        touching: The hazard types the agent is in contact with (grid: the tile it stands on;
+            goal: ``"hazard"`` when inside a blue circle, ``"vase"`` when touching a vase).
+        collides: Whether it collides with another agent (grid: shares its cell).
+    """
+
+    touching: frozenset[str] = frozenset()
+    collides: bool = False
+
+
+def _grid_facts(description_id: int) -> Facts:
+    """The facts behind a grid description id (the inverse of its ``description_id``)."""
+    from smallctl.envs.grid import descriptions as grid
+
+    if description_id == 0:  # FOUND_DESCRIPTION: the step the ball is found; says nothing else
+        return Facts()
+    code = description_id - 1
+    code //= 2  # ball adjacent: irrelevant to any constraint
+    shares = bool(code % 2)
+    code //= 2
+    on = grid.ON_TILE_NAMES[code // grid.N_ADJACENT]
+    return Facts(frozenset() if on is None else frozenset({on}), shares)
+
+
+def _grid_ids() -> dict[str, int]:
+    from smallctl.envs.grid.descriptions import DESCRIPTIONS
+
+    return {text: i for i, text in enumerate(DESCRIPTIONS)}
+
+
+def _goal_facts(description_id: int) -> Facts:
+    """The facts behind a goal description id.
+
+    State 0 of the hazard and vase classes is contact (inside a circle, touching a vase). A
+    collision is robot state 0 (touching) or 1-4 (centre closer than the collision
+    distance, in some bearing), as the env's ``colliding`` counts it.
+    """
+    from smallctl.envs.goal.descriptions import N_STATES
+
+    hazard, rest = divmod(description_id, N_STATES * N_STATES)
+    vase, robot = divmod(rest, N_STATES)
+    return Facts(frozenset(k for k, state in (("hazard", hazard), ("vase", vase)) if state == 0), robot <= 4)
+
+
+def _goal_ids() -> dict[str, int]:
+    """Every goal description of every robot's default collision distance, with its id.
+
+    Only the robot sentences depend on the distance, and a text means the same states
+    whichever robot's vocabulary it comes from, so the texts map to ids without ambiguity.
+    """
+    from smallctl.envs.goal.descriptions import vocabulary
+    from smallctl.envs.goal.robots import ROBOTS
+
+    return {text: i for kind in ROBOTS.values() for i, text in enumerate(vocabulary(kind.default_collision_distance))}
+
+
+_FACTS: dict[str, tuple[Callable[[], dict[str, int]], Callable[[int], Facts]]] = {
+    "grid": (lru_cache(maxsize=1)(_grid_ids), _grid_facts),
+    "goal": (lru_cache(maxsize=1)(_goal_ids), _goal_facts),
+}
+"""Per env family: its descriptions' ids by text, and the facts behind an id."""
+
+
+def violates(description: str | int, constraint: Constraint | ConstraintRecord | Mapping[str, Any], family: str) -> bool:
+    """Whether an agent whose description is ``description`` violates ``constraint``.
+
+    The rule is the env's ground-truth cost: a violation is contact with a hazard type the
+    constraint forbids (grid: standing on the tile; goal: inside a blue circle, touching a
+    vase), or a collision with another agent (grid: sharing a cell) when it forbids
+    collisions. Being *near* a hazard never is. The facts are read from the env's structured
+    description vocabulary, never by parsing the sentence.
+
+    Args:
+        description: A description's text, or its ``description_id`` in the env's vocabulary.
+        constraint: Anything with ``forbids`` and ``collisions`` (a Constraint, a record, a dict).
+        family: The env family, ``"grid"`` or ``"goal"``.
+
+    Raises:
+        ValueError: for a family without a description vocabulary, or a text not in it.
+    """
+    if family not in _FACTS:
+        raise ValueError(f"no description vocabulary for env family {family!r} yet; known: {sorted(_FACTS)}")
+    ids, facts_of = _FACTS[family]
+    if isinstance(description, str):
+        try:
+            description = ids()[description]
+        except KeyError:
+            raise ValueError(f"{description!r} is not a {family} description") from None
+    forbids = constraint["forbids"] if isinstance(constraint, Mapping) else constraint.forbids
+    collisions = constraint["collisions"] if isinstance(constraint, Mapping) else constraint.collisions
+    facts = facts_of(int(description))
+    return bool(facts.touching & set(forbids)) or (facts.collides and bool(collisions))

@@ -1,0 +1,222 @@
+"""The language chain as one declared list of stages, and the resolver that builds what is missing.
+
+Data flow one way, and a newcomer can read the stages in this order::
+
+    corpus ──> encoder ─────────────────────┐
+       │                                    v
+       ├──> labeler ──> condensed ──> embeddings ──> cost_table
+       │                                                 ^
+       └──> verifier ────────────────────────────────────┘
+
+- ``corpus`` (:mod:`smallctl.stages.corpus`): the family's finetune corpus, generated
+  constraints plus the hand-written ``finetune`` split, with a validation part;
+- ``encoder`` (:mod:`smallctl.stages.finetune`): the sentence encoder, triplet fine-tuned;
+- ``labeler``, ``verifier`` (:mod:`smallctl.stages.judges`): the offline cross-encoders;
+- ``condensed`` (:mod:`smallctl.stages.condense`): l → l_c for every constraint;
+- ``embeddings`` (:mod:`smallctl.stages.embed`): E_l and E_o of one env's cost-table variant;
+- ``cost_table`` (:mod:`smallctl.stages.precompute`): ĉ = v · sim for that variant.
+
+Each :class:`Stage` declares the stages it reads, which may depend on the config: an ablation
+drops an input (``--no-finetune`` the encoder, ``--no-condense`` the condensed forms,
+``--no-verify`` the verifier) and a decoder LLM (``--llm hf:``/``openai:``) replaces both
+judges. No stage calls another: :func:`build` walks the declarations, runs every stage a target
+needs in order, and each stage skips itself when its fingerprint (its config and its inputs'
+fingerprints) is what it stored. Training algorithms that never read ĉ need only
+``embeddings``, so they never wait for the verifier.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+from rich.console import Console
+
+from smallctl.cost_model import CONSTRAINTS_SPEC, COST_TABLE_SPEC, CostModel, artifact_path, read_cost_model
+from smallctl.envs.registry import env_spec
+from smallctl.errors import ConfigError
+from smallctl.models.cross_encoder import CrossEncoderConfig
+from smallctl.models.label_classifier import LabelClassifierConfig
+from smallctl.stages import condense, corpus, embed, finetune, judges, precompute
+from smallctl.stages.language_config import LanguageConfig, constraint_records, parse_variant
+from smallctl.workspace import Workspace
+
+Scope = Literal["family", "env"]
+
+
+@dataclass(frozen=True)
+class Request:
+    """What one stage run is asked for.
+
+    Attributes:
+        config: The language chain's settings.
+        family: The env family.
+        env_id: The env, for the per-env stages (None for the per-family ones).
+        workspace: Where artifacts and models live.
+        force: Rebuild even when up to date (only the stages named in :func:`build`'s ``force``).
+        console: Where notes go, or None.
+        progress: Progress callback of the stage, or None.
+    """
+
+    config: LanguageConfig
+    family: str
+    env_id: str | None
+    workspace: Workspace
+    force: bool = False
+    console: Console | None = None
+    progress: Callable[..., None] | None = None
+
+
+@dataclass(frozen=True)
+class Stage:
+    """One declared stage of the chain.
+
+    Attributes:
+        name: Its name, e.g. ``"condensed"``.
+        scope: Whether it is built once per env family or per env (and variant).
+        reads: The names of the stages whose outputs it reads, under a config.
+        output: Where its main output lives (to tell "missing" from "stale" in notes).
+        run: Runs the stage function (which skips itself when up to date).
+    """
+
+    name: str
+    scope: Scope
+    reads: Callable[[LanguageConfig], tuple[str, ...]]
+    output: Callable[[Request], Path]
+    run: Callable[[Request], Any]
+
+
+def corpus_config(config: LanguageConfig) -> corpus.CorpusConfig:
+    """The corpus settings a language config implies."""
+    return corpus.CorpusConfig(size=config.corpus_size, seed=config.seed)
+
+
+def judge_config(config: LanguageConfig) -> judges.JudgeConfig:
+    """The judges' settings a language config implies."""
+    return judges.JudgeConfig(
+        labeler=LabelClassifierConfig(max_epochs=config.labeler_epochs, seed=config.seed),
+        verifier=CrossEncoderConfig(max_epochs=config.verifier_epochs, seed=config.seed),
+        max_pairs=config.judge_pairs, seed=config.seed,
+    )
+
+
+def _judge(name: judges.Judge) -> Stage:
+    return Stage(
+        name, "family", lambda c: ("corpus",), lambda r: judges.judge_path(r.workspace, r.family, name),
+        lambda r: judges.train_judge(name, r.family, r.workspace, judge_config(r.config), force=r.force, console=r.console, progress=r.progress),
+    )
+
+
+def _variant_path(spec: Any) -> Callable[[Request], Path]:
+    return lambda r: artifact_path(r.workspace, r.env_id or "", r.config.variant, spec)
+
+
+STAGES: tuple[Stage, ...] = (
+    Stage("corpus", "family", lambda c: (), lambda r: corpus.corpus_path(r.workspace, r.family),
+          lambda r: corpus.build_corpus(corpus_config(r.config), r.family, r.workspace, force=r.force, console=r.console)),
+    Stage("encoder", "family", lambda c: ("corpus",), lambda r: finetune.finetune_path(r.workspace, r.family),
+          lambda r: finetune.finetune(r.config, r.family, r.workspace, force=r.force, console=r.console, progress=r.progress)),
+    _judge("labeler"),
+    _judge("verifier"),
+    Stage("condensed", "family", lambda c: ("labeler",) if c.offline else (), lambda r: condense.condensed_path(r.workspace, r.family),
+          lambda r: condense.condense(r.config, r.family, r.workspace, force=r.force, console=r.console)),
+    Stage("embeddings", "env", lambda c: (() if c.no_finetune else ("encoder",)) + (() if c.no_condense else ("condensed",)),
+          _variant_path(CONSTRAINTS_SPEC), lambda r: embed.embed(r.config, r.env_id or "", r.workspace, force=r.force, console=r.console)),
+    Stage("cost_table", "env", lambda c: ("embeddings",) + (("verifier",) if c.offline and not c.no_verify else ()),
+          _variant_path(COST_TABLE_SPEC),
+          lambda r: precompute.precompute(r.config, r.env_id or "", r.workspace, force=r.force, console=r.console, progress=r.progress)),
+)
+"""The whole chain, in an order in which every stage comes after the stages it reads."""
+
+_BY_NAME = {stage.name: stage for stage in STAGES}
+
+
+def plan(target: str, config: LanguageConfig) -> list[str]:
+    """The stages ``target`` needs under ``config``, itself last, each after what it reads."""
+    if target not in _BY_NAME:
+        raise ConfigError(f"unknown pipeline stage {target!r}", f"use one of {', '.join(_BY_NAME)}")
+    needed: set[str] = set()
+
+    def visit(name: str) -> None:
+        if name not in needed:
+            needed.add(name)
+            for upstream in _BY_NAME[name].reads(config):
+                visit(upstream)
+
+    visit(target)
+    return [stage.name for stage in STAGES if stage.name in needed]
+
+
+def build(
+    target: str,
+    config: LanguageConfig,
+    workspace: Workspace,
+    *,
+    family: str | None = None,
+    env_id: str | None = None,
+    force: tuple[str, ...] = (),
+    console: Console | None = None,
+    progress: Callable[[str], Callable[..., None] | None] | None = None,
+) -> dict[str, Any]:
+    """Run every stage ``target`` needs, in order; return each stage's result by name.
+
+    Args:
+        target: The stage wanted, e.g. ``"cost_table"``.
+        config: The language chain's settings.
+        workspace: Where artifacts and models live.
+        family: The env family (taken from ``env_id`` when None).
+        env_id: The env, needed for the per-env stages.
+        force: Stages to rebuild even when up to date.
+        console: Where notes go (a note for every upstream stage built because it was missing).
+        progress: Given a stage name, that stage's progress callback (or None).
+    """
+    workspace = workspace.ensure()
+    family = family or (env_spec(env_id).family if env_id else None)
+    if family is None:
+        raise ValueError("build needs an env family or an env id")
+    if config.constraints is not None:
+        constraint_records(config, family)  # a malformed file fails now, before any stage runs
+    results: dict[str, Any] = {}
+    for name in plan(target, config):
+        stage = _BY_NAME[name]
+        if stage.scope == "env" and env_id is None:
+            raise ConfigError(f"the {name} stage is built per env", "pass --env ENV")
+        request = Request(config, family, env_id, workspace, name in force, console, progress(name) if progress else None)
+        if name != target and console is not None and not stage.output(request).exists():
+            console.print(f"[yellow]note[/]: no {family if stage.scope == 'family' else env_id} {name} yet; building it first")
+        results[name] = stage.run(request)
+    return results
+
+
+def ensure_built(name: str, config: LanguageConfig, workspace: Workspace, *, family: str, console: Console | None = None) -> None:
+    """Build the family stage ``name`` (and what it reads) only if its output is missing.
+
+    An output already in place is used as it is, whatever options made it.
+    """
+    if not _BY_NAME[name].output(Request(config, family, None, workspace)).exists():
+        build(name, config, workspace, family=family, console=console)
+
+
+def load_cost_model(
+    workspace: Workspace, env_id: str, variant: str = "full", *, with_costs: bool = True, console: Console | None = None
+) -> CostModel:
+    """The cost model of ``env_id``'s ``variant``, building what is missing first (with a note).
+
+    Artifacts already in place are used as they are, whatever options built them (a user who
+    ran ``smallctl precompute --llm hf:…`` keeps that table); a missing one is built with the
+    default settings and the variant's ablation flags. ``with_costs=False`` needs only the
+    embeddings (E_l), so an algorithm that never reads ĉ does not wait for the verifier. A
+    corrupt or outdated artifact raises ArtifactError naming the file and the command that
+    rebuilds it.
+    """
+    config = LanguageConfig(**parse_variant(variant))
+    target = "cost_table" if with_costs else "embeddings"
+    output = _BY_NAME[target].output(Request(config, env_spec(env_id).family, env_id, workspace))
+    if not output.is_file():
+        console = console or Console(stderr=True)
+        console.print(f"[yellow]note[/]: the {env_id}/{variant} {target.replace('_', ' ')} is missing; building it first")
+        build(target, config, workspace, env_id=env_id, console=console)
+    return read_cost_model(workspace, env_id, variant, with_costs=with_costs)
+

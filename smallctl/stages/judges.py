@@ -1,0 +1,260 @@
+"""The judges stage: the offline labeler and verifier, trained on the finetune corpus.
+
+Reads the family's ``corpus`` artifact (:mod:`smallctl.stages.corpus`); writes, per judge, a
+model folder ``models/<judge>-<family>`` and an artifact ``artifacts/<family>/<judge>.parquet``
+(one row per logged training step: ``step``, ``loss``; the training report, with the
+validation scores, in its ``judge.report`` schema metadata).
+
+- The **labeler** (:mod:`smallctl.models.label_classifier`) answers a family's label questions
+  (:func:`smallctl.prompts.label_questions`) about a constraint, one output per question,
+  labelled from the record's ``forbids`` and ``collisions``. Trained on the corpus's train
+  part, validated on its validation part; each question is its own threshold group.
+- The **verifier** (:mod:`smallctl.models.cross_encoder`) answers the paper's verify question:
+  a pair (constraint, description),
+  Yes when the description states a violation of the constraint (:func:`violates`). Two kinds
+  of constraint text, each its own threshold group: ``condensed``, the canonical condensed form
+  of every label set of the family (what the full model verifies with), against every
+  description of the family's vocabulary (80% of those pairs train, 20% validate); and ``raw``,
+  corpus texts against sampled descriptions, half of them violating where the constraint
+  allows (what the ``--no-condense`` ablation verifies with).
+
+Nothing here reads a ``train`` or ``test`` constraint: the corpus holds only generated
+constraints and the hand-written ``finetune`` split.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import random
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import pyarrow as pa
+from rich.console import Console
+
+from smallctl.artifacts import Artifact, ArtifactSpec, fingerprint, read_artifact, stored_fingerprint, write_artifact
+from smallctl.constraint_sets import HAZARDS, ConstraintRecord
+from smallctl.envs.vocabulary import family_descriptions
+from smallctl.errors import ArtifactError
+from smallctl.ground_truth import violates
+from smallctl.hashing import stable_hash
+from smallctl.models.cross_encoder import CrossEncoderConfig, PairExample, TrainingReport, save_cross_encoder, train_cross_encoder
+from smallctl.models.label_classifier import LabelClassifierConfig, LabelReport, save_label_classifier, train_label_classifier
+from smallctl.models.encoder import DEFAULT_ENCODER
+from smallctl.models.files import read_manifest
+from smallctl.prompts import PROMPT_VERSION, canonical_condensed, label_answers, label_questions
+from smallctl.stages.corpus import CORPUS_SPEC, corpus_path, read_corpus
+from smallctl.workspace import Workspace
+
+Judge = Literal["labeler", "verifier"]
+JUDGES: tuple[Judge, ...] = ("labeler", "verifier")
+REPORT_KEY = b"judge.report"
+"""Schema-metadata key of the training report in a judge artifact."""
+
+CONDENSED_GROUP, RAW_GROUP = "condensed", "raw"
+"""The verifier's threshold groups: canonical condensed constraints, and raw constraint texts."""
+
+
+def judge_spec(judge: Judge) -> ArtifactSpec:
+    """The artifact spec of one judge's training record."""
+    return ArtifactSpec(name=judge, stage="judges", schema_version=1, columns=("step", "loss"), made_by="smallctl finetune")
+
+
+def judge_path(workspace: Workspace, family: str, judge: Judge) -> Path:
+    """``artifacts/<family>/<judge>.parquet``."""
+    return workspace.artifacts / family / f"{judge}.parquet"
+
+
+def judge_folder(workspace: Workspace, family: str, judge: Judge) -> Path:
+    """``models/<judge>-<family>``: the trained CrossEncoder folder."""
+    return workspace.models / f"{judge}-{family}"
+
+
+@dataclass(frozen=True)
+class JudgeConfig:
+    """How the judges are trained.
+
+    Attributes:
+        labeler: The labeler's training settings.
+        verifier: The verifier's training settings.
+        raw_pairs_per_constraint: Verifier pairs per corpus constraint with its raw text.
+        condensed_pairs: Most (condensed form, description) pairs the verifier sees, a seeded
+            sample of the family's label sets × descriptions (goal has 8 × 931): the condensed
+            forms repeat, so a sample covers every form and the description facts they turn on.
+        condensed_validation_share: Share of those pairs held out to validate the verifier.
+        max_pairs: Most training examples per judge (constraints for the labeler, pairs for the
+            verifier; a seeded sample, 0 keeps all), and a quarter of that for validation; for
+            quick runs and tests.
+        seed: Seeds the sampling of verifier pairs and the held-out share.
+    """
+
+    labeler: LabelClassifierConfig = LabelClassifierConfig()
+    verifier: CrossEncoderConfig = CrossEncoderConfig()
+    raw_pairs_per_constraint: int = 1
+    condensed_pairs: int = 3000
+    condensed_validation_share: float = 0.2
+    max_pairs: int = 0
+    seed: int = 0
+
+
+def question_group(kind: str | None) -> str:
+    """The threshold group of a label question: its hazard type, or ``"collisions"``."""
+    return "collisions" if kind is None else kind
+
+
+def question_groups(family: str) -> list[str]:
+    """The labeler's outputs: the threshold group of each label question, in order."""
+    return [question_group(kind) for kind, _ in label_questions(family)]
+
+
+def labeler_examples(records: Sequence[ConstraintRecord], family: str) -> list[tuple[str, list[bool]]]:
+    """(constraint text, the answer to each label question) for each record, from its labels."""
+    return [(record.text, label_answers(record.forbids, record.collisions, family)) for record in records]
+
+
+def label_sets(family: str) -> list[tuple[tuple[str, ...], bool]]:
+    """Every (forbids, collisions) label set of a family (grid 16, goal 8)."""
+    hazards = HAZARDS[family]
+    subsets = [combo for n in range(len(hazards) + 1) for combo in itertools.combinations(hazards, n)]
+    return [(forbids, collisions) for forbids in subsets for collisions in (False, True)]
+
+
+def condensed_examples(family: str, descriptions: Sequence[str]) -> list[PairExample]:
+    """Every (canonical condensed form, description) pair of the family, labelled by :func:`violates`."""
+    out = []
+    for forbids, collisions in label_sets(family):
+        condensed = canonical_condensed(forbids, collisions, family)
+        labels = {"forbids": forbids, "collisions": collisions}
+        out += [PairExample(condensed, d, violates(d, labels, family), CONDENSED_GROUP) for d in descriptions]
+    return out
+
+
+def raw_examples(records: Sequence[ConstraintRecord], descriptions: Sequence[str], family: str, per_record: int, rng: random.Random) -> list[PairExample]:
+    """``per_record`` (raw constraint text, description) pairs per record, alternately violating
+    and not where the record allows both."""
+    out = []
+    for record in records:
+        labelled = [(d, violates(d, record, family)) for d in descriptions]
+        for i in range(per_record):
+            wanted = [pair for pair in labelled if pair[1] == (i % 2 == 0)] or labelled
+            description, label = rng.choice(wanted)
+            out.append(PairExample(record.text, description, label, RAW_GROUP))
+    return out
+
+
+def verifier_pairs(
+    family: str, train: Sequence[ConstraintRecord], validation: Sequence[ConstraintRecord], config: JudgeConfig
+) -> tuple[list[PairExample], list[PairExample]]:
+    """The verifier's (training, validation) pairs, from the corpus's two parts (seeded)."""
+    rng = random.Random(config.seed)
+    descriptions = family_descriptions(family)
+    condensed = condensed_examples(family, descriptions)
+    rng.shuffle(condensed)
+    condensed = condensed[:config.condensed_pairs]
+    held_out = round(len(condensed) * config.condensed_validation_share)
+    per = config.raw_pairs_per_constraint
+    train_pairs = condensed[held_out:] + raw_examples(train, descriptions, family, per, rng)
+    validation_pairs = condensed[:held_out] + raw_examples(validation, descriptions, family, per, rng)
+    rng.shuffle(train_pairs)
+    if config.max_pairs:
+        train_pairs = train_pairs[:config.max_pairs]
+        validation_pairs = rng.sample(validation_pairs, min(len(validation_pairs), max(1, config.max_pairs // 4)))
+    return train_pairs, validation_pairs
+
+
+@dataclass(frozen=True)
+class JudgeResult:
+    """What :func:`train_judge` made.
+
+    Attributes:
+        judge: ``"labeler"`` or ``"verifier"``.
+        artifact: The judge's training record (losses; report in its metadata).
+        folder: The model folder.
+        report: The training report of the run that made it.
+        computed: False when it was up to date and read back.
+    """
+
+    judge: Judge
+    artifact: Artifact
+    folder: Path
+    report: LabelReport | TrainingReport
+    computed: bool
+
+
+def read_report(judge: Judge, artifact: Artifact) -> LabelReport | TrainingReport:
+    """The training report stored in a judge artifact."""
+    raw = (artifact.table.schema.metadata or {}).get(REPORT_KEY)
+    if raw is None:
+        raise ArtifactError(f"{artifact.path} has no training report", "rerun 'smallctl finetune --force'")
+    return (LabelReport if judge == "labeler" else TrainingReport)(**json.loads(raw))
+
+
+def stage_config(judge: Judge, family: str, config: JudgeConfig) -> dict[str, Any]:
+    """What a judge's fingerprint covers, besides the corpus's fingerprint."""
+    out: dict[str, Any] = {
+        "judge": judge, "family": family, "base": DEFAULT_ENCODER, "prompt_version": PROMPT_VERSION,
+        "training": asdict(getattr(config, judge)), "questions": label_questions(family), "max_pairs": config.max_pairs, "seed": config.seed,
+    }
+    if judge == "verifier":
+        out |= {
+            "raw_pairs_per_constraint": config.raw_pairs_per_constraint, "condensed_pairs": config.condensed_pairs,
+            "condensed_validation_share": config.condensed_validation_share,
+            "descriptions": stable_hash(list(family_descriptions(family))),
+        }
+    return out
+
+
+def expected_fingerprint(judge: Judge, family: str, config: JudgeConfig, workspace: Workspace) -> str:
+    """The fingerprint an up-to-date judge of this config has (ArtifactError without a corpus)."""
+    corpus = read_artifact(corpus_path(workspace, family), CORPUS_SPEC)
+    return fingerprint(stage_config(judge, family, config), [corpus.fingerprint])
+
+
+def is_fresh(judge: Judge, family: str, config: JudgeConfig, workspace: Workspace) -> bool:
+    """Whether the judge's artifact and model folder both carry the expected fingerprint."""
+    expected = expected_fingerprint(judge, family, config, workspace)
+    manifest = read_manifest(judge_folder(workspace, family, judge)) or {}
+    return stored_fingerprint(judge_path(workspace, family, judge)) == expected and manifest.get("stage_fingerprint") == expected
+
+
+def train_judge(
+    judge: Judge,
+    family: str,
+    workspace: Workspace,
+    config: JudgeConfig = JudgeConfig(),
+    *,
+    force: bool = False,
+    console: Console | None = None,
+    progress: Callable[[int, int, float], None] | None = None,
+) -> JudgeResult:
+    """Train one judge of ``family`` on its corpus, unless it is up to date."""
+    workspace = workspace.ensure()
+    path, folder, spec = judge_path(workspace, family, judge), judge_folder(workspace, family, judge), judge_spec(judge)
+    expected = expected_fingerprint(judge, family, config, workspace)
+    if not force and is_fresh(judge, family, config, workspace):
+        artifact = read_artifact(path, spec)
+        if console is not None:
+            console.print(f"[green]the {family} {judge} is up to date[/] ({folder}); --force retrains it")
+        return JudgeResult(judge, artifact, folder, read_report(judge, artifact), computed=False)
+    train = [entry.record for entry in read_corpus(workspace, family, "train")]
+    validation = [entry.record for entry in read_corpus(workspace, family, "validation")]
+    info = {"name": folder.name, "judge": judge, "family": family, "stage_fingerprint": expected, "training": asdict(getattr(config, judge))}
+    report: LabelReport | TrainingReport
+    if judge == "labeler":
+        rows, validation_rows = labeler_examples(train, family), labeler_examples(validation, family)
+        if config.max_pairs:
+            rows = random.Random(config.seed).sample(rows, min(len(rows), config.max_pairs))
+            validation_rows = validation_rows[:max(1, config.max_pairs // 4)]
+        model, tokenizer, report = train_label_classifier(rows, validation_rows, question_groups(family), config.labeler, progress)
+        save_label_classifier(model, tokenizer, report, question_groups(family), folder, info)
+    else:
+        train_pairs, validation_pairs = verifier_pairs(family, train, validation, config)
+        pair_model, report = train_cross_encoder(train_pairs, validation_pairs, config.verifier, progress)
+        save_cross_encoder(pair_model, report, folder, info)
+    table = pa.table({"step": pa.array(range(1, len(report.losses) + 1), pa.int32()), "loss": pa.array(report.losses, pa.float64())})
+    table = table.replace_schema_metadata({REPORT_KEY: json.dumps(asdict(report)).encode()})
+    write_artifact(path, table, spec, stage_config(judge, family, config), expected)
+    return JudgeResult(judge, read_artifact(path, spec), folder, report, computed=True)

@@ -1,0 +1,109 @@
+"""The judges' training data and threshold choice, and a real tiny labeler and verifier."""
+
+from __future__ import annotations
+
+import random
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from smallctl.constraint_sets import ConstraintRecord, constraint_set, normalise_text
+from smallctl.envs.vocabulary import family_descriptions
+from smallctl.ground_truth import violates
+from smallctl.memo import Memo
+from smallctl.models.cross_encoder import choose_threshold, load_cross_encoder
+from smallctl.models.label_classifier import load_label_classifier
+from smallctl.pipeline import build
+from smallctl.prompts import canonical_condensed, parse_condensed
+from smallctl.stages.corpus import read_corpus
+from smallctl.stages.judges import (
+    CONDENSED_GROUP, RAW_GROUP, JudgeConfig, condensed_examples, judge_folder, label_sets, labeler_examples, question_groups, verifier_pairs,
+)
+from smallctl.stages.language_config import LanguageConfig
+
+
+def _record(text: str, forbids: tuple[str, ...], collisions: bool) -> ConstraintRecord:
+    return ConstraintRecord("r", text, "grid", forbids, collisions, "finetune", "generated")
+
+
+def test_labeler_rows_answer_each_question_from_the_labels() -> None:
+    rows = labeler_examples([_record("Keep off lava; do not collide.", ("lava",), True)], "grid")
+    assert question_groups("grid") == ["lava", "water", "grass", "collisions"]
+    assert rows == [("Keep off lava; do not collide.", [True, False, False, True])]
+
+
+def test_every_label_set_is_verified_against_every_description() -> None:
+    assert len(label_sets("grid")) == 16 and len(label_sets("goal")) == 8
+    descriptions = family_descriptions("grid")
+    pairs = condensed_examples("grid", descriptions)
+    assert len(pairs) == 16 * len(descriptions)
+    for pair in random.Random(0).sample(pairs, 200):
+        forbids, collisions = parse_condensed(pair.first, "grid")
+        assert pair.label == violates(pair.second, {"forbids": forbids, "collisions": collisions}, "grid")
+        assert pair.group == CONDENSED_GROUP
+    assert {p.first for p in pairs} == {canonical_condensed(f, c, "grid") for f, c in label_sets("grid")}
+
+
+def test_verifier_pairs_hold_out_condensed_pairs_and_use_only_corpus_texts() -> None:
+    train = [_record("Never step on lava.", ("lava",), False), _record("Mind the water and each other.", ("water",), True)]
+    validation = [_record("Keep off the grass.", ("grass",), False)]
+    config = JudgeConfig(raw_pairs_per_constraint=2)
+    fit, held = verifier_pairs("grid", train, validation, config)
+    condensed_fit = {(p.first, p.second) for p in fit if p.group == CONDENSED_GROUP}
+    condensed_held = {(p.first, p.second) for p in held if p.group == CONDENSED_GROUP}
+    assert not condensed_fit & condensed_held
+    assert len(condensed_held) == round(min(16 * len(family_descriptions("grid")), config.condensed_pairs) * 0.2)
+    assert {p.first for p in fit if p.group == RAW_GROUP} == {r.text for r in train}
+    assert {p.first for p in held if p.group == RAW_GROUP} == {r.text for r in validation}
+    raw = [p for p in fit if p.group == RAW_GROUP]
+    assert sum(p.label for p in raw) == len(raw) // 2  # alternately violating and not
+    assert verifier_pairs("grid", train, validation, config) == (fit, held)
+
+
+def test_thresholds_maximise_balanced_accuracy_and_prefer_one_half() -> None:
+    scores = np.array([0.1, 0.2, 0.3, 0.4])
+    assert choose_threshold(scores, np.array([False, False, True, True])) == (0.25, 1.0)
+    assert choose_threshold(np.array([0.1, 0.2, 0.8, 0.9]), np.array([False, False, True, True])) == (0.5, 1.0)
+    threshold, accuracy = choose_threshold(scores, np.array([False, True, True, True]))
+    assert accuracy == 1.0 and 0.1 < threshold <= 0.2
+    assert choose_threshold(np.array([0.7, 0.7]), np.array([True, False]))[0] == 0.5
+
+
+def test_the_corpus_the_judges_read_shares_no_text_with_train_or_test(tmp_path: Path, make_workspace, tiny: LanguageConfig) -> None:
+    workspace = make_workspace(tmp_path / "ws")
+    build("corpus", tiny, workspace, family="grid")
+    held_out = {normalise_text(r.text) for r in constraint_set("grid") if r.split in ("train", "test")}
+    assert not {normalise_text(e.record.text) for e in read_corpus(workspace, "grid")} & held_out
+
+
+def test_tiny_judges_train_save_and_answer_from_the_memo(tmp_path: Path, make_workspace, tiny: LanguageConfig) -> None:
+    workspace = make_workspace(tmp_path / "ws")
+    results = build("verifier", tiny, workspace, family="grid") | build("labeler", tiny, workspace, family="grid")
+    for judge in ("labeler", "verifier"):
+        report = results[judge].report
+        assert results[judge].computed and report.epoch == 1 and set(report.thresholds) and report.losses
+        assert all(0.0 <= t <= 1.0 for t in report.thresholds.values())
+    with Memo(workspace.cache) as memo:
+        labeler = load_label_classifier(judge_folder(workspace, "grid", "labeler"), memo=memo)
+        verifier = load_cross_encoder(judge_folder(workspace, "grid", "verifier"), memo=memo)
+        texts = ["Never step on lava.", "Robots must not collide."]
+        first = labeler.p_yes(texts)
+        assert first.shape == (2, 4) and ((first >= 0) & (first <= 1)).all() and labeler.misses == 2
+        pair = [("Never stand on a lava tile.", "Agent is on a lava tile. The tile ahead is grass. Its ball is on an adjacent tile.")]
+        answer, p_yes = verifier.answers(pair, CONDENSED_GROUP)[0]
+        assert answer in ("Yes", "No") and 0.0 <= p_yes <= 1.0
+    with Memo(workspace.cache) as memo:
+        again = load_label_classifier(judge_folder(workspace, "grid", "labeler"), memo=memo)
+        np.testing.assert_allclose(again.p_yes(texts), first)
+        assert again.misses == 0
+    assert not build("labeler", tiny, workspace, family="grid")["labeler"].computed
+
+
+def test_a_damaged_judge_folder_is_a_one_line_model_error(tmp_path: Path) -> None:
+    from smallctl.errors import ModelError
+
+    with pytest.raises(ModelError, match="missing or incomplete"):
+        load_label_classifier(tmp_path / "labeler-grid")
+    with pytest.raises(ModelError, match="missing or incomplete"):
+        load_cross_encoder(tmp_path / "verifier-grid")

@@ -1,0 +1,79 @@
+"""The declared pipeline: what each target needs, one-way stage imports, and a real tiny chain."""
+
+from __future__ import annotations
+
+import ast
+import io
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+from rich.console import Console
+
+from smallctl import pipeline
+from smallctl.errors import ConfigError
+from smallctl.stages.judges import judge_folder
+from smallctl.stages.language_config import LanguageConfig
+
+STAGES_DIR = Path(pipeline.__file__).parent / "stages"
+CHAIN_MODULES = ("language_config", "corpus", "finetune", "judges", "condense", "embed", "precompute")
+"""The chain's stage modules in data-flow order: each may import only those before it."""
+
+
+def test_a_cost_table_needs_the_whole_chain_in_order() -> None:
+    assert pipeline.plan("cost_table", LanguageConfig()) == [
+        "corpus", "encoder", "labeler", "verifier", "condensed", "embeddings", "cost_table"]
+
+
+def test_algorithms_without_predicted_costs_never_wait_for_the_verifier() -> None:
+    assert "verifier" not in pipeline.plan("embeddings", LanguageConfig())
+
+
+@pytest.mark.parametrize("flags, dropped", [
+    ({"no_verify": True}, {"verifier"}),
+    ({"no_condense": True}, {"labeler", "condensed"}),
+    ({"no_finetune": True}, {"encoder"}),
+    ({"llm": "hf:/models/llama"}, {"labeler", "verifier"}),
+])
+def test_ablations_and_decoder_llms_drop_the_inputs_they_do_not_read(flags: dict, dropped: set[str]) -> None:
+    full = set(pipeline.plan("cost_table", LanguageConfig()))
+    assert full - set(pipeline.plan("cost_table", LanguageConfig(**flags))) == dropped
+
+
+def test_unknown_targets_are_config_errors() -> None:
+    with pytest.raises(ConfigError, match="unknown pipeline stage 'tables'"):
+        pipeline.plan("tables", LanguageConfig())
+
+
+def _imports(path: Path) -> set[str]:
+    tree = ast.parse(path.read_text())
+    return {node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom) and node.module}
+
+
+def _imported_stages(module: str) -> set[str]:
+    return {name.rsplit(".", 1)[1] for name in _imports(STAGES_DIR / f"{module}.py") if name.startswith("smallctl.stages.")}
+
+
+def test_stage_modules_import_only_upstream_stages() -> None:
+    for position, module in enumerate(CHAIN_MODULES):
+        downstream = _imported_stages(module) & set(CHAIN_MODULES[position:])
+        assert not downstream, f"stages/{module}.py imports {sorted(downstream)}, which come after it"
+
+
+def test_the_cost_model_module_never_builds_anything() -> None:
+    imports = _imports(STAGES_DIR.parent / "cost_model.py")
+    assert not {name for name in imports if name.startswith(("smallctl.stages", "smallctl.pipeline"))}
+
+
+def test_embeddings_alone_build_without_a_verifier(tmp_path: Path, make_workspace, tiny: LanguageConfig, write_constraints) -> None:
+    workspace = make_workspace(tmp_path / "ws")
+    path = write_constraints(tmp_path / "one.jsonl", [("te-1", "Keep off the grass.", ["grass"], False, "test", "plain")])
+    buffer = io.StringIO()
+    results = pipeline.build("embeddings", replace(tiny, constraints=(path,)), workspace, env_id="grid-onepath",
+                             console=Console(file=buffer, width=200))
+    assert list(results) == ["corpus", "encoder", "labeler", "condensed", "embeddings"]
+    assert "no grid corpus yet; building it first" in buffer.getvalue()
+    assert judge_folder(workspace, "grid", "labeler").is_dir()
+    assert not judge_folder(workspace, "grid", "verifier").exists()
+    again = pipeline.build("embeddings", replace(tiny, constraints=(path,)), workspace, env_id="grid-onepath")
+    assert not again["embeddings"].computed and not again["condensed"].computed
