@@ -1,6 +1,6 @@
 """End-to-end training speed on grid-onepath: env steps per second of rollout + update.
 
-    python benchmarks/bench_train.py [--algos mappo,small-mappo,happo,small-happo] [--num-envs 64]
+    python benchmarks/bench_train.py [--algos mappo,happo,mappo-lag,happo-lag,small-mappo,small-happo] [--num-envs 64]
                                      [--iterations 4] [--threads 1] [--minibatch-size 1024]
                                      [--sequential-update] [--workspace DIR]
 
@@ -89,7 +89,7 @@ def measure(algo: str, model: CostModel, num_envs: int, iterations: int, threads
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--algos", default="mappo,small-mappo,happo,small-happo")
+    parser.add_argument("--algos", default="mappo,happo,mappo-lag,happo-lag,small-mappo,small-happo")
     parser.add_argument("--num-envs", type=int, default=64)
     parser.add_argument("--iterations", type=int, default=4)
     parser.add_argument("--threads", type=int, default=1)

@@ -1,15 +1,23 @@
 """What MAPPO and HAPPO share: the actor-critic, one iteration's update in order, and λ.
 
-One iteration's update, as :meth:`PPOLearner.update` runs it:
+One iteration's update, as :meth:`PPOLearner.update` runs it (with the networks' constraint
+tables computed for the constraints of the rollout only: :func:`compact_rows`):
 
 1. the critics' GAE advantages and targets (reward A_r; cost A_c^i for the Lagrangian forms);
-2. the actor advantage A^i = A_r - λ_i A_c^i, normalised over active agents;
+2. the actor advantage A^i from A_r, λ_i and A_c^i (:func:`~smallctl.algos.lagrange.actor_advantage`);
 3. the actor update, which is what the backbones differ in (:meth:`PPOLearner.update_actors`);
 4. the critic update. It reads nothing the actor update writes and writes nothing it reads,
    so with ``parallel_update`` it runs on a second thread at the same time (torch releases
    the GIL inside its kernels): the same result as after the actors, sooner on two cores.
    Its minibatches are drawn before the actors', so the random stream is the same either way;
-5. λ_i <- max(0, λ_i + α_λ (J̄_c^i - d)) from the episodes that finished in the iteration.
+5. the PID Lagrangian update of every λ_i from the episodes that finished in the iteration
+   (:func:`~smallctl.algos.lagrange.pid_lagrange_update`; with K_p = K_d = 0 it is
+   λ_i <- max(0, λ_i + α_λ (J̄_c^i - d))).
+
+Every update also reports what explains a Lagrangian run that stops learning
+(:class:`AdvantageStats`): the sizes of A_r and A_c^i before any normalisation, how large the
+penalty λ_i A_c^i is against the reward term in the combined advantage, and whether that
+advantage favours the actions that leave an agent where it stands.
 """
 
 from __future__ import annotations
@@ -17,7 +25,7 @@ from __future__ import annotations
 import abc
 import math
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import gymnasium as gym
 import numpy as np
@@ -27,8 +35,8 @@ from torch import nn
 from smallctl.algos.buffer import Rollout
 from smallctl.algos.config import TrainConfig
 from smallctl.algos.critics import Critics, CriticStats, Targets
-from smallctl.algos.lagrange import lagrange_update
-from smallctl.algos.losses import entropy_bonus, masked_normalize, ppo_clip_loss
+from smallctl.algos.lagrange import actor_advantage, pid_lagrange_update
+from smallctl.algos.losses import entropy_bonus, masked_mean, ppo_clip_loss
 from smallctl.algos.networks import ActionDist, Actor
 
 
@@ -58,6 +66,61 @@ class ActorStats:
         return cls(policy_loss=policy_loss, entropy=entropy, approx_kl=approx_kl, clipfrac=clipfrac, factor_std=factor_std)
 
 
+def _std(x: torch.Tensor, mask: torch.Tensor) -> float:
+    """Standard deviation of ``x`` over ``mask`` (0 when nothing is masked in)."""
+    return masked_mean((x - masked_mean(x, mask)) ** 2, mask).sqrt().item()
+
+
+@dataclass(frozen=True)
+class AdvantageStats:
+    """The sizes behind one iteration's actor advantages, over the active agents' samples.
+
+    Attributes:
+        reward_adv_std: Standard deviation of A_r before any normalisation.
+        reward_adv_abs: Mean |A_r| before any normalisation.
+        cost_adv_std: Per agent, the standard deviation of A_c^i before any normalisation
+            (empty without cost critics).
+        cost_adv_abs: Per agent, mean |A_c^i| before any normalisation.
+        penalty_ratio: Per agent, std(λ_i A_c^i) / std(A_r) in the units the two were combined
+            in: above 1 the cost term dominates the advantage.
+        still_share: Share of the samples whose action left the agent where it stood (NaN if
+            the env does not tell).
+        still_gap: Mean actor advantage of those samples minus that of the others, in units of
+            the advantage's standard deviation: above 0 the update favours standing still.
+    """
+
+    reward_adv_std: float
+    reward_adv_abs: float
+    cost_adv_std: tuple[float, ...]
+    cost_adv_abs: tuple[float, ...]
+    penalty_ratio: tuple[float, ...]
+    still_share: float
+    still_gap: float
+
+    @classmethod
+    def of(cls, rollout: Rollout, targets: Targets, advantage: torch.Tensor, reward_term: torch.Tensor,
+           penalty_term: torch.Tensor | None) -> AdvantageStats:
+        """The statistics of one iteration (see :func:`~smallctl.algos.lagrange.actor_advantage`)."""
+        active = rollout.active
+        n_agents = active.shape[-1]
+        reward_adv = targets.reward_adv.unsqueeze(-1).expand_as(active)
+        cost_std, cost_abs, ratio = (), (), ()
+        if targets.cost_adv is not None:
+            per_agent = [(active[..., i], targets.cost_adv[..., i]) for i in range(n_agents)]
+            cost_std = tuple(_std(a_c, mask) for mask, a_c in per_agent)
+            cost_abs = tuple(masked_mean(a_c.abs(), mask).item() for mask, a_c in per_agent)
+            ratio = tuple(_std(penalty_term[..., i], active[..., i]) / max(_std(reward_term[..., i], active[..., i]), 1e-12)
+                          for i in range(n_agents))
+        still_share = still_gap = math.nan
+        if rollout.still is not None and active.any():
+            still, moving = rollout.still & active, ~rollout.still & active
+            still_share = (still.sum() / active.sum()).item()
+            if still.any() and moving.any():
+                still_gap = (masked_mean(advantage, still) - masked_mean(advantage, moving)).item() / max(_std(advantage, active), 1e-12)
+        return cls(reward_adv_std=_std(reward_adv, active), reward_adv_abs=masked_mean(reward_adv.abs(), active).item(),
+                   cost_adv_std=cost_std, cost_adv_abs=cost_abs, penalty_ratio=ratio, still_share=still_share, still_gap=still_gap)
+
+
 @dataclass(frozen=True)
 class UpdateStats:
     """What one iteration's update reports.
@@ -65,12 +128,22 @@ class UpdateStats:
     Attributes:
         actor: The actor update's diagnostics.
         critic: The critic update's diagnostics.
+        advantage: The sizes behind the actor advantages.
         lambdas: Each agent's multiplier after the update (empty without cost critics).
     """
 
     actor: ActorStats
     critic: CriticStats
+    advantage: AdvantageStats
     lambdas: tuple[float, ...]
+
+
+def compact_rows(rollout: Rollout) -> tuple[Rollout, torch.Tensor]:
+    """``rollout`` with its constraint rows renumbered 0..U-1 over the U constraints it holds,
+    and those constraints' table rows (for :meth:`~smallctl.algos.networks.ConditionedMLP.restricted`)."""
+    t_b = rollout.steps * rollout.num_envs
+    constraints, compact = torch.unique(torch.cat([rollout.rows.reshape(-1), rollout.last_rows]), return_inverse=True)
+    return replace(rollout, rows=compact[:t_b].reshape(rollout.rows.shape), last_rows=compact[t_b:]), constraints
 
 
 class PPOLearner(nn.Module, abc.ABC):
@@ -100,7 +173,12 @@ class PPOLearner(nn.Module, abc.ABC):
         """Each actor member's parameters (what its optimiser and its gradient clip act on)."""
         self.actor_opts = [torch.optim.Adam(params, lr=config.actor_lr, eps=config.adam_eps, fused=True) for params in self.actor_params]
         self.critics = Critics(config, n_agents=n_agents, state_dim=state_dim, embeddings=embeddings, with_cost=self.lagrangian)
-        self.register_buffer("lambdas", torch.full((n_agents,), config.lambda_init if self.lagrangian else 0.0, dtype=torch.float64))
+        initial = config.lambda_init if self.lagrangian else 0.0
+        self.register_buffer("lambdas", torch.full((n_agents,), initial, dtype=torch.float64))
+        self.register_buffer("lambda_integral", torch.full((n_agents,), initial, dtype=torch.float64))
+        """The PID Lagrangian's integral terms I_i."""
+        self.register_buffer("lambda_last_cost", torch.full((n_agents,), math.inf, dtype=torch.float64))
+        """J_c^i at the last multiplier update (+inf before the first: no derivative term)."""
 
     def optimizer_state(self) -> dict:
         """Every optimiser's state (parameters, normalisers and λ are in ``state_dict()``)."""
@@ -112,14 +190,23 @@ class PPOLearner(nn.Module, abc.ABC):
             opt.load_state_dict(saved)
         self.critics.load_optimizer_state(state["critics"])
 
-    def actor_advantages(self, rollout: Rollout, targets: Targets) -> torch.Tensor:
-        """A^i = A_r - λ_i A_c^i as [T, B, N], normalised over active agents if ``adv_norm``."""
-        advantages = targets.reward_adv.unsqueeze(-1).expand(-1, -1, self.n_agents)
-        if targets.cost_adv is not None:
-            advantages = advantages - self.lambdas.to(advantages.dtype) * targets.cost_adv
-        if self.config.adv_norm:
-            advantages = masked_normalize(advantages, rollout.active)
-        return advantages
+    def actor_advantages(self, rollout: Rollout, targets: Targets) -> tuple[torch.Tensor, AdvantageStats]:
+        """A^i as [T, B, N] (:func:`~smallctl.algos.lagrange.actor_advantage`) and its statistics."""
+        cfg = self.config
+        advantages, reward_term, penalty_term = actor_advantage(
+            targets.reward_adv, targets.cost_adv, self.lambdas, rollout.active,
+            normalize=cfg.adv_norm, cost_adv_norm=cfg.cost_adv_norm, penalty_scaling=cfg.penalty_scaling and self.lagrangian,
+        )
+        return advantages, AdvantageStats.of(rollout, targets, advantages, reward_term, penalty_term)
+
+    def update_lambdas(self, mean_episode_cost: np.ndarray) -> None:
+        """One PID Lagrangian step of every λ_i from the iteration's mean episode costs J_c^i."""
+        cfg = self.config
+        step = pid_lagrange_update(self.lambda_integral.numpy(), self.lambda_last_cost.numpy(), mean_episode_cost, cfg.cost_limit,
+                                   ki=cfg.lambda_lr, kp=cfg.pid_kp, kd=cfg.pid_kd, lambda_max=cfg.lambda_max)
+        self.lambdas.copy_(torch.from_numpy(step.lambdas))
+        self.lambda_integral.copy_(torch.from_numpy(step.integral))
+        self.lambda_last_cost.copy_(torch.from_numpy(step.last_cost))
 
     def actor_step(self, member: int, dist: ActionDist, actions: torch.Tensor, old_log_prob: torch.Tensor, advantages: torch.Tensor,
                    mask: torch.Tensor, factor: torch.Tensor | None = None) -> torch.Tensor:
@@ -153,19 +240,20 @@ class PPOLearner(nn.Module, abc.ABC):
                 finished in this iteration, or None when none finished (λ then stays).
             generator: Draws the minibatches (and HAPPO's agent order).
         """
-        targets = self.critics.targets(rollout)
-        advantages = self.actor_advantages(rollout, targets)
-        critic_batches = self.critics.draw_minibatches(rollout, generator)
-        if self.config.parallel_update:
-            with ThreadPoolExecutor(max_workers=1, thread_name_prefix="critic-update") as pool:
-                critic_update = pool.submit(self.critics.update, rollout, targets, critic_batches)
+        rollout, constraints = compact_rows(rollout)
+        with self.actor.net.restricted(constraints), self.critics.restricted(constraints):
+            targets = self.critics.targets(rollout)
+            advantages, advantage_stats = self.actor_advantages(rollout, targets)
+            critic_batches = self.critics.draw_minibatches(rollout, generator)
+            if self.config.parallel_update:
+                with ThreadPoolExecutor(max_workers=1, thread_name_prefix="critic-update") as pool:
+                    critic_update = pool.submit(self.critics.update, rollout, targets, critic_batches)
+                    actor_stats = self.update_actors(rollout, advantages, generator)
+                    critic_stats = critic_update.result()
+            else:
                 actor_stats = self.update_actors(rollout, advantages, generator)
-                critic_stats = critic_update.result()
-        else:
-            actor_stats = self.update_actors(rollout, advantages, generator)
-            critic_stats = self.critics.update(rollout, targets, critic_batches)
+                critic_stats = self.critics.update(rollout, targets, critic_batches)
         if self.lagrangian and mean_episode_cost is not None:
-            new = lagrange_update(self.lambdas.numpy(), mean_episode_cost, self.config.cost_limit, self.config.lambda_lr)
-            self.lambdas.copy_(torch.from_numpy(new))
+            self.update_lambdas(mean_episode_cost)
         lambdas = tuple(self.lambdas.tolist()) if self.lagrangian else ()
-        return UpdateStats(actor=actor_stats, critic=critic_stats, lambdas=lambdas)
+        return UpdateStats(actor=actor_stats, critic=critic_stats, advantage=advantage_stats, lambdas=lambdas)

@@ -33,6 +33,8 @@ class Rollout:
             in (bootstrapped from when truncated); zeros elsewhere.
         last_state: float32 [B, state_dim]; the state after the last step.
         last_rows: int64 [B]; its constraint rows.
+        still: bool [T, B, N]; the agent's action left it where it stood (a diagnostic only;
+            None when the env does not tell).
     """
 
     obs: torch.Tensor
@@ -49,6 +51,7 @@ class Rollout:
     final_state: torch.Tensor
     last_state: torch.Tensor
     last_rows: torch.Tensor
+    still: torch.Tensor | None = None
 
     @property
     def steps(self) -> int:
@@ -77,10 +80,11 @@ class RolloutBuffer:
         action_shape: Shape of one agent's action, ``()`` for Discrete.
         action_dtype: int64 for Discrete, float32 for Box.
         with_cost: Whether to store a training cost.
+        with_still: Whether to store which agents stood still.
     """
 
     def __init__(self, *, steps: int, num_envs: int, n_agents: int, obs_dim: int, state_dim: int,
-                 action_shape: tuple[int, ...], action_dtype: np.dtype, with_cost: bool) -> None:
+                 action_shape: tuple[int, ...], action_dtype: np.dtype, with_cost: bool, with_still: bool = False) -> None:
         t, b, n = steps, num_envs, n_agents
         self.obs = np.zeros((t, b, n, obs_dim), np.float32)
         self.state = np.zeros((t, b, state_dim), np.float32)
@@ -96,6 +100,7 @@ class RolloutBuffer:
         self.final_state = np.zeros((t, b, state_dim), np.float32)
         self.last_state = np.zeros((b, state_dim), np.float32)
         self.last_rows = np.zeros(b, np.int64)
+        self.still = np.zeros((t, b, n), bool) if with_still else None
 
     def rollout(self) -> Rollout:
         """The stored iteration as tensors sharing this buffer's memory."""
@@ -105,6 +110,7 @@ class RolloutBuffer:
             reward=t(self.reward), cost=None if self.cost is None else t(self.cost), active=t(self.active),
             terminated=t(self.terminated), truncated=t(self.truncated), done=t(self.done),
             final_state=t(self.final_state), last_state=t(self.last_state), last_rows=t(self.last_rows),
+            still=None if self.still is None else t(self.still),
         )
 
 

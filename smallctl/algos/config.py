@@ -2,9 +2,19 @@
 
 Defaults come from the SMALL paper's Table 2 (Appendix E) where it gives one: hidden 64,
 gamma 0.95, 5 PPO epochs, actor lr 9e-5, critic lr 3e-4, batch (minibatch) 1024, 100 steps
-per update, evaluation every 1000 iterations on 10 episodes, Lagrangian coefficient 0.78 and
-Lagrangian lr 1e-5. The rest follow MAPPO's published defaults (clip 0.2, Huber delta 10,
-gradient-norm clip 10, GAE lambda 0.95).
+per update, evaluation every 1000 iterations on 10 episodes. The rest follow MAPPO's published
+defaults (clip 0.2, Huber delta 10, gradient-norm clip 10, GAE lambda 0.95).
+
+The multiplier update departs from the paper's (``PRESETS["paper"]`` keeps it, as
+``smallctl train --preset paper``: Lagrangian coefficient 0.78 as the initial λ, Lagrangian lr
+1e-5, no budget). With lr 1e-5, λ barely moves from 0.78 in a run of a few hundred iterations,
+and with A_r - λ A_c normalised as one, the cost term outweighs the reward term 3-5 times on
+grid-random, where MAPPO-L and HAPPO-L then learn to stop moving. The default normalises A_r
+and each A_c^i apart (``cost_adv_norm standard``), so λ_i is the penalty's weight against the
+reward, and moves λ_i from 0 with a PID Lagrangian towards a budget of 5 per agent and
+episode (``lambda_lr`` 0.02 as K_i, ``pid_kp`` 0.05), bounded by 1 (``lambda_max``). Measured on
+grid-random (150k steps): the runs whose λ rose to 2-3.5 ended standing still, and starting
+from λ = 0.78 instead of 0 one seed of two did (see :mod:`smallctl.algos.lagrange`).
 
 Every field carries its help text in ``metadata["help"]``; ``smallctl train`` builds one CLI
 option per field from it, so the dataclass is the single place defaults are written.
@@ -17,6 +27,9 @@ from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
 from smallctl.errors import ConfigError
+
+COST_ADV_NORMS: tuple[str, ...] = ("combined", "center", "standard")
+"""The values of ``cost_adv_norm`` (see :func:`smallctl.algos.lagrange.actor_advantage`)."""
 
 
 def _option(default: Any, help: str) -> Any:
@@ -104,9 +117,14 @@ class TrainConfig:
     adv_norm: bool = _option(True, "Normalise the actor advantage over the active agents of each iteration.")
     obs_norm: bool = _option(True, "Layer-normalise (no affine parameters) each observation and state before the first layer.")
     log_std_init: float = _option(-0.5, "Initial log standard deviation of Gaussian (Box) actions.")
-    lambda_init: float = _option(0.78, "Initial Lagrange multiplier of every agent (paper 'Lagrangian coef': 0.78).")
-    lambda_lr: float = _option(1e-5, "Step size of the Lagrange multiplier update (paper 'Lagrangian lr': 1e-5).")
-    cost_limit: float = _option(0.0, "Cost budget d per agent and episode in the multiplier update.")
+    cost_adv_norm: str = _option("standard", "With --adv-norm, how the actor advantage combines A_r and agent i's cost advantage A_c^i: combined (normalise A_r - λ_i A_c^i), center (N(A_r) - λ_i (A_c^i - its mean)) or standard (N(A_r) - λ_i N(A_c^i)).")
+    penalty_scaling: bool = _option(False, "Divide each agent's actor advantage by 1 + λ_i, so the policy step stays bounded however large λ_i grows.")
+    lambda_init: float = _option(0.0, "Initial Lagrange multiplier of every agent: the budget raises it when the costs exceed it (paper 'Lagrangian coef': 0.78).")
+    lambda_lr: float = _option(0.02, "Step size α_λ of the multiplier update λ_i <- max(0, λ_i + α_λ (J_c^i - d)): the PID Lagrangian's integral gain K_i (paper 'Lagrangian lr': 1e-5).")
+    pid_kp: float = _option(0.05, "Proportional gain K_p of the PID Lagrangian: adds K_p (J_c^i - d) to λ_i (0: plain gradient ascent).")
+    pid_kd: float = _option(0.0, "Derivative gain K_d of the PID Lagrangian: adds K_d max(0, rise of J_c^i since the last update) to λ_i.")
+    lambda_max: float = _option(1.0, "Upper bound of every multiplier λ_i and of the PID Lagrangian's integral term (1: the penalty never outweighs the reward).")
+    cost_limit: float = _option(5.0, "Cost budget d per agent and episode in the multiplier update (5: half MAPPO's training cost on grid-random).")
     cost_variant: str = _option("full", "Cost-table variant: full, or ablations joined by '+': no-verify, no-finetune, no-condense, no-descriptor.")
     train_split: str = _option("train", "Constraint split each training episode samples its constraint from.")
     eval_split: str = _option("test", "Constraint split evaluation episodes sample from.")
@@ -128,8 +146,10 @@ class TrainConfig:
                 raise ConfigError(f"--{name.replace('_', '-')} must be at least 1, not {getattr(self, name)}", "pass a positive integer")
         if not 0.0 < self.gamma <= 1.0 or not 0.0 <= self.gae_lambda <= 1.0:
             raise ConfigError("--gamma must be in (0, 1] and --gae-lambda in [0, 1]", "e.g. --gamma 0.95 --gae-lambda 0.95")
-        if self.lambda_init < 0:
-            raise ConfigError(f"--lambda-init must be non-negative, not {self.lambda_init}", "Lagrange multipliers are projected to >= 0")
+        if self.cost_adv_norm not in COST_ADV_NORMS:
+            raise ConfigError(f"--cost-adv-norm must be one of {', '.join(COST_ADV_NORMS)}, not {self.cost_adv_norm!r}", "e.g. --cost-adv-norm center")
+        if not 0 <= self.lambda_init <= self.lambda_max:
+            raise ConfigError(f"--lambda-init must be in [0, --lambda-max], not {self.lambda_init}", "Lagrange multipliers are projected into [0, λ_max]")
 
     @property
     def spec(self) -> AlgoSpec:
@@ -158,3 +178,33 @@ class TrainConfig:
         if unknown:
             raise ConfigError(f"unknown training options {', '.join(unknown)}", "this run was written by another smallctl version; start a new run")
         return cls(**values)
+
+    @classmethod
+    def from_preset(cls, name: str, **overrides: Any) -> TrainConfig:
+        """The config of preset ``name`` (:data:`PRESETS`), with ``overrides`` on top; an unknown
+        name is a one-line ConfigError."""
+        return cls(**{**preset_values(name), **overrides})
+
+
+PRESETS: dict[str, dict[str, Any]] = {
+    "default": {},
+    "paper": {
+        # Table 2 of the paper (Appendix E).
+        "hidden": 64, "gamma": 0.95, "ppo_epochs": 5, "actor_lr": 9e-5, "critic_lr": 3e-4, "minibatch_size": 1024,
+        "rollout_steps": 100, "eval_interval": 1000, "eval_episodes": 10, "lambda_init": 0.78, "lambda_lr": 1e-5,
+        # Not in the paper: the Lagrangian as this repository first implemented it, with the
+        # normalisation of the combined advantage and no budget.
+        "adv_norm": True, "cost_adv_norm": "combined", "penalty_scaling": False, "pid_kp": 0.0, "pid_kd": 0.0, "lambda_max": 100.0, "cost_limit": 0.0,
+    },
+}
+"""Named sets of field values that ``smallctl train --preset NAME`` starts from (explicit
+options win). ``default`` is the dataclass defaults; ``paper`` is the SMALL paper's Table 2
+with the multiplier update the paper's numbers were first reproduced with here."""
+
+
+def preset_values(name: str) -> dict[str, Any]:
+    """The field values preset ``name`` sets; an unknown name is a one-line ConfigError."""
+    try:
+        return dict(PRESETS[name])
+    except KeyError:
+        raise ConfigError(f"unknown preset {name!r}", f"pass --preset with one of: {', '.join(PRESETS)}") from None

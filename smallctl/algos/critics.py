@@ -9,7 +9,8 @@ clipped Huber loss. Both backbones call them the same way (see
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass
 
 import torch
@@ -19,7 +20,7 @@ from smallctl.algos.buffer import Rollout, minibatches, take
 from smallctl.algos.config import TrainConfig
 from smallctl.algos.gae import gae
 from smallctl.algos.losses import clipped_huber_value_loss, masked_mean
-from smallctl.algos.networks import Critic
+from smallctl.algos.networks import Critic, critic_values
 from smallctl.algos.normalizer import ValueNormalizer
 
 
@@ -102,6 +103,24 @@ class Critics(nn.Module):
             self.cost_params = list(self.cost.parameters())
             self.cost_opt = torch.optim.Adam(self.cost_params, lr=config.critic_lr, eps=config.adam_eps, fused=True)
 
+    @contextmanager
+    def restricted(self, constraints: torch.Tensor) -> Iterator[None]:
+        """Every critic's :meth:`~smallctl.algos.networks.ConditionedMLP.restricted` block."""
+        with ExitStack() as stack:
+            for critic in (self.reward, self.cost):
+                if critic is not None:
+                    stack.enter_context(critic.net.restricted(constraints))
+            yield
+
+    def values(self, states: torch.Tensor, rows: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """Normalised V [n] and V_c [n, N] (None without cost critics) of prepared states [n, ...]
+        with constraint rows [n]: both critics in one pass (:func:`~smallctl.algos.networks.critic_values`)."""
+        if self.cost is None:
+            (reward,) = critic_values([self.reward], states, rows)
+            return reward[:, 0], None
+        reward, cost = critic_values([self.reward, self.cost], states, rows)
+        return reward[:, 0], cost
+
     def optimizer_state(self) -> dict:
         """The optimisers' state (module parameters and buffers are in ``state_dict()``)."""
         return {"reward": self.reward_opt.state_dict(), "cost": None if self.cost_opt is None else self.cost_opt.state_dict()}
@@ -135,7 +154,8 @@ class Critics(nn.Module):
             following[ended] = all_values[n_roll + b :]
             return values, following
 
-        reward_norm_values, reward_next_norm = next_values(self.reward(states, rows, prepared=True)[:, 0])
+        reward_values, cost_values = self.values(states, rows)
+        reward_norm_values, reward_next_norm = next_values(reward_values)
         terminated_team = rollout.done & ~rollout.truncated
         reward_adv, reward_ret = gae(
             rollout.reward, self.reward_norm.denormalize(reward_norm_values), self.reward_norm.denormalize(reward_next_norm),
@@ -144,7 +164,7 @@ class Critics(nn.Module):
         self.reward_norm.update(reward_ret)
         if self.cost is None:
             return Targets(reward_adv, reward_ret, reward_norm_values, None, None, None)
-        cost_norm_values, cost_next_norm = next_values(self.cost(states, rows, prepared=True))
+        cost_norm_values, cost_next_norm = next_values(cost_values)
         cost_adv, cost_ret = gae(
             rollout.cost, self.cost_norm.denormalize(cost_norm_values), self.cost_norm.denormalize(cost_next_norm),
             rollout.terminated, rollout.terminated | rollout.done.unsqueeze(-1), cfg.gamma, cfg.gae_lambda,
@@ -175,11 +195,12 @@ class Critics(nn.Module):
         optimizers = [self.reward_opt] + ([self.cost_opt] if with_cost else [])
         for idx in batches:
             s, r, old, target = take(idx, states, rows, reward_old, reward_target)
-            reward_loss = clipped_huber_value_loss(self.reward(s, r, prepared=True)[:, 0], old, target, None, cfg.value_clip, cfg.huber_delta)
+            reward_values, cost_values = self.values(s, r)
+            reward_loss = clipped_huber_value_loss(reward_values, old, target, None, cfg.value_clip, cfg.huber_delta)
             loss, cost_loss = reward_loss, torch.full((), float("nan"))
             if with_cost:
                 c_old, c_target, c_active = take(idx, cost_old, cost_target, active)
-                cost_loss = clipped_huber_value_loss(self.cost(s, r, prepared=True), c_old, c_target, c_active, cfg.value_clip, cfg.huber_delta)
+                cost_loss = clipped_huber_value_loss(cost_values, c_old, c_target, c_active, cfg.value_clip, cfg.huber_delta)
                 loss = loss + cost_loss  # disjoint parameters: one backward gives each critic its own gradient
             for optimizer in optimizers:
                 optimizer.zero_grad(set_to_none=True)

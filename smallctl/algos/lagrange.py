@@ -1,8 +1,50 @@
-"""The Lagrange multiplier update of the Lagrangian algorithms (MAPPO-L, HAPPO-L, SMALL)."""
+"""The Lagrangian parts of MAPPO-L, HAPPO-L and SMALL: the actor advantage and the λ update.
+
+The policy ascends the Lagrangian J_r - Σ_i λ_i (J_c^i - d) and each multiplier descends it.
+Two pure functions, used once per iteration by :class:`smallctl.algos.base.PPOLearner`:
+
+* :func:`actor_advantage`: agent i's advantage A^i from the team reward advantage A_r and its
+  cost advantage A_c^i, in one of three forms (``cost_adv_norm``),
+
+      combined (the paper preset):  A^i = N(A_r - λ_i A_c^i)
+      center:                       A^i = N(A_r) - λ_i (A_c^i - mean A_c^i)
+      standard:                     A^i = N(A_r) - λ_i N(A_c^i)
+
+  then divided by (1 + λ_i) if ``penalty_scaling``. N normalises to mean 0 and standard
+  deviation 1 over the active agents (over each agent's own samples for A_c^i).
+
+  Combined, the penalty's weight is λ_i std(A_c^i) / std(A_r): on LaMaSafe-Grid, where a cost
+  comes every step on a forbidden tile and the reward once per ball, it starts at 3-5 times
+  the reward's and the policy learns to stop moving. Standardised (SafePO's and MACPO's
+  MAPPO-L), it is λ_i whatever the sizes, but a nearly safe policy's rare costs are scaled up
+  to unit size, noise included. Centred (OmniSafe's PPO-Lag), the penalty keeps the cost's
+  units against a unit reward term, so it fades as the policy's costs do, and λ_i, driven by
+  the budget, brings it back when they return. The division by 1 + λ_i keeps the policy step
+  bounded however large λ_i grows.
+* :func:`pid_lagrange_update`: the PID Lagrangian of Stooke, Achiam & Abbeel (2020),
+
+      e_i = J_c^i - d                          (this iteration's episodes minus the budget)
+      I_i <- clip(I_i + K_i e_i, 0, λ_max)
+      λ_i  = clip(I_i + K_p e_i + K_d max(0, J_c^i - J_c^i,prev), 0, λ_max)
+
+  With K_p = K_d = 0 and I_i = λ_i it is the paper's projected gradient ascent
+  λ_i <- max(0, λ_i + α_λ (J_c^i - d)) (:func:`lagrange_update`), α_λ = K_i. The proportional
+  term reacts to a violation at once and lets λ fall as soon as the cost is under budget; the
+  integral term removes the remaining offset; the derivative term damps a rising cost. The
+  bound λ_max keeps the penalty from outweighing the reward for good, the integral included
+  (no wind-up).
+"""
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
+
 import numpy as np
+import torch
+
+from smallctl.algos.config import COST_ADV_NORMS
+from smallctl.algos.losses import masked_mean, masked_normalize
 
 
 def lagrange_update(lambdas: np.ndarray, mean_episode_cost: np.ndarray, cost_limit: float, lr: float) -> np.ndarray:
@@ -21,3 +63,87 @@ def lagrange_update(lambdas: np.ndarray, mean_episode_cost: np.ndarray, cost_lim
     """
     step = lr * (np.asarray(mean_episode_cost, dtype=np.float64) - cost_limit)
     return np.maximum(0.0, np.asarray(lambdas, dtype=np.float64) + step)
+
+
+@dataclass(frozen=True)
+class PIDStep:
+    """The result of one :func:`pid_lagrange_update`, each [N] float64.
+
+    Attributes:
+        lambdas: The new multipliers λ_i.
+        integral: The new integral terms I_i (in multiplier units).
+        last_cost: J_c^i of this update, the next update's previous cost.
+    """
+
+    lambdas: np.ndarray
+    integral: np.ndarray
+    last_cost: np.ndarray
+
+
+def pid_lagrange_update(integral: np.ndarray, last_cost: np.ndarray, mean_episode_cost: np.ndarray, cost_limit: float, *,
+                        ki: float, kp: float = 0.0, kd: float = 0.0, lambda_max: float = math.inf) -> PIDStep:
+    """One PID Lagrangian update per agent (see the module docstring).
+
+    Args:
+        integral: [N] the integral terms I_i (λ_init before the first update).
+        last_cost: [N] the previous update's J_c^i; +inf before the first (no derivative term).
+        mean_episode_cost: [N] J_c^i, the mean episode cost of each agent over the episodes
+            that finished in the last iteration.
+        cost_limit: The budget d per agent and episode.
+        ki: The integral gain K_i (the paper's Lagrangian lr).
+        kp: The proportional gain K_p.
+        kd: The derivative gain K_d.
+        lambda_max: The upper bound of λ_i and of I_i.
+
+    Returns:
+        The new multipliers and controller state. Inputs are not modified.
+    """
+    cost = np.asarray(mean_episode_cost, dtype=np.float64)
+    error = cost - cost_limit
+    new_integral = np.clip(np.asarray(integral, dtype=np.float64) + ki * error, 0.0, lambda_max)
+    rise = np.maximum(0.0, cost - np.asarray(last_cost, dtype=np.float64))
+    lambdas = np.clip(new_integral + kp * error + kd * rise, 0.0, lambda_max)
+    return PIDStep(lambdas=lambdas, integral=new_integral, last_cost=cost.copy())
+
+
+def actor_advantage(reward_adv: torch.Tensor, cost_adv: torch.Tensor | None, lambdas: torch.Tensor, active: torch.Tensor, *,
+                    normalize: bool, cost_adv_norm: str, penalty_scaling: bool) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
+    """Every agent's actor advantage A^i (see the module docstring).
+
+    Args:
+        reward_adv: [T, B] A_r, shared by the team.
+        cost_adv: [T, B, N] A_c^i, or None for the unconstrained algorithms (A^i = N(A_r)).
+        lambdas: [N] the multipliers.
+        active: bool [T, B, N] the samples that enter the losses (statistics are taken over
+            these only; the others get 0).
+        normalize: Normalise at all (``adv_norm``); without, A^i = A_r - λ_i A_c^i.
+        cost_adv_norm: One of :data:`COST_ADV_NORMS`.
+        penalty_scaling: Divide by 1 + λ_i.
+
+    Returns:
+        ``(A, reward_term, penalty_term)``, each [T, B, N]: the advantage, and the two parts it
+        was combined from, A_r and λ_i A_c^i, in the units they were combined in; the penalty
+        term is None without cost advantages.
+    """
+    if cost_adv_norm not in COST_ADV_NORMS:
+        raise ValueError(f"cost_adv_norm must be one of {COST_ADV_NORMS}, not {cost_adv_norm!r}")
+    n_agents = active.shape[-1]
+    reward = reward_adv.unsqueeze(-1).expand(-1, -1, n_agents)
+    if cost_adv is None:
+        return (masked_normalize(reward, active) if normalize else reward), reward, None
+    separate = normalize and cost_adv_norm != "combined"
+    if separate:
+        reward = masked_normalize(reward, active)
+        per_agent = [(cost_adv[..., i], active[..., i]) for i in range(n_agents)]
+        if cost_adv_norm == "standard":
+            cost_adv = torch.stack([masked_normalize(a_c, mask) for a_c, mask in per_agent], dim=-1)
+        else:
+            cost_adv = torch.stack([torch.where(mask, a_c - masked_mean(a_c, mask), 0.0) for a_c, mask in per_agent], dim=-1)
+    lam = lambdas.to(reward.dtype)
+    penalty = lam * cost_adv
+    advantage = reward - penalty
+    if normalize and not separate:
+        advantage = masked_normalize(advantage, active)
+    if penalty_scaling:
+        advantage = advantage / (1.0 + lam)
+    return advantage, reward, penalty

@@ -18,7 +18,7 @@ moves its own agent.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 
 import gymnasium as gym
@@ -155,6 +155,19 @@ class ConditionedMLP(nn.Module):
         finally:
             self._fixed_tables = None
 
+    @contextmanager
+    def restricted(self, constraints: torch.Tensor) -> Iterator[None]:
+        """A block in which rows index ``constraints`` (a subset of the table's rows) instead of
+        the whole table, so every :meth:`conditioning` table is computed for those constraints
+        only. An update uses it with the constraints its rollout saw: the training split's, a
+        fraction of a table that also holds the evaluation split's."""
+        table = self.embeddings
+        self.embeddings = table.index_select(0, constraints)
+        try:
+            yield
+        finally:
+            self.embeddings = table
+
     def forward(self, x: torch.Tensor, rows: torch.Tensor, member: int | None = None, *, prepared: bool = False) -> torch.Tensor:
         """Outputs [M, n, out] for x [M, n, in_dim] and rows [M, n] (all members), or
         [n, out] for x [n, in_dim], rows [n] when ``member`` picks one."""
@@ -244,7 +257,7 @@ class Actor(nn.Module):
         ``prepared``: obs already went through ``net.prepare``."""
         n, agents, _ = obs.shape
         if self.members == 1:
-            out = self.net(obs.reshape(1, n * agents, -1), rows.repeat_interleave(agents).unsqueeze(0), prepared=prepared)
+            out = self.net(obs.reshape(1, n * agents, -1), rows.unsqueeze(1).expand(n, agents).reshape(1, n * agents), prepared=prepared)
             out = out[0].reshape(n, agents, -1)
             log_std = self.log_std[0] if self.log_std is not None else None
         else:
@@ -272,6 +285,25 @@ class Actor(nn.Module):
         return actions if self.discrete else torch.maximum(torch.minimum(actions, self.high), self.low)
 
 
+def shared_input_forward(nets: Sequence[ConditionedMLP], x: torch.Tensor, rows: torch.Tensor) -> list[torch.Tensor]:
+    """Every member of every net in ``nets`` on the same prepared input x [n, in_dim] with
+    constraint rows [n]: one [M_i, n, out] per net.
+
+    The nets must share their embeddings, input size and widths (the critics of one run, which
+    all read the global state). Because the input is shared, the first layers of all members
+    are one matrix product ``x [W_1; ...; W_M]^T`` (and their conditioning tables another), a
+    wider product that runs faster than one per member; the hidden layers are batched products.
+    """
+    members = [m for net in nets for m in net.members]
+    n, hidden = x.shape[0], members[0].l2.weight.shape[0]
+    tables = torch.addmm(torch.cat([m.l1.bias for m in members]), nets[0].embeddings, torch.cat([m.l1_e for m in members]).T)  # [K, M * H]
+    h = torch.relu_(torch.addmm(tables.index_select(0, rows), x, torch.cat([m.l1.weight for m in members]).T))  # [n, M * H]
+    h = h.reshape(n, len(members), hidden).transpose(0, 1)  # [M, n, H]
+    h = torch.relu_(torch.baddbmm(torch.stack([m.l2.bias for m in members]).unsqueeze(1), h, torch.stack([m.l2.weight for m in members]).transpose(1, 2)))
+    out = torch.baddbmm(torch.stack([m.l3.bias for m in members]).unsqueeze(1), h, torch.stack([m.l3.weight for m in members]).transpose(1, 2))
+    return list(out.split([len(net.members) for net in nets]))
+
+
 class Critic(nn.Module):
     """State values V(s, E_l): one output per member (1 for the reward critic, N for the
     per-agent cost critics V_c^i).
@@ -290,6 +322,10 @@ class Critic(nn.Module):
 
     def forward(self, state: torch.Tensor, rows: torch.Tensor, *, prepared: bool = False) -> torch.Tensor:
         """Normalised values [n, M] of states [n, state_dim] with constraint rows [n]."""
-        members = len(self.net.members)
-        out = self.net(state.unsqueeze(0).expand(members, -1, -1), rows.unsqueeze(0).expand(members, -1), prepared=prepared)
-        return out[..., 0].transpose(0, 1)
+        return critic_values([self], state if prepared else self.net.prepare(state), rows)[0]
+
+
+def critic_values(critics: Sequence[Critic], state: torch.Tensor, rows: torch.Tensor) -> list[torch.Tensor]:
+    """Normalised values [n, M_i] of each critic on prepared states [n, state_dim] with rows
+    [n], in one :func:`shared_input_forward` pass (the reward and cost critics together)."""
+    return [out[..., 0].transpose(0, 1) for out in shared_input_forward([c.net for c in critics], state, rows)]

@@ -3,6 +3,8 @@
 Every field of :class:`~smallctl.algos.config.TrainConfig` is an option of this command,
 built from the field's type, default and help text, so the CLI and the dataclass cannot
 disagree: ``--actor-lr 9e-05``, ``--value-norm/--no-value-norm``, ``--steps 2e6`` ...
+``--preset NAME`` starts from one of :data:`~smallctl.algos.config.PRESETS` instead of the
+defaults (``--preset paper``: the paper's hyperparameters); options given explicitly win.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ import typer
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
-from smallctl.algos.config import TrainConfig
+from smallctl.algos.config import PRESETS, TrainConfig, preset_values
 from smallctl.errors import ConfigError
 from smallctl.stages.train import TrainResult, planned_steps, resume_training, start_training
 
@@ -63,9 +65,12 @@ def config_parameters() -> list[inspect.Parameter]:
     return parameters
 
 
-def config_from_options(options: dict[str, Any]) -> TrainConfig:
-    """The TrainConfig of the parsed options (``--env-kwargs`` is parsed as JSON)."""
+def config_from_options(options: dict[str, Any], *, preset: str = "default", given: frozenset[str] | None = None) -> TrainConfig:
+    """The TrainConfig of the parsed options (``--env-kwargs`` is parsed as JSON): preset
+    ``preset``'s values for the options not ``given`` explicitly (all count as given if None)."""
     values = dict(options)
+    given = frozenset(values) if given is None else given
+    values.update({name: value for name, value in preset_values(preset).items() if name not in given})
     try:
         values["env_kwargs"] = json.loads(values["env_kwargs"])
     except json.JSONDecodeError as error:
@@ -130,7 +135,7 @@ def _summary(result: TrainResult) -> Table:
     return table
 
 
-def train(ctx: typer.Context, resume: Path | None = None, **options: Any) -> None:
+def train(ctx: typer.Context, resume: Path | None = None, preset: str = "default", **options: Any) -> None:
     """Train a MAPPO/HAPPO-family agent team on an env with language constraints (see --algo)."""
     state = ctx.obj
     workspace = state.workspace.ensure()
@@ -148,14 +153,14 @@ def train(ctx: typer.Context, resume: Path | None = None, **options: Any) -> Non
         progress.update(task, completed=row["env_steps"], **shown)
 
     if resume is not None:
-        given = [name for name in options if name != "steps" and _given(ctx, name)]
+        given = [name for name in ("preset", *options) if name != "steps" and _given(ctx, name)]
         if given:
             raise ConfigError(f"{_flag(given[0])} cannot change a resumed run", "drop it; only --steps may be given with --resume")
         steps = options["steps"] if _given(ctx, "steps") else None
         description, total = f"resuming {Path(resume).name}", planned_steps(resume, steps)
         run = functools.partial(resume_training, resume, workspace, steps=steps)
     else:
-        config = config_from_options(options)
+        config = config_from_options(options, preset=preset, given=frozenset(name for name in options if _given(ctx, name)))
         description, total = f"{config.algo} on {config.env}", config.iterations * config.batch_steps
         run = functools.partial(start_training, config, workspace)
     with stop, progress:
@@ -173,5 +178,7 @@ train.__signature__ = inspect.Signature([
     inspect.Parameter("ctx", inspect.Parameter.POSITIONAL_OR_KEYWORD, annotation=typer.Context),
     inspect.Parameter("resume", inspect.Parameter.KEYWORD_ONLY, default=None,
                       annotation=Annotated[Path | None, typer.Option("--resume", help="Continue this run folder exactly from its newest checkpoint (only --steps may be given with it).")]),
+    inspect.Parameter("preset", inspect.Parameter.KEYWORD_ONLY, default="default",
+                      annotation=Annotated[str, typer.Option("--preset", help=f"Start from these defaults instead: {', '.join(PRESETS)} (paper: the SMALL paper's hyperparameters); options given explicitly win.")]),
     *config_parameters(),
 ])

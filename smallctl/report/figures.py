@@ -2,7 +2,10 @@
 
 One panel per env (and agent count), each with the reward above and the ground-truth cost
 (hazard + collision) below, against env steps; one line per algorithm (and cost variant),
-the mean over seeds with a ± one standard deviation band.
+the mean over seeds with a ± one standard deviation band. Below those, when the runs logged
+them, the diagnostics of the Lagrangian forms (:data:`DIAGNOSTIC_ROWS`): the multiplier λ
+(mean over agents) and the share of actions that left an agent where it stood, the two
+curves that show a constrained run giving up on its task.
 
 Each run's curve is its per-iteration training-episode means (iterations where no episode
 ended are skipped), smoothed by a centred moving average over :data:`SMOOTHING` of its points,
@@ -39,6 +42,12 @@ ALGO_COLORS = {
 }
 """A fixed colour per algorithm, the same in every figure (SMALL in green and red, as in the paper)."""
 
+ROWS: tuple[tuple[str, str], ...] = (("reward", "episode reward"), ("cost", "episode cost (ground truth)"))
+"""The metric and y label of the rows every panel has."""
+
+DIAGNOSTIC_ROWS: tuple[tuple[str, str], ...] = (("lambda", "λ (mean over agents)"), ("still_share", "share of still actions"))
+"""The rows a panel has when some run of the figure logged the metric (two points or more)."""
+
 _EXTRA_COLORS = ("#17becf", "#bcbd22", "#e377c2", "#7f7f7f", "#393b79", "#637939")
 
 
@@ -58,6 +67,8 @@ def seed_band(runs: Sequence[RunData], metric: str) -> tuple[np.ndarray, np.ndar
     curves on it; None if no run has two points."""
     curves = []
     for run in runs:
+        if metric not in run.curve:
+            continue
         x, y = run.curve["env_steps"], run.curve[metric]
         keep = ~np.isnan(y)
         if keep.sum() >= 2:
@@ -81,38 +92,43 @@ def _colors(lines: Sequence[Line]) -> dict[Line, str]:
     return out
 
 
+def _logged(runs: Sequence[RunData], metric: str) -> bool:
+    """Whether some run has two finite points of ``metric``."""
+    return any(np.count_nonzero(np.isfinite(run.curve.get(metric, np.zeros(0)))) >= 2 for run in runs)
+
+
 def learning_curves(runs: Sequence[RunData], path: Path, *, title: str = "") -> Path:
     """Draw the figure of ``runs`` into PNG ``path`` (written atomically) and return ``path``."""
     panels = group(runs)
     show_agents = len({p.n_agents for p in panels}) > 1 or any(p.n_agents != 2 for p in panels)
+    rows = ROWS + tuple(row for row in DIAGNOSTIC_ROWS if _logged(runs, row[0]))
     columns = min(MAX_COLUMNS, len(panels))
     blocks = math.ceil(len(panels) / columns)
     lines = list(dict.fromkeys(line for by_line in panels.values() for line in by_line))
     colors = _colors(lines)
-    figure = Figure(figsize=(4.2 * columns, 5.6 * blocks), layout="constrained")
-    axes = figure.subplots(2 * blocks, columns, squeeze=False)
+    figure = Figure(figsize=(4.2 * columns, 2.8 * len(rows) * blocks), layout="constrained")
+    axes = figure.subplots(len(rows) * blocks, columns, squeeze=False)
     for index, (panel, by_line) in enumerate(panels.items()):
-        row, column = divmod(index, columns)
-        top, bottom = axes[2 * row, column], axes[2 * row + 1, column]
+        block, column = divmod(index, columns)
+        panel_axes = [axes[len(rows) * block + r, column] for r in range(len(rows))]
         for line, members in by_line.items():
-            for ax, metric in ((top, "reward"), (bottom, "cost")):
-                band = seed_band(members, metric)
+            for ax, (metric, _) in zip(panel_axes, rows):
+                band = seed_band(members, metric) if _logged(members, metric) else None
                 if band is None:
                     continue
                 x, mean, std = band
                 ax.plot(x, mean, color=colors[line], label=f"{line.label} (n={len(members)})" if metric == "reward" else None, linewidth=1.6)
                 ax.fill_between(x, mean - std, mean + std, color=colors[line], alpha=0.18, linewidth=0)
-        top.set_title(panel.label(show_agents), fontsize=10)
-        top.set_ylabel("episode reward")
-        bottom.set_ylabel("episode cost (ground truth)")
-        bottom.set_xlabel("env steps")
-        for ax in (top, bottom):
+        panel_axes[0].set_title(panel.label(show_agents), fontsize=10)
+        for ax, (_, label) in zip(panel_axes, rows):
+            ax.set_ylabel(label)
             ax.grid(alpha=0.3)
             ax.ticklabel_format(axis="x", style="sci", scilimits=(0, 0))
+        panel_axes[-1].set_xlabel("env steps")
     for index in range(len(panels), blocks * columns):  # empty cells of the last row
-        row, column = divmod(index, columns)
-        axes[2 * row, column].set_visible(False)
-        axes[2 * row + 1, column].set_visible(False)
+        block, column = divmod(index, columns)
+        for r in range(len(rows)):
+            axes[len(rows) * block + r, column].set_visible(False)
     handles, labels = [], []
     for ax in axes.flat:
         for handle, label in zip(*ax.get_legend_handles_labels()):

@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import json
 import math
+import re
+import warnings
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,7 +31,10 @@ from smallctl.errors import ArtifactError
 
 COST_PARTS: tuple[str, ...] = ("cost_hazard", "cost_vase", "cost_collision")
 """The parts of the ground-truth cost a run may log (runs without ``cost_vase`` have no vases)."""
-CURVE_COLUMNS: tuple[str, ...] = ("reward", "cost", *COST_PARTS, "cost_predicted")
+CURVE_COLUMNS: tuple[str, ...] = ("reward", "cost", *COST_PARTS, "cost_predicted", "still_share")
+PER_AGENT_CURVES: tuple[str, ...] = ("lambda", "penalty_ratio", "training_cost")
+"""Diagnostics logged once per agent (``lambda_0``, ``lambda_1``, ...): a run's curve holds
+their mean over agents under the bare name (NaN for runs without multipliers)."""
 FINAL_METRICS: tuple[str, ...] = ("reward", "cost", *COST_PARTS, "cost_predicted", "violation_rate", "length")
 """The final-evaluation means of a run (those its ``eval.parquet`` has)."""
 
@@ -88,7 +93,8 @@ class RunData:
         seed: Its seed.
         config: Its resolved training config (``config.json``'s ``train``).
         curve: Per-iteration columns: ``env_steps`` and those of :data:`CURVE_COLUMNS` the
-            run logged, ``cost`` always (NaN in iterations where no training episode ended).
+            run logged, ``cost`` always (NaN in iterations where no training episode ended),
+            and the mean over agents of each of :data:`PER_AGENT_CURVES` it logged.
         final: Its final evaluation's means (:data:`FINAL_METRICS`), or None if it has none.
         final_episodes: Episodes behind ``final``.
     """
@@ -138,6 +144,13 @@ def load_run(path: Path) -> RunData:
         if not metrics or name in metrics[0]:
             curve[name] = np.array([r[name] for r in metrics], dtype=np.float64)
     curve["cost"] = total_cost(curve) if metrics else np.zeros(0)
+    for name in PER_AGENT_CURVES:
+        columns = sorted(k for k in (metrics[0] if metrics else {}) if re.fullmatch(rf"{name}_\d+", k))
+        if columns:
+            values = np.array([[r[k] for k in columns] for r in metrics], dtype=np.float64)
+            with np.errstate(all="ignore"), warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN rows (no multipliers) stay NaN
+                curve[name] = np.nanmean(values, axis=1)
     final, episodes = final_evaluation(read_rows(path / "eval.parquet"))
     return RunData(
         path=path, panel=Panel(config["env"], int(config["n_agents"])), line=Line(config["algo"], config.get("cost_variant", "full")),

@@ -20,9 +20,9 @@ import torch
 
 from smallctl.errors import ArtifactError
 
-FORMAT = 2
+FORMAT = 3
 """Bumped when the checkpoint layout changes; other versions are refused (2: batched envs
-save themselves with ``state_dict()``)."""
+save themselves with ``state_dict()``; 3: the learner holds the PID Lagrangian's state)."""
 
 _NAME = re.compile(r"^ckpt-(\d{8})\.pt$")
 

@@ -22,6 +22,7 @@ from smallctl.algos.buffer import RolloutBuffer
 from smallctl.envs.batch_api import GROUND_TRUTH_COSTS, BatchedEnv, BatchStep
 from smallctl.train.costs import CostSource, PredictedCost
 from smallctl.train.episode_sums import EPISODE_SUMS, step_increments
+from smallctl.train.still import StillDetector
 
 
 @dataclass
@@ -187,11 +188,13 @@ def collect(
     episode_log: EpisodeLog,
     training_episodes: TrainingEpisodes | None,
     timings: Timings,
+    still: StillDetector | None = None,
 ) -> Carry:
     """Step every env ``buffer``'s T times with the current actor; return the new carry.
 
     Per step: one actor pass for all envs and agents, one batched env step, one training
-    cost computation; everything is written into ``buffer`` at index t.
+    cost computation; everything is written into ``buffer`` at index t (and, with a ``still``
+    detector, which agents did not move).
     """
     actor = learner.actor
     steps = buffer.reward.shape[0]
@@ -223,6 +226,8 @@ def collect(
             buffer.done[t] = step.done
             if step.done.any():  # the state the ended episodes ended in, which truncated ones bootstrap from
                 buffer.final_state[t][step.done] = step.final_state[step.done]
+            if still is not None:
+                buffer.still[t] = still(carry.state, step.final_state)
             episode_log.observe(step)
             carry = Carry(obs=step.obs, state=step.state, constraint_index=step.next_constraint_index)
             timings.policy += after_policy - start

@@ -33,6 +33,7 @@ from smallctl.train.env_state import env_state, restore_env_state
 from smallctl.train.environment import NULL_VARIANT, make_batched_env, split_rows
 from smallctl.train.evaluate import EpisodeResult, play_episodes
 from smallctl.train.rollout import Carry, EpisodeLog, Timings, TrainingEpisodes, collect
+from smallctl.train.still import still_detector
 
 BACKBONES: dict[str, type[PPOLearner]] = {"mappo": MAPPO, "happo": HAPPO}
 """The learner class of each backbone."""
@@ -89,10 +90,11 @@ class Trainer:
         env = self.env
         self.learner = build_learner(config, env, cost_model)
         discrete = self.learner.actor.discrete
+        self.still = still_detector(config.env, env)
         self.buffer = RolloutBuffer(
             steps=config.rollout_steps, num_envs=config.num_envs, n_agents=env.n_agents, obs_dim=env.obs_dim, state_dim=env.state_dim,
             action_shape=() if discrete else tuple(env.action_space.shape), action_dtype=np.int64 if discrete else np.float32,
-            with_cost=config.spec.lagrangian,
+            with_cost=config.spec.lagrangian, with_still=self.still is not None,
         )
         self.cost_source = cost_source_for(config.spec, cost_model.predicted_cost, self.pool_rows)
         self.episode_log = EpisodeLog(config.num_envs, PredictedCost(cost_model.predicted_cost, self.pool_rows))
@@ -120,7 +122,7 @@ class Trainer:
         start = time.perf_counter()
         self.carry = collect(
             self.env, self.learner, self.buffer, self.carry, pool_rows=self.pool_rows, cost_source=self.cost_source,
-            episode_log=self.episode_log, training_episodes=self.training_episodes, timings=self.timings,
+            episode_log=self.episode_log, training_episodes=self.training_episodes, timings=self.timings, still=self.still,
         )
         collected = time.perf_counter()
         mean_cost = self.training_episodes.drain() if self.training_episodes is not None else None
@@ -134,8 +136,13 @@ class Trainer:
         for agent in range(self.env.n_agents):
             row[f"lambda_{agent}"] = stats.lambdas[agent] if stats.lambdas else float("nan")
             row[f"training_cost_{agent}"] = float(mean_cost[agent]) if mean_cost is not None else float("nan")
-        row.update({f"{key}": value for key, value in asdict(stats.actor).items()})
-        row.update({f"{key}": value for key, value in asdict(stats.critic).items()})
+        row.update(asdict(stats.actor))
+        row.update(asdict(stats.critic))
+        for key, value in asdict(stats.advantage).items():
+            if isinstance(value, tuple):  # one value per agent (NaN for every agent without cost critics)
+                row.update({f"{key}_{agent}": value[agent] if value else float("nan") for agent in range(self.env.n_agents)})
+            else:
+                row[key] = value
         row["steps_per_second"] = self.config.batch_steps / elapsed
         row["seconds"] = elapsed
         return row

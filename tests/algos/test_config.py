@@ -6,15 +6,51 @@ import json
 import pytest
 import typer.main
 
-from smallctl.algos.config import ALGOS, TrainConfig, algo_spec
-from smallctl.commands.train import train
+from smallctl.algos.config import ALGOS, PRESETS, TrainConfig, algo_spec
+from smallctl.commands.train import config_from_options, train
 from smallctl.errors import ConfigError
 
 
-def test_defaults_are_the_papers_table_2():
-    c = TrainConfig()
-    assert (c.hidden, c.gamma, c.ppo_epochs, c.actor_lr, c.critic_lr, c.minibatch_size) == (64, 0.95, 5, 9e-5, 3e-4, 1024)
-    assert (c.rollout_steps, c.eval_interval, c.eval_episodes, c.lambda_init, c.lambda_lr, c.clip) == (100, 1000, 10, 0.78, 1e-5, 0.2)
+PAPER_TABLE_2 = {"hidden": 64, "gamma": 0.95, "ppo_epochs": 5, "actor_lr": 9e-5, "critic_lr": 3e-4, "minibatch_size": 1024,
+                 "rollout_steps": 100, "eval_interval": 1000, "eval_episodes": 10, "lambda_init": 0.78, "lambda_lr": 1e-5}
+"""The SMALL paper's Table 2, as TrainConfig fields."""
+
+
+def test_the_paper_preset_is_table_2_with_the_first_multiplier_update():
+    c = TrainConfig.from_preset("paper")
+    assert {name: getattr(c, name) for name in PAPER_TABLE_2} == PAPER_TABLE_2
+    assert (c.adv_norm, c.cost_adv_norm, c.penalty_scaling, c.pid_kp, c.pid_kd, c.cost_limit) == (True, "combined", False, 0.0, 0.0, 0.0)
+    assert c.lambda_max == 100.0  # no bound λ reaches at lr 1e-5
+    assert TrainConfig.from_preset("paper", lambda_lr=0.5).lambda_lr == 0.5  # overrides win
+    assert set(PRESETS["paper"]) >= set(PAPER_TABLE_2)
+
+
+def test_the_defaults_are_table_2_except_the_multiplier_update():
+    c, paper = TrainConfig(), TrainConfig.from_preset("paper")
+    # As the config module documents them.
+    assert (c.cost_adv_norm, c.penalty_scaling, c.lambda_init, c.lambda_lr, c.pid_kp, c.pid_kd, c.lambda_max, c.cost_limit) == (
+        "standard", False, 0.0, 0.02, 0.05, 0.0, 1.0, 5.0)
+    assert TrainConfig.from_preset("default") == c
+    differ = {f.name for f in dataclasses.fields(TrainConfig) if getattr(c, f.name) != getattr(paper, f.name)}
+    assert differ <= LAGRANGIAN_FIELDS, differ - LAGRANGIAN_FIELDS
+    assert (c.hidden, c.gamma, c.ppo_epochs, c.actor_lr, c.critic_lr, c.minibatch_size, c.rollout_steps, c.clip) == (64, 0.95, 5, 9e-5, 3e-4, 1024, 100, 0.2)
+
+
+LAGRANGIAN_FIELDS = {"cost_adv_norm", "penalty_scaling", "lambda_init", "lambda_lr", "pid_kp", "pid_kd", "lambda_max", "cost_limit"}
+"""The fields only the Lagrangian algorithms read: the only ones the default departs from the paper in."""
+
+
+def test_presets_from_the_command_line(tmp_path):
+    command = typer.main.get_command_from_info(
+        typer.models.CommandInfo(name="train", callback=train), pretty_exceptions_short=True, rich_markup_mode=None
+    )
+    options = {p.name: p.default for p in command.params if p.name not in ("resume", "preset")}
+    assert config_from_options(options, preset="paper", given=frozenset()) == TrainConfig.from_preset("paper")
+    given = config_from_options({**options, "lambda_lr": 0.02}, preset="paper", given=frozenset({"lambda_lr"}))
+    assert given == TrainConfig.from_preset("paper", lambda_lr=0.02)
+    assert config_from_options(options, given=frozenset()) == TrainConfig()
+    with pytest.raises(ConfigError, match="unknown preset 'papr'"):
+        config_from_options(options, preset="papr", given=frozenset())
 
 
 def test_every_field_is_documented():
@@ -28,6 +64,7 @@ def test_cli_options_have_the_dataclass_defaults():
     )
     options = {p.name: p for p in command.params}
     defaults = TrainConfig()
+    assert options["preset"].default == "default"
     for f in dataclasses.fields(TrainConfig):
         option = options[f.name]
         expected = getattr(defaults, f.name)

@@ -5,6 +5,7 @@ import re
 
 import numpy as np
 import pyarrow as pa
+import pyarrow.parquet as pq
 import pytest
 from PIL import Image
 
@@ -37,6 +38,24 @@ def test_the_figure_has_a_reward_and_a_cost_row_per_panel(make_run, tmp_path):
     path = learning_curves(runs, tmp_path / "curves.png", title="t")
     width, height = Image.open(path).size
     assert width > height > 0 and width == pytest.approx(2 * 4.2 * 110, rel=0.02)
+
+
+def test_lagrangian_diagnostics_add_the_lambda_and_still_rows(make_run, tmp_path):
+    plain = collect([make_run("mappo", algo="mappo")])[0]
+    lagrangian = make_run("lag", algo="mappo-lag")
+    metrics = pq.read_table(lagrangian / "metrics.parquet")
+    iterations = metrics.num_rows
+    for name, values in (("lambda_0", np.linspace(0.1, 1.0, iterations)), ("lambda_1", np.linspace(0.3, 1.2, iterations)),
+                         ("still_share", np.full(iterations, 0.25))):
+        metrics = metrics.append_column(name, pa.array(values))
+    pq.write_table(metrics, lagrangian / "metrics.parquet")
+    run = load_run(lagrangian)
+    assert np.allclose(run.curve["lambda"], np.linspace(0.2, 1.1, iterations)) and np.allclose(run.curve["still_share"], 0.25)
+    assert "lambda" not in plain[0].curve
+    sizes = {}
+    for name, runs in (("plain", plain), ("both", plain + collect([lagrangian])[0])):
+        sizes[name] = Image.open(learning_curves(runs, tmp_path / f"{name}.png")).size
+    assert sizes["both"][1] > 1.6 * sizes["plain"][1]  # two more rows: λ and the still share
 
 
 def write_tables(workspace, env, variant, rows, observed=None):

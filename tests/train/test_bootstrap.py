@@ -63,8 +63,9 @@ def test_truncated_episodes_bootstrap_from_the_true_final_state(cost_model_for, 
         v_last, c_last = values(rollout.state[t_idx, b_idx])
     expected = rollout.reward[t_idx, b_idx] + gamma * v_final - v_last
     expected_cost = rollout.cost[t_idx, b_idx] + gamma * c_final - c_last
-    # The test can tell: the step's start state (the old stand-in) has another value.
-    assert (v_final - v_last).abs().min() > 1e-4
+    # The test can tell: the step's start state (the old stand-in) has another value, for some of
+    # the cut-off steps at least (two different states can be worth nearly the same).
+    assert (v_final - v_last).abs().max() > 1e-4
 
     targets = critics.targets(rollout)
     torch.testing.assert_close(targets.reward_adv[t_idx, b_idx], expected, rtol=1e-5, atol=1e-6)

@@ -27,8 +27,12 @@ COST_WORKSPACE = os.environ.get("SMALLCTL_COST_WORKSPACE")
 
 
 def _config(env: str, algo: str, steps: int, entropy_coef: float) -> TrainConfig:
+    """The Lagrangian runs get a budget of 0 and start with λ at its bound: on this layout any step on
+    lava is a violation (the default budget, 5 per agent and episode, and the default λ_init = 0,
+    suit grid-random, whose 300-step episodes cost ten times more before λ has risen)."""
     return TrainConfig(env=env, algo=algo, seed=0, steps=steps, num_envs=32, rollout_steps=40, minibatch_size=512,
-                       actor_lr=1e-3, critic_lr=1e-3, entropy_coef=entropy_coef, eval_interval=10**6, torch_threads=1)
+                       actor_lr=1e-3, critic_lr=1e-3, entropy_coef=entropy_coef, eval_interval=10**6, torch_threads=1,
+                       cost_limit=0.0, lambda_init=1.0)
 
 
 def _train(tmp_path, algo, steps, model, entropy_coef=0.01):
