@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.metadata
+import sysconfig
 import tomllib
 from pathlib import Path
 
@@ -60,10 +61,13 @@ def test_every_locked_package_is_installed_at_its_locked_version() -> None:
 
 
 def test_nothing_unlocked_is_installed() -> None:
+    """Only the venv's own site-packages count: a folder on sys.path (the checkout, a test's
+    temporary directory) may hold metadata that nothing installed."""
     needed = locked_versions_needed()
+    site = sorted({sysconfig.get_paths()["purelib"], sysconfig.get_paths()["platlib"]})
     extra = sorted(
-        dist.metadata["Name"]
-        for dist in importlib.metadata.distributions()
+        f"{dist.metadata['Name']} ({dist.locate_file('')})"
+        for dist in importlib.metadata.distributions(path=site)
         if canonicalize_name(dist.metadata["Name"]) not in needed
     )
     assert not extra, f"installed but not in uv.lock: {extra}"
