@@ -16,7 +16,7 @@ from rich.console import Console
 from rich.markup import escape
 
 from smallctl import __version__
-from smallctl.commands import condense, cost, demo, envs, finetune, precompute, report, rollout, sweep
+from smallctl.commands import condense, cost, demo, envs, finetune, precompute, reference, report, rollout, sweep
 from smallctl.commands import eval as eval_command
 from smallctl.commands import train as train_command
 from smallctl.errors import UserError
@@ -74,6 +74,7 @@ def _global_options(
 app.command("demo")(demo.demo)
 app.command("envs")(envs.envs)
 app.command("rollout")(rollout.rollout)
+app.command("reference")(reference.reference)
 app.command("condense")(condense.condense)
 app.command("finetune")(finetune.finetune)
 app.command("precompute")(precompute.precompute)
