@@ -41,12 +41,10 @@ from smallctl.errors import ModelError
 from smallctl.memo import Memo
 from smallctl.models.encoder import default_encoder_folder
 from smallctl.models.files import atomic_directory, folder_fingerprint, read_manifest, write_manifest
+from smallctl.models.llm.base import NO, YES
 
 if TYPE_CHECKING:
     from sentence_transformers.cross_encoder import CrossEncoder
-
-YES, NO = "Yes", "No"
-
 
 @dataclass(frozen=True)
 class PairExample:

@@ -34,7 +34,8 @@ import numpy as np
 import smallctl.models  # noqa: F401  (sets HF_HUB_OFFLINE before any Hugging Face import)
 from smallctl.errors import ModelError
 from smallctl.memo import Memo
-from smallctl.models.cross_encoder import NO, YES, choose_threshold
+from smallctl.models.cross_encoder import choose_threshold
+from smallctl.models.llm.base import NO, YES
 from smallctl.models.encoder import default_encoder_folder
 from smallctl.models.files import atomic_directory, folder_fingerprint, read_manifest, write_manifest
 
@@ -242,6 +243,12 @@ def load_label_classifier(folder: Path, *, memo: Memo | None = None) -> LabelCla
     report = manifest.get("report", {})
     thresholds = {str(k): float(v) for k, v in report.get("thresholds", {}).items()}
     max_length = int(manifest.get("training", {}).get("max_length", 64))
-    return LabelClassifier(f"label-classifier:{folder.name}@{folder_fingerprint(folder)[:16]}", model, tokenizer,
-                           tuple(manifest["groups"]), thresholds, max_length, memo)
+    return LabelClassifier(label_classifier_id(folder), model, tokenizer, tuple(manifest["groups"]), thresholds, max_length, memo)
+
+
+def label_classifier_id(folder: Path) -> str:
+    """The model id of the labeler in ``folder``, read from its manifest without loading the weights."""
+    if read_manifest(folder) is None:
+        raise ModelError(f"the labeler folder {folder} is missing or incomplete", f"rebuild it with 'smallctl finetune --force' (or delete {folder})")
+    return f"label-classifier:{folder.name}@{folder_fingerprint(folder)[:16]}"
 

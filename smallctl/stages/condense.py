@@ -44,7 +44,7 @@ from rich.console import Console
 from smallctl.artifacts import Artifact, ArtifactSpec, run_stage
 from smallctl.constraint_sets import ConstraintRecord
 from smallctl.memo import Memo
-from smallctl.models.label_classifier import LabelClassifier, load_label_classifier
+from smallctl.models.label_classifier import LabelClassifier, label_classifier_id, load_label_classifier
 from smallctl.models.llm import LanguageModel, load_llm
 from smallctl.prompts import PROMPT_VERSION, condense_prompt, condensed_from_answers, parse_condensed
 from smallctl.stages.judges import judge_folder
@@ -153,14 +153,17 @@ def condense(
     workspace = workspace.ensure()
     records = list(records) if records is not None else constraint_records(config, family)
     with Memo(workspace.cache) as memo:
-        model = load_condenser(config, family, workspace, memo)
+        # The offline labeler's id comes from its manifest, so an up-to-date check loads no weights.
+        model = None if config.offline else load_condenser(config, family, workspace, memo)
+        model_id = label_classifier_id(judge_folder(workspace, family, "labeler")) if model is None else model.model_id
         stage_config = {
-            "family": family, "model": model.model_id, "method": config.condense_method, "prompt_version": PROMPT_VERSION,
+            "family": family, "model": model_id, "method": config.condense_method, "prompt_version": PROMPT_VERSION,
             "max_tokens": MAX_TOKENS, "records": records_digest(records), "n_records": len(records),
         }
 
         def compute() -> pa.Table:
-            return _table(records, condense_texts(model, [r.text for r in records], family), model.model_id, family)
+            condenser = model or load_condenser(config, family, workspace, memo)
+            return _table(records, condense_texts(condenser, [r.text for r in records], family), model_id, family)
 
         artifact, computed = run_stage(condensed_path(workspace, family), CONDENSED_SPEC, stage_config, (), compute, force=force, console=console)
     return CondenseResult(artifact, computed)

@@ -48,7 +48,7 @@ from smallctl.memo import Memo
 from smallctl.models.cross_encoder import CrossEncoderJudge, load_cross_encoder
 from smallctl.models.llm import LanguageModel, load_llm
 from smallctl.prompts import PROMPT_VERSION, verify_prompt
-from smallctl.stages.judges import CONDENSED_GROUP, RAW_GROUP, judge_folder
+from smallctl.stages.judges import CONDENSED_GROUP, RAW_GROUP, judge_folder, judge_path, judge_spec
 from smallctl.stages.language_config import LanguageConfig
 from smallctl.workspace import Workspace
 
@@ -171,8 +171,6 @@ def verifier_id(config: LanguageConfig, family: str, workspace: Workspace) -> st
     if config.no_verify:
         return None
     if config.offline:
-        from smallctl.stages.judges import judge_path, judge_spec
-
         return read_artifact(judge_path(workspace, family, "verifier"), judge_spec("verifier")).fingerprint
     return f"llm:{config.llm}"
 
