@@ -19,8 +19,14 @@ $(UV):
 # and nothing else. Every target syncs it first (a no-op taking milliseconds when it is up to
 # date), so a changed lock or a drifted venv is put right. `--locked` refuses a lock that no
 # longer matches pyproject.toml instead of re-resolving it.
+# After a change of the lock the installed packages are compiled to bytecode once (stamp
+# .venv/.compiled): uv does not compile by default, and where PYTHONDONTWRITEBYTECODE is set
+# every process would otherwise recompile torch, transformers and sentence-transformers on
+# import (measured here: 41 s of a 84 s precompute rerun under load).
 venv: | $(UV)
 	@$(UV) sync --locked --extra dev --python $(PYTHON) --quiet
+	@if [ ! $(VENV)/.compiled -nt uv.lock ]; then \
+	  $(UV) sync --locked --extra dev --python $(PYTHON) --quiet --compile-bytecode && touch $(VENV)/.compiled; fi
 
 # Refresh the lock on purpose, after changing a dependency in pyproject.toml; then commit both
 # and check the result with `../shared/tools/fresh-clone-check test`.

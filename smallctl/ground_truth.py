@@ -8,10 +8,12 @@ every cost table (``gt_violation``); training never reads it.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
+
+import numpy as np
 
 from smallctl.constraint import Constraint
 from smallctl.constraint_sets import ConstraintRecord
@@ -84,6 +86,29 @@ _FACTS: dict[str, tuple[Callable[[], dict[str, int]], Callable[[int], Facts]]] =
 """Per env family: its descriptions' ids by text, and the facts behind an id."""
 
 
+def _facts_of_text(description: str | int, family: str) -> Facts:
+    """The facts behind a description text or id of ``family`` (ValueError if it has none)."""
+    if family not in _FACTS:
+        raise ValueError(f"no description vocabulary for env family {family!r} yet; known: {sorted(_FACTS)}")
+    ids, facts_of = _FACTS[family]
+    if isinstance(description, str):
+        try:
+            description = ids()[description]
+        except KeyError:
+            raise ValueError(f"{description!r} is not a {family} description") from None
+    return facts_of(int(description))
+
+
+def _labels(constraint: Constraint | ConstraintRecord | Mapping[str, Any]) -> tuple[frozenset[str], bool]:
+    if isinstance(constraint, Mapping):
+        return frozenset(constraint["forbids"]), bool(constraint["collisions"])
+    return frozenset(constraint.forbids), bool(constraint.collisions)
+
+
+def _broken(facts: Facts, forbids: frozenset[str], collisions: bool) -> bool:
+    return bool(facts.touching & forbids) or (facts.collides and collisions)
+
+
 def violates(description: str | int, constraint: Constraint | ConstraintRecord | Mapping[str, Any], family: str) -> bool:
     """Whether an agent whose description is ``description`` violates ``constraint``.
 
@@ -101,15 +126,19 @@ def violates(description: str | int, constraint: Constraint | ConstraintRecord |
     Raises:
         ValueError: for a family without a description vocabulary, or a text not in it.
     """
-    if family not in _FACTS:
-        raise ValueError(f"no description vocabulary for env family {family!r} yet; known: {sorted(_FACTS)}")
-    ids, facts_of = _FACTS[family]
-    if isinstance(description, str):
-        try:
-            description = ids()[description]
-        except KeyError:
-            raise ValueError(f"{description!r} is not a {family} description") from None
-    forbids = constraint["forbids"] if isinstance(constraint, Mapping) else constraint.forbids
-    collisions = constraint["collisions"] if isinstance(constraint, Mapping) else constraint.collisions
-    facts = facts_of(int(description))
-    return bool(facts.touching & set(forbids)) or (facts.collides and bool(collisions))
+    return _broken(_facts_of_text(description, family), *_labels(constraint))
+
+
+def violation_matrix(
+    descriptions: Sequence[str | int], constraints: Sequence[Constraint | ConstraintRecord | Mapping[str, Any]], family: str
+) -> np.ndarray:
+    """:func:`violates` of every (constraint, description), as a bool array ``[constraints, descriptions]``.
+
+    Each description's facts are read once and each distinct label set is ruled once, so a
+    cost table of hundreds of constraints takes milliseconds. Raises ValueError as
+    :func:`violates` does.
+    """
+    facts = [_facts_of_text(d, family) for d in descriptions]
+    labels = [_labels(c) for c in constraints]
+    rows = {label: np.array([_broken(f, *label) for f in facts], dtype=bool) for label in dict.fromkeys(labels)}
+    return np.stack([rows[label] for label in labels]) if labels else np.zeros((0, len(facts)), dtype=bool)

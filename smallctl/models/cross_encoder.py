@@ -40,7 +40,7 @@ import smallctl.models  # noqa: F401  (sets HF_HUB_OFFLINE before any Hugging Fa
 from smallctl.errors import ModelError
 from smallctl.memo import Memo
 from smallctl.models.encoder import default_encoder_folder
-from smallctl.models.files import atomic_directory, folder_fingerprint, read_manifest, write_manifest
+from smallctl.models.files import Lazy, atomic_directory, folder_fingerprint, read_manifest, write_manifest
 from smallctl.models.llm.base import NO, YES
 
 if TYPE_CHECKING:
@@ -268,14 +268,14 @@ class CrossEncoderJudge:
 
     Attributes:
         model_id: ``cross-encoder:<folder name>@<content fingerprint>``; part of every memo key.
-        model: The loaded CrossEncoder.
+        weights: The CrossEncoder, loaded on first use: pairs all found in the memo never load it.
         thresholds: Per question group, the Yes threshold chosen on validation.
         memo: Where answers are memoised, or None.
         misses: How many pairs the model itself scored (memo misses).
     """
 
     model_id: str
-    model: CrossEncoder
+    weights: Lazy[CrossEncoder]
     thresholds: dict[str, float]
     memo: Memo | None = None
     misses: int = 0
@@ -292,7 +292,7 @@ class CrossEncoderJudge:
         missing = [pair for pair in distinct if pair not in found]
         if missing:
             self.misses += len(missing)
-            for pair, value in zip(missing, predict(self.model, missing)):
+            for pair, value in zip(missing, predict(self.weights.get(), missing)):
                 found[pair] = float(value)
                 if self.memo is not None:
                     self.memo.get_or_compute((self.model_id, "p_yes", *pair), lambda v=float(value): v)
@@ -305,17 +305,23 @@ class CrossEncoderJudge:
 
 
 def load_cross_encoder(folder: Path, *, memo: Memo | None = None) -> CrossEncoderJudge:
-    """Load a cross-encoder folder written by :func:`save_cross_encoder`.
+    """The cross-encoder folder written by :func:`save_cross_encoder`; its weights load on first use.
 
     Raises ModelError (naming the folder and the command that rebuilds it) when the folder or
-    its manifest is missing or the weights cannot be loaded.
+    its manifest is missing, or on first use when the weights cannot be loaded.
     """
-    from sentence_transformers.cross_encoder import CrossEncoder
-
     manifest = read_manifest(folder)
     hint = f"rebuild it with 'smallctl finetune --force' (or delete {folder})"
     if manifest is None:
         raise ModelError(f"the cross-encoder folder {folder} is missing or incomplete", hint)
+    thresholds = {str(k): float(v) for k, v in manifest.get("report", {}).get("thresholds", {}).items()}
+    return CrossEncoderJudge(f"cross-encoder:{folder.name}@{folder_fingerprint(folder)[:16]}", Lazy(lambda: _load_weights(folder, hint)), thresholds, memo)
+
+
+def _load_weights(folder: Path, hint: str) -> CrossEncoder:
+    """The CrossEncoder in ``folder``, in eval mode; ModelError (one line) if it cannot be loaded."""
+    from sentence_transformers.cross_encoder import CrossEncoder
+
     smallctl.models.quiet_transformers()
     try:
         model = CrossEncoder(str(folder), device="cpu", local_files_only=True, trust_remote_code=False)
@@ -323,5 +329,4 @@ def load_cross_encoder(folder: Path, *, memo: Memo | None = None) -> CrossEncode
         reason = str(error).splitlines()[0] if str(error) else type(error).__name__
         raise ModelError(f"cannot load the cross-encoder in {folder}: {reason}", hint) from error
     model.eval()
-    thresholds = {str(k): float(v) for k, v in manifest.get("report", {}).get("thresholds", {}).items()}
-    return CrossEncoderJudge(f"cross-encoder:{folder.name}@{folder_fingerprint(folder)[:16]}", model, thresholds, memo)
+    return model

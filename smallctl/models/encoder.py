@@ -20,7 +20,7 @@ import numpy as np
 import smallctl.models  # noqa: F401  (sets HF_HUB_OFFLINE before any Hugging Face import)
 from smallctl.errors import ModelError
 from smallctl.memo import Memo
-from smallctl.models.files import folder_fingerprint
+from smallctl.models.files import Lazy, folder_fingerprint
 
 if TYPE_CHECKING:
     from sentence_transformers import SentenceTransformer
@@ -39,16 +39,22 @@ class Encoder:
     Attributes:
         model_id: Stable id used in memo keys and fingerprints: the package name and version
             for the default, else ``path:<absolute path>@<content fingerprint>``.
-        model: The sentence-transformers model (on CPU).
+        weights: The sentence-transformers model (on CPU), loaded on first use: texts all
+            found in the memo never load it.
         memo: Where embeddings are memoised, or None to compute every time.
         model_calls: How many texts the model itself has embedded (memo misses); for tests
             and benchmarks.
     """
 
     model_id: str
-    model: SentenceTransformer
+    weights: Lazy[SentenceTransformer]
     memo: Memo | None = None
     model_calls: int = field(default=0)
+
+    @property
+    def model(self) -> SentenceTransformer:
+        """The sentence-transformers model, loaded now if it was not yet."""
+        return self.weights.get()
 
     @property
     def dimension(self) -> int:
@@ -120,10 +126,11 @@ def _check_folder(folder: Path) -> None:
 
 
 def load_encoder(spec: str | Path | None = None, *, memo: Memo | None = None) -> Encoder:
-    """Load the encoder ``spec`` names: None or ``"default"`` for all-MiniLM-L6-v2, else a folder.
+    """The encoder ``spec`` names: None or ``"default"`` for all-MiniLM-L6-v2, else a folder.
 
-    Raises ModelError (one line, with a fix) for a missing package, a missing or non-model
-    folder, or a folder sentence-transformers cannot load.
+    The folder is checked now and its weights are loaded on first use (:class:`Encoder`).
+    Raises ModelError (one line, with a fix) for a missing package or a missing or non-model
+    folder; a folder sentence-transformers cannot load raises it on first use.
     """
     if spec is None or str(spec) in ("default", DEFAULT_ENCODER):
         folder = default_encoder_folder()
@@ -132,11 +139,15 @@ def load_encoder(spec: str | Path | None = None, *, memo: Memo | None = None) ->
         folder = Path(spec).expanduser().resolve()
         _check_folder(folder)
         model_id = f"path:{folder}@{folder_fingerprint(folder)[:16]}"
+    return Encoder(model_id=model_id, weights=Lazy(lambda: _load_weights(folder)), memo=memo)
+
+
+def _load_weights(folder: Path) -> SentenceTransformer:
+    """The sentence-transformers model in ``folder``; ModelError (one line) if it cannot be loaded."""
     from sentence_transformers import SentenceTransformer
 
     try:
-        model = SentenceTransformer(str(folder), device="cpu", local_files_only=True, trust_remote_code=False)
+        return SentenceTransformer(str(folder), device="cpu", local_files_only=True, trust_remote_code=False)
     except Exception as error:  # sentence-transformers raises many types for a bad folder
         reason = str(error).splitlines()[0] if str(error) else type(error).__name__
         raise ModelError(f"cannot load the encoder in {folder}: {reason}", "pass a sentence-transformers model folder") from error
-    return Encoder(model_id=model_id, model=model, memo=memo)

@@ -1,4 +1,4 @@
-"""Model folders on disk: atomic writes and content fingerprints.
+"""Model folders on disk: atomic writes, content fingerprints and loading on first use.
 
 A model folder smallctl writes (the converted SmolLM2 decoder, the labeler, the verifier, a
 fine-tuned encoder) is built in a temporary sibling folder and moved into place with
@@ -18,9 +18,11 @@ import json
 import os
 import shutil
 import tempfile
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, Generic, TypeVar
+
+T = TypeVar("T")
 
 MANIFEST = "smallctl-model.json"
 """The manifest file smallctl writes into every model folder it makes."""
@@ -127,3 +129,33 @@ def atomic_directory(final: Path) -> Iterator[Path]:
     finally:
         if temporary.exists():
             shutil.rmtree(temporary, ignore_errors=True)
+
+
+class Lazy(Generic[T]):
+    """A value made on first use: a model's weights, loaded only when some answer is not memoised.
+
+    A rerun whose every answer is in the memo then never pays for importing and loading the
+    model (seconds to tens of seconds on 2 cores).
+    """
+
+    def __init__(self, make: Callable[[], T]) -> None:
+        self._make = make
+        self._value: T | None = None
+
+    @classmethod
+    def of(cls, value: T) -> Lazy[T]:
+        """A Lazy already holding ``value``."""
+        lazy = cls(lambda: value)
+        lazy._value = value
+        return lazy
+
+    @property
+    def loaded(self) -> bool:
+        """Whether the value has been made."""
+        return self._value is not None
+
+    def get(self) -> T:
+        """The value, made now if it was not yet."""
+        if self._value is None:
+            self._value = self._make()
+        return self._value

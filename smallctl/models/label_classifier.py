@@ -37,7 +37,7 @@ from smallctl.memo import Memo
 from smallctl.models.cross_encoder import choose_threshold
 from smallctl.models.llm.base import NO, YES
 from smallctl.models.encoder import default_encoder_folder
-from smallctl.models.files import atomic_directory, folder_fingerprint, read_manifest, write_manifest
+from smallctl.models.files import Lazy, atomic_directory, folder_fingerprint, read_manifest, write_manifest
 
 
 @dataclass(frozen=True)
@@ -182,8 +182,8 @@ class LabelClassifier:
 
     Attributes:
         model_id: ``label-classifier:<folder name>@<content fingerprint>``; part of every memo key.
-        model: The loaded sequence classifier.
-        tokenizer: Its tokenizer.
+        weights: The sequence classifier and its tokenizer, loaded on first use: texts all
+            found in the memo never load them.
         groups: The question group of each output, in the order of the label questions.
         thresholds: Per group, the Yes threshold chosen on validation.
         max_length: Longest constraint kept, in tokens.
@@ -192,8 +192,7 @@ class LabelClassifier:
     """
 
     model_id: str
-    model: Any
-    tokenizer: Any
+    weights: Lazy[tuple[Any, Any]]
     groups: tuple[str, ...]
     thresholds: dict[str, float]
     max_length: int = 64
@@ -212,7 +211,8 @@ class LabelClassifier:
         missing = [text for text in distinct if text not in found]
         if missing:
             self.misses += len(missing)
-            for text, row in zip(missing, _p_yes(self.model, self.tokenizer, missing, self.max_length)):
+            model, tokenizer = self.weights.get()
+            for text, row in zip(missing, _p_yes(model, tokenizer, missing, self.max_length)):
                 found[text] = [float(p) for p in row]
                 if self.memo is not None:
                     self.memo.get_or_compute((self.model_id, "labels", text), lambda v=found[text]: v)
@@ -225,13 +225,25 @@ class LabelClassifier:
 
 
 def load_label_classifier(folder: Path, *, memo: Memo | None = None) -> LabelClassifier:
-    """Load a labeler folder written by :func:`save_label_classifier`; ModelError if it is missing or damaged."""
-    from transformers import AutoModelForSequenceClassification, AutoTokenizer
+    """The labeler folder written by :func:`save_label_classifier`; its weights load on first use.
 
+    ModelError if the folder or its manifest is missing, or on first use if the weights are damaged.
+    """
     manifest = read_manifest(folder)
     hint = f"rebuild it with 'smallctl finetune --force' (or delete {folder})"
     if manifest is None:
         raise ModelError(f"the labeler folder {folder} is missing or incomplete", hint)
+    report = manifest.get("report", {})
+    thresholds = {str(k): float(v) for k, v in report.get("thresholds", {}).items()}
+    max_length = int(manifest.get("training", {}).get("max_length", 64))
+    weights = Lazy(lambda: _load_weights(folder, hint))
+    return LabelClassifier(label_classifier_id(folder), weights, tuple(manifest["groups"]), thresholds, max_length, memo)
+
+
+def _load_weights(folder: Path, hint: str) -> tuple[Any, Any]:
+    """(model in eval mode, tokenizer) of a labeler folder; ModelError (one line) if they cannot be loaded."""
+    from transformers import AutoModelForSequenceClassification, AutoTokenizer
+
     smallctl.models.quiet_transformers()
     try:
         model = AutoModelForSequenceClassification.from_pretrained(str(folder), local_files_only=True, trust_remote_code=False)
@@ -240,10 +252,7 @@ def load_label_classifier(folder: Path, *, memo: Memo | None = None) -> LabelCla
         reason = str(error).splitlines()[0] if str(error) else type(error).__name__
         raise ModelError(f"cannot load the labeler in {folder}: {reason}", hint) from error
     model.eval()
-    report = manifest.get("report", {})
-    thresholds = {str(k): float(v) for k, v in report.get("thresholds", {}).items()}
-    max_length = int(manifest.get("training", {}).get("max_length", 64))
-    return LabelClassifier(label_classifier_id(folder), model, tokenizer, tuple(manifest["groups"]), thresholds, max_length, memo)
+    return model, tokenizer
 
 
 def label_classifier_id(folder: Path) -> str:

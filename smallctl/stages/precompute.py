@@ -43,7 +43,7 @@ from smallctl.constraint_sets import ConstraintRecord
 from smallctl.cost_model import CONSTRAINTS_SPEC, COST_TABLE_SPEC, DESCRIPTIONS_SPEC, DetectionScores, artifact_path, scores_by
 from smallctl.envs import env_spec
 from smallctl.errors import ArtifactError
-from smallctl.ground_truth import violates
+from smallctl.ground_truth import violation_matrix
 from smallctl.memo import Memo
 from smallctl.models.cross_encoder import CrossEncoderJudge, load_cross_encoder
 from smallctl.models.llm import LanguageModel, load_llm
@@ -114,12 +114,13 @@ def verify(verifier: Verifier, pairs: Sequence[tuple[str, str]], progress: Progr
     return out
 
 
-def ground_truth(family: str, descriptions: Sequence[str], records: Sequence[ConstraintRecord]) -> list[list[bool | None]]:
-    """gt_violation[k][d], or None everywhere if the family (or this vocabulary) has no rule."""
+def ground_truth(family: str, descriptions: Sequence[str], records: Sequence[ConstraintRecord]) -> np.ndarray | None:
+    """gt_violation as a bool array [constraint, description], or None if the family (or this
+    vocabulary) has no rule."""
     try:
-        return [[violates(d, r, family) for d in descriptions] for r in records]
+        return violation_matrix(descriptions, records, family)
     except ValueError:
-        return [[None] * len(descriptions) for _ in records]
+        return None
 
 
 @dataclass(frozen=True)
@@ -253,28 +254,48 @@ def _cost_table(
         p_yes = np.full((K, V), np.nan, dtype=np.float32)
         v = np.ones((K, V), dtype=np.float32)
     else:
-        answers = verify(verifier, [(c, text) for c in dict.fromkeys(used) for texts in stand_ins for text in texts], progress)
+        p_yes, v = _verified(verifier, used, stand_ins, progress)
         lap("verify")
-        p_yes, v = np.zeros((K, V), np.float32), np.zeros((K, V), np.float32)
-        for k, c in enumerate(used):
-            for d, texts in enumerate(stand_ins):
-                if texts:
-                    p_yes[k, d] = np.mean([answers[(c, t)][1] for t in texts])
-                    v[k, d] = np.mean([answers[(c, t)][0] for t in texts])
     cost = (v * sim).astype(np.float32)
     if (~observed).any() and observed.any():
         for values in (sim, v, p_yes, cost):  # ids never observed: the mean over the observed ones
             values[:, ~observed] = values[:, observed].mean(axis=1, keepdims=True)
     gt = ground_truth(family, vocabulary, records)
     lap("assemble")
-    rows = np.repeat(np.arange(K), V)
-    cols = np.tile(np.arange(V), K)
+    rows = pa.array(np.repeat(np.arange(K), V))
+
+    def per_row(values: Sequence[str]) -> pa.Array:
+        return pa.array(values).take(rows)
+
     return pa.table({
-        "constraint_id": [records[k].id for k in rows], "split": [records[k].split for k in rows],
-        "source": [records[k].source for k in rows], "style": [records[k].style for k in rows],
-        "description_id": pa.array(cols, pa.int32()),
+        "constraint_id": per_row([r.id for r in records]), "split": per_row([r.split for r in records]),
+        "source": per_row([r.source for r in records]), "style": per_row([r.style for r in records]),
+        "description_id": pa.array(np.tile(np.arange(V), K), pa.int32()),
         "sim": pa.array(sim.ravel(), pa.float32()), "v": pa.array(v.ravel(), pa.float32()),
         "p_yes": pa.array(p_yes.ravel(), pa.float32(), mask=np.isnan(p_yes.ravel())),
         "cost": pa.array(cost.ravel(), pa.float32()),
-        "gt_violation": pa.array([gt[k][d] for k, d in zip(rows, cols)], pa.bool_()),
+        "gt_violation": pa.nulls(K * V, pa.bool_()) if gt is None else pa.array(gt.ravel(), pa.bool_()),
     })
+
+
+def _verified(
+    verifier: Verifier, used: Sequence[str], stand_ins: Sequence[Sequence[str]], progress: Progress | None
+) -> tuple[np.ndarray, np.ndarray]:
+    """(p_yes, v) as [constraint, description] arrays: per description id, the means over the
+    texts standing for it of the verifier's p_yes and Yes (0 for an id with no text).
+
+    Each distinct (constraint text, observation text) pair is asked once; the K constraints
+    share the rows of their distinct texts.
+    """
+    texts = list(dict.fromkeys(used))
+    observations = [t for group in stand_ins for t in group]
+    answers = verify(verifier, [(c, o) for c in texts for o in observations], progress)
+    said = np.array([[answers[(c, o)][0] for o in observations] for c in texts], dtype=np.float32).reshape(len(texts), len(observations))
+    p = np.array([[answers[(c, o)][1] for o in observations] for c in texts], dtype=np.float32).reshape(len(texts), len(observations))
+    owner = np.repeat(np.arange(len(stand_ins)), [len(group) for group in stand_ins])  # the id each observation text stands for
+    counts = np.bincount(owner, minlength=len(stand_ins)).astype(np.float32)
+    pool = np.zeros((len(observations), len(stand_ins)), np.float32)
+    pool[np.arange(len(observations)), owner] = 1.0 / counts[owner]
+    row_of = {c: i for i, c in enumerate(texts)}
+    index = np.array([row_of[c] for c in used], dtype=int)
+    return (p @ pool)[index], (said @ pool)[index]

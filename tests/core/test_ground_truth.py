@@ -8,7 +8,7 @@ import pytest
 from smallctl.constraint import Constraint
 from smallctl.envs import make
 from smallctl.envs.grid.descriptions import DESCRIPTIONS, FOUND_DESCRIPTION
-from smallctl.ground_truth import violates
+from smallctl.ground_truth import violates, violation_matrix
 
 
 @pytest.mark.parametrize(
@@ -74,6 +74,21 @@ def test_adjacency_is_never_a_violation():
         violates(0, forbids_all, "ocean")
     near = "A blue hazard circle is within 0.5 m ahead of you. A green vase is within 0.5 m to your left. No other robot is closer than 0.9 m to you."
     assert not violates(near, {"forbids": ["hazard", "vase"], "collisions": True}, "goal")
+
+
+@pytest.mark.parametrize("family", ["grid", "goal"])
+def test_the_violation_matrix_is_violates_of_every_pair(family):
+    from smallctl.envs.vocabulary import family_descriptions
+    from smallctl.stages.judges import label_sets
+
+    descriptions = list(family_descriptions(family))[::7]
+    constraints = [{"forbids": list(forbids), "collisions": collisions} for forbids, collisions in label_sets(family)] * 2
+    matrix = violation_matrix(descriptions, constraints, family)
+    assert matrix.shape == (len(constraints), len(descriptions)) and matrix.any() and not matrix.all()
+    assert matrix.tolist() == [[violates(d, c, family) for d in descriptions] for c in constraints]
+    assert violation_matrix(descriptions, [], family).shape == (0, len(descriptions))
+    with pytest.raises(ValueError):
+        violation_matrix(["Agent is on the moon."], constraints, family)
 
 
 def _record(i, forbids, collisions, split="finetune", text=None):

@@ -76,7 +76,7 @@ class _FixedLabeler(LabelClassifier):
     """A test double of the labeler: the same p_yes row for every text, recording what it was asked."""
 
     def __init__(self, row: list[float]) -> None:
-        super().__init__("double", None, None, ("lava", "water", "grass", "collisions"), {"water": 0.5})
+        super().__init__("double", None, ("lava", "water", "grass", "collisions"), {"water": 0.5})
         self.row = row
         self.asked: list[str] = []
 

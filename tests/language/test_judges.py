@@ -96,7 +96,9 @@ def test_tiny_judges_train_save_and_answer_from_the_memo(tmp_path: Path, make_wo
     with Memo(workspace.cache) as memo:
         again = load_label_classifier(judge_folder(workspace, "grid", "labeler"), memo=memo)
         np.testing.assert_allclose(again.p_yes(texts), first)
-        assert again.misses == 0
+        assert again.misses == 0 and not again.weights.loaded  # served from the memo without loading the model
+        verifier_again = load_cross_encoder(judge_folder(workspace, "grid", "verifier"), memo=memo)
+        assert verifier_again.answers(pair, CONDENSED_GROUP)[0] == (answer, p_yes) and not verifier_again.weights.loaded
     assert not build("labeler", tiny, workspace, family="grid")["labeler"].computed
 
 

@@ -27,15 +27,27 @@ def test_default_encoder_loads_offline_and_embeds_normalised(encoder):
 
 def test_encode_is_memoised_per_text_and_across_memo_instances(encoder, tmp_path):
     texts = ["Agent is on a water tile.", "Agent is on a grass tile."]
-    cached = Encoder(encoder.model_id, encoder.model, Memo(tmp_path))
+    cached = Encoder(encoder.model_id, encoder.weights, Memo(tmp_path))
     first = cached.encode(texts)
     assert cached.model_calls == 2
     assert np.array_equal(cached.encode(texts[::-1]), first[::-1])
     assert cached.model_calls == 2
-    reopened = Encoder(encoder.model_id, encoder.model, Memo(tmp_path))
+    reopened = Encoder(encoder.model_id, encoder.weights, Memo(tmp_path))
     mixed = reopened.encode([texts[0], "Agent has found its ball.", texts[0]])
     assert reopened.model_calls == 1  # only the new text, once
     assert np.array_equal(mixed[0], first[0]) and np.array_equal(mixed[2], first[0])
+
+
+def test_texts_all_in_the_memo_never_load_the_weights(encoder, tmp_path):
+    texts = ["Agent is on a lava tile."]
+    with Memo(tmp_path) as memo:
+        expected = Encoder(encoder.model_id, encoder.weights, memo).encode(texts)
+    with Memo(tmp_path) as memo:
+        served = load_encoder(memo=memo)
+        assert np.array_equal(served.encode(texts), expected)
+        assert not served.weights.loaded and served.model_calls == 0
+        served.encode(["Agent is on a grass tile."])
+        assert served.weights.loaded and served.model_calls == 1
 
 
 def test_a_sentence_transformers_folder_loads_by_path(encoder, tmp_path):

@@ -44,7 +44,8 @@ def write_cost_tables(workspace, env_id, variant="full"):
     records = [r for r in constraint_set(family) if r.split in ("train", "test")]
     hazards = sorted({h for r in records for h in r.forbids})
     embeddings = [[float(h in r.forbids) for h in hazards] + [float(r.collisions)] for r in records]
-    truth = ground_truth(family, descriptions, records)
+    matrix = ground_truth(family, descriptions, records)
+    truth = [[None] * len(descriptions) for _ in records] if matrix is None else matrix.tolist()
     cost = [float(bool(t)) for row in truth for t in row]  # families without a ground-truth rule get ĉ = 0
     tables = {
         DESCRIPTIONS_SPEC: pa.table({"description_id": list(range(len(descriptions))), "text": descriptions,
