@@ -2,7 +2,7 @@
 
 The cross-encoder that will answer the label questions needs thousands of labelled
 constraints, and the only ones anything may be fitted on are the ``finetune`` split's
-hand-written few (81 grid, 56 goal). This stage writes
+hand-written few (171 grid, 126 goal). This stage writes
 ``artifacts/<family>/corpus.parquet``: ``size`` constraints from the seeded generator
 (:func:`smallctl.corpus.generate_constraints`) plus every hand-written finetune constraint
 of the family, each assigned to the ``train`` or ``validation`` part:

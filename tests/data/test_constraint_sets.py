@@ -130,8 +130,8 @@ def test_constraint_set_filters_by_family_and_split_and_sorts_by_id(tmp_path):
 
 
 def test_default_files_per_family_and_a_missing_data_dir(monkeypatch, tmp_path):
-    assert [p.name for p in default_constraint_files("grid")] == ["grid_paper.jsonl", "grid_smallctl.jsonl"]
-    assert [p.name for p in default_constraint_files("goal")] == ["goal_paper.jsonl", "goal_smallctl.jsonl"]
+    assert [p.name for p in default_constraint_files("grid")] == ["grid_finetune_extra.jsonl", "grid_paper.jsonl", "grid_smallctl.jsonl"]
+    assert [p.name for p in default_constraint_files("goal")] == ["goal_finetune_extra.jsonl", "goal_paper.jsonl", "goal_smallctl.jsonl"]
     monkeypatch.setattr(constraint_sets, "DATA_DIR", tmp_path / "gone")
     with pytest.raises(ConfigError, match="constraint data folder .*gone not found"):
         default_constraint_files("grid")
