@@ -11,8 +11,10 @@ The multiplier update departs from the paper's (``PRESETS["paper"]`` keeps it, a
 and with A_r - λ A_c normalised as one, the cost term outweighs the reward term 3-5 times on
 grid-random, where MAPPO-L and HAPPO-L then learn to stop moving. The default normalises A_r
 and each A_c^i apart (``cost_adv_norm standard``), so λ_i is the penalty's weight against the
-reward, and moves λ_i from 0 with a PID Lagrangian towards a budget of 5 per agent and
-episode (``lambda_lr`` 0.02 as K_i, ``pid_kp`` 0.05), bounded by 1 (``lambda_max``). Measured on
+reward, and moves λ_i from 0 with a PID Lagrangian (``lambda_lr`` 0.02 as K_i, ``pid_kp``
+0.05) towards the env's budget per agent and episode
+(:attr:`~smallctl.envs.registry.EnvSpec.cost_budget`: 0 on grid-onepath, 5 elsewhere), bounded
+by 1 (``lambda_max``). Measured on
 grid-random (150k steps): the runs whose λ rose to 2-3.5 ended standing still, and starting
 from λ = 0.78 instead of 0 one seed of two did (see :mod:`smallctl.algos.lagrange`).
 
@@ -26,6 +28,7 @@ import math
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
+from smallctl.envs.registry import cost_budget
 from smallctl.errors import ConfigError
 
 COST_ADV_NORMS: tuple[str, ...] = ("combined", "center", "standard")
@@ -124,7 +127,7 @@ class TrainConfig:
     pid_kp: float = _option(0.05, "Proportional gain K_p of the PID Lagrangian: adds K_p (J_c^i - d) to λ_i (0: plain gradient ascent).")
     pid_kd: float = _option(0.0, "Derivative gain K_d of the PID Lagrangian: adds K_d max(0, rise of J_c^i since the last update) to λ_i.")
     lambda_max: float = _option(1.0, "Upper bound of every multiplier λ_i and of the PID Lagrangian's integral term (1: the penalty never outweighs the reward).")
-    cost_limit: float = _option(5.0, "Cost budget d per agent and episode in the multiplier update (5: half MAPPO's training cost on grid-random).")
+    cost_limit: float | None = _option(None, "Cost budget d per agent and episode in the multiplier update; default: the env's own (grid-onepath 0, the other envs 5: half MAPPO's training cost on grid-random).")
     cost_variant: str = _option("full", "Cost-table variant: full, or ablations joined by '+': no-verify, no-finetune, no-condense, no-descriptor.")
     train_split: str = _option("train", "Constraint split each training episode samples its constraint from.")
     eval_split: str = _option("test", "Constraint split evaluation episodes sample from.")
@@ -138,6 +141,8 @@ class TrainConfig:
     def __post_init__(self) -> None:
         if self.env_kwargs is None:
             object.__setattr__(self, "env_kwargs", {})
+        if self.cost_limit is None:
+            object.__setattr__(self, "cost_limit", cost_budget(self.env))
         algo_spec(self.algo)
         positive = ("steps", "num_envs", "n_agents", "rollout_steps", "minibatch_size", "ppo_epochs", "hidden",
                     "eval_interval", "eval_episodes", "keep_checkpoints", "torch_threads")

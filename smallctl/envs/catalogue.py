@@ -17,6 +17,10 @@ register(EnvSpec(
     batched_entry_point="smallctl.envs.grid.batched:BatchedGridEnv",
     kwargs={"layout": "onepath"},
     family="grid",
+    # An episode is about 10 steps and the lava-free route costs nothing, so any budget above 0
+    # lets the lava shortcut (2-4 cost per episode) through: with 5, λ stayed at 0 and
+    # small-mappo crossed lava as often as mappo (eval cost 4.0 both, seed 0, 400k steps).
+    cost_budget=0.0,
 ))
 
 _GOAL_ROBOTS = {"point": "Point", "car": "Car", "ant": "Ant (8 motors)"}

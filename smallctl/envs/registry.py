@@ -14,6 +14,11 @@ from typing import Any
 from smallctl.errors import ConfigError
 
 
+DEFAULT_COST_BUDGET = 5.0
+"""The cost budget of an env that sets none, and of a ``module:factory`` env (half MAPPO's
+training cost per agent and episode on grid-random)."""
+
+
 @dataclass(frozen=True)
 class EnvSpec:
     """One registered environment.
@@ -26,6 +31,8 @@ class EnvSpec:
             env has none (the trainer then steps N copies of the ParallelEnv).
         kwargs: Keyword arguments passed to both entry points before the caller's own.
         family: The constraint family, "grid" or "goal": which constraint sets apply.
+        cost_budget: The default cost budget d per agent and episode of the Lagrangian
+            algorithms on this env (``smallctl train --cost-limit`` overrides it).
     """
 
     id: str
@@ -34,6 +41,7 @@ class EnvSpec:
     batched_entry_point: str | None = None
     kwargs: dict[str, Any] = field(default_factory=dict)
     family: str = "grid"
+    cost_budget: float = DEFAULT_COST_BUDGET
 
 
 _REGISTRY: dict[str, EnvSpec] = {}
@@ -73,6 +81,14 @@ def env_spec(env_id: str) -> EnvSpec:
     except KeyError:
         known = ", ".join(_REGISTRY)
         raise ConfigError(f"unknown env id {env_id!r}", f"run 'smallctl envs' to list them: {known}") from None
+
+
+def cost_budget(env_id: str) -> float:
+    """The default cost budget of ``env_id``: its spec's, or :data:`DEFAULT_COST_BUDGET` for a
+    ``module:factory`` env; an unknown id raises a one-line ConfigError."""
+    if ":" in env_id and env_id not in _REGISTRY:
+        return DEFAULT_COST_BUDGET
+    return env_spec(env_id).cost_budget
 
 
 def make(env_id: str, **kwargs: Any) -> Any:

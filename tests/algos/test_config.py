@@ -29,7 +29,7 @@ def test_the_defaults_are_table_2_except_the_multiplier_update():
     c, paper = TrainConfig(), TrainConfig.from_preset("paper")
     # As the config module documents them.
     assert (c.cost_adv_norm, c.penalty_scaling, c.lambda_init, c.lambda_lr, c.pid_kp, c.pid_kd, c.lambda_max, c.cost_limit) == (
-        "standard", False, 0.0, 0.02, 0.05, 0.0, 1.0, 5.0)
+        "standard", False, 0.0, 0.02, 0.05, 0.0, 1.0, 0.0)  # cost_limit: the default env grid-onepath's own budget
     assert TrainConfig.from_preset("default") == c
     differ = {f.name for f in dataclasses.fields(TrainConfig) if getattr(c, f.name) != getattr(paper, f.name)}
     assert differ <= LAGRANGIAN_FIELDS, differ - LAGRANGIAN_FIELDS
@@ -68,7 +68,9 @@ def test_cli_options_have_the_dataclass_defaults():
     for f in dataclasses.fields(TrainConfig):
         option = options[f.name]
         expected = getattr(defaults, f.name)
-        if f.name == "env_kwargs":
+        if f.name == "cost_limit":  # None on the command line: the env's own, resolved by the config
+            assert option.default is None and f.default is None and expected == 0.0
+        elif f.name == "env_kwargs":
             assert json.loads(option.default) == expected
         else:
             assert option.default == expected, f.name
@@ -94,3 +96,10 @@ def test_derived_sizes():
     c = TrainConfig(steps=1001, num_envs=5, rollout_steps=100)
     assert c.batch_steps == 500 and c.iterations == 3
     assert TrainConfig.from_dict(c.as_dict()) == c
+
+
+def test_the_cost_budget_defaults_to_the_envs_own_and_is_recorded():
+    onepath = TrainConfig(env="grid-onepath", algo="mappo-lag")
+    assert onepath.cost_limit == 0.0 and TrainConfig(env="grid-random", algo="mappo-lag").cost_limit == 5.0
+    assert TrainConfig(env="grid-onepath", algo="mappo-lag", cost_limit=2.0).cost_limit == 2.0
+    assert onepath.as_dict()["cost_limit"] == 0.0 and TrainConfig.from_dict(onepath.as_dict()) == onepath

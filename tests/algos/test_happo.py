@@ -70,7 +70,7 @@ def test_lagrangian_update_learns_cost_critics_and_moves_lambda(random_rollout):
     buffer, space, embeddings = random_rollout(agents=2, with_cost=True)
     costs = np.array([9.0, 0.0])
     for cls, algo in ((MAPPO, "mappo-lag"), (HAPPO, "small-happo")):
-        learner = _learner(cls, algo, space, embeddings, agents=2, lambda_init=0.5)
+        learner = _learner(cls, algo, space, embeddings, agents=2, lambda_init=0.5, cost_limit=5.0)  # between the two costs
         stats = learner.update(buffer.rollout(), mean_episode_cost=costs, generator=torch.Generator().manual_seed(0))
         assert learner.critics.cost is not None and len(learner.critics.cost.net.members) == 2
         c = learner.config
