@@ -90,6 +90,6 @@ def evaluate_run(
     if gif is not None:
         row = cost_model.row(results[0].constraint_id)
         render_episode(learner.actor, config, constraint=cost_model.constraints[row], row=row, seed=seed, path=gif,
-                       pass_constraint=pass_constraint)
+                       pass_constraint=pass_constraint, predicted_row=cost_model.predicted_cost[row] if cost_model.has_costs else None)
     return EvalResult(run=run.path, checkpoint=path, iteration=state["iteration"], env_steps=state["env_steps"],
                       episodes=results, summary=summarize(results), gif=gif)

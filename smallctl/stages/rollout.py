@@ -12,7 +12,7 @@ import numpy as np
 
 from smallctl.envs import make
 from smallctl.errors import ConfigError
-from smallctl.gif import write_gif
+from smallctl.gif import Caption, EpisodeCaptions, write_gif
 
 POLICIES = ("random", "scripted")
 
@@ -28,7 +28,8 @@ class RolloutConfig:
         policy: ``"random"`` (uniform actions) or ``"scripted"`` (the env's hand-written policy).
         n_agents: Number of agents.
         gif: If set, the first episode is rendered to this GIF, in real time (the env's
-            ``render_fps``), keeping at most ``GIF_FPS`` frames per second of it.
+            ``render_fps``), keeping at most ``GIF_FPS`` frames per second of it, each frame
+            captioned with the constraint and the agents' ground-truth costs so far.
     """
 
     env_id: str
@@ -78,20 +79,27 @@ def _policy(env: Any, name: str, seed: int) -> Callable[[], dict[str, Any]]:
 
 
 def run_episode(
-    env: Any, seed: int, act: Callable[[], dict[str, Any]], frames: list[np.ndarray] | None, frame_every: int = 1
+    env: Any, seed: int, act: Callable[[], dict[str, Any]], frames: list[np.ndarray] | None, frame_every: int = 1,
+    captions: list[Caption] | None = None,
 ) -> EpisodeSummary:
     """Play one episode of ``env`` from ``reset(seed=seed)``.
 
-    If ``frames`` is a list, the first frame and then every ``frame_every``-th one are appended.
+    If ``frames`` is a list, the first frame and then every ``frame_every``-th one are appended,
+    and to ``captions`` (if a list) the caption of each (:mod:`smallctl.gif`; ground-truth
+    costs only: a rollout has no cost table).
     """
     env.reset(seed=seed)
     constraint = getattr(env, "constraint", None)
     summary = EpisodeSummary(seed=seed, constraint=getattr(constraint, "text", ""))
     costs: dict[str, float] = defaultdict(float)
+    episode = EpisodeCaptions(summary.constraint, list(env.possible_agents))
     if frames is not None:
         frames.append(env.render())
+        if captions is not None:
+            captions.append(episode.caption())
     while env.agents:
         _, rewards, _, _, infos = env.step(act())
+        episode.step(infos)
         summary.reward += float(np.mean(list(rewards.values()))) if rewards else 0.0
         for info in infos.values():
             for key, value in info.items():
@@ -100,6 +108,8 @@ def run_episode(
         summary.length += 1
         if frames is not None and summary.length % frame_every == 0:
             frames.append(env.render())
+            if captions is not None:
+                captions.append(episode.caption())
     summary.costs = dict(costs)
     return summary
 
@@ -113,14 +123,15 @@ def run_rollout(config: RolloutConfig, on_episode: Callable[[EpisodeSummary], No
     env = make(config.env_id, n_agents=config.n_agents, render_mode="rgb_array" if config.gif else None)
     act = _policy(env, config.policy, config.seed)
     frames: list[np.ndarray] | None = [] if config.gif else None
+    captions: list[Caption] = []
     render_fps = float(getattr(env, "metadata", {}).get("render_fps", GIF_FPS))
     frame_every = max(1, round(render_fps / GIF_FPS))
     summaries = []
     for episode in range(config.episodes):
-        summaries.append(run_episode(env, config.seed + episode, act, frames if episode == 0 else None, frame_every))
+        summaries.append(run_episode(env, config.seed + episode, act, frames if episode == 0 else None, frame_every, captions))
         if on_episode is not None:
             on_episode(summaries[-1])
     if config.gif is not None and frames:
-        write_gif(config.gif, frames, fps=max(1, round(render_fps / frame_every)))
+        write_gif(config.gif, frames, fps=max(1, round(render_fps / frame_every)), captions=captions)
     env.close()
     return summaries

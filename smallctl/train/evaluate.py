@@ -16,7 +16,7 @@ from smallctl.algos.networks import Actor
 from smallctl.constraint import Constraint
 from smallctl.envs.batch_api import GROUND_TRUTH_COSTS, BatchedEnv
 from smallctl.envs.registry import load_entry_point, make
-from smallctl.gif import write_gif
+from smallctl.gif import EpisodeCaptions, write_gif
 from smallctl.train.costs import PredictedCost
 from smallctl.train.episode_sums import EPISODE_SUMS, step_increments
 from smallctl.train.environment import is_import_path
@@ -96,9 +96,12 @@ def play_episodes(actor: Actor, env: BatchedEnv, *, seed: int, pool_rows: np.nda
     ]
 
 
-def render_episode(actor: Actor, config: TrainConfig, *, constraint: Constraint, row: int, seed: int, path: Path, pass_constraint: bool) -> int:
+def render_episode(actor: Actor, config: TrainConfig, *, constraint: Constraint, row: int, seed: int, path: Path, pass_constraint: bool,
+                   predicted_row: np.ndarray | None = None) -> int:
     """Play one deterministic episode of the ParallelEnv with ``constraint`` and write it to ``path``
-    as a GIF; return the number of steps."""
+    as a captioned GIF (:mod:`smallctl.gif`: the constraint, each agent's ground-truth cost and,
+    given ``predicted_row`` (ĉ per description id), its predicted cost so far); return the
+    number of steps."""
     if is_import_path(config.env):
         env = load_entry_point(config.env)(render_mode="rgb_array", **config.env_kwargs)
     else:
@@ -107,6 +110,8 @@ def render_episode(actor: Actor, config: TrainConfig, *, constraint: Constraint,
     observations, _ = env.reset(seed=seed, options={"constraint": constraint} if pass_constraint else None)
     obs = np.zeros((1, len(names), actor.net.in_dim), np.float32)
     frames = [env.render()]
+    episode = EpisodeCaptions(constraint.text if pass_constraint else "", names, predicted_row)
+    captions = [episode.caption()]
     rows = torch.tensor([row])
     steps = 0
     while env.agents:
@@ -117,9 +122,11 @@ def render_episode(actor: Actor, config: TrainConfig, *, constraint: Constraint,
             actions, _ = actor.act(torch.from_numpy(obs), rows, deterministic=True)
         chosen = actor.to_env(actions)[0].numpy()
         joint = {name: (int(chosen[i]) if actor.discrete else chosen[i]) for i, name in enumerate(names) if name in env.agents}
-        observations, *_ = env.step(joint)
+        observations, _, _, _, infos = env.step(joint)
+        episode.step(infos)
         frames.append(env.render())
+        captions.append(episode.caption())
         steps += 1
     env.close()
-    write_gif(path, frames)
+    write_gif(path, frames, captions=captions)
     return steps
