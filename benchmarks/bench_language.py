@@ -2,7 +2,7 @@
 
 Usage::
 
-    .venv/bin/python benchmarks/bench_language.py [--workspace DIR] [--threads N] [--ablations]
+    .venv/bin/python benchmarks/bench_language.py [--workspace DIR] [--threads N] [--ablations [--ablation-envs ENV…]]
 
 Runs, in a fresh temporary workspace (or ``--workspace``), with the offline defaults, the whole
 chain of :mod:`smallctl.pipeline` for ``grid-onepath`` and then ``goal-point-easy`` (corpus,
@@ -78,6 +78,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--workspace", type=Path, help="workspace to use (default: a fresh temporary one)")
     parser.add_argument("--threads", type=int, help="torch CPU threads (default: torch's)")
     parser.add_argument("--ablations", action="store_true", help="also build and score the four Table 1 variants")
+    parser.add_argument("--ablation-envs", nargs="+", choices=ENVS, default=list(ENVS),
+                        help="the envs whose variants --ablations builds (default: both; goal's no-condense asks the verifier ~160k pairs)")
     args = parser.parse_args(argv)
     import torch
 
@@ -126,7 +128,7 @@ def main(argv: list[str] | None = None) -> int:
                   f"(F1 {s.f1:.3f}, {s.pairs} pairs) target >= 0.97 {_check(s.balanced_accuracy >= 0.97)}")
         if args.ablations:
             print("Table 1 variants, test split (F1 / balanced accuracy of ĉ > 0):")
-            for env in ENVS:
+            for env in args.ablation_envs:
                 full = scores_by(tables[env].filter(pa.array([s == "test" for s in tables[env].column("split").to_pylist()])), None)["all"]
                 print(f"  {env:16s} {'full':28s} {full.f1:.3f} / {full.balanced_accuracy:.3f}")
                 for ablation in ABLATIONS:

@@ -14,11 +14,13 @@ from dataclasses import dataclass
 
 from rich.console import Console
 
+from smallctl.artifacts import read_artifact
 from smallctl.errors import ConfigError
 from smallctl.memo import Memo
 from smallctl.models.encoder import load_encoder
 from smallctl.stages.condense import condense_texts, load_condenser
 from smallctl.stages.finetune import encoder_folder
+from smallctl.stages.judges import judge_path, judge_spec, read_report
 from smallctl.stages.language_config import LanguageConfig
 from smallctl.stages.precompute import SIM_MAPPING, load_verifier, similarity
 from smallctl.workspace import Workspace
@@ -43,6 +45,10 @@ class PairCost:
         verifier: Model id of the verifier (the offline cross-encoder or a decoder LLM), or
             None with ``no_verify``.
         variant: The ablation variant name.
+        judges: With the offline models, what each one used here is and how well it did on the
+            finetune corpus's validation part (the scores of the epoch kept, from its training
+            report): ``{"labeler": {"model": …, "epoch": …, "validation": {…}}, …}``; None
+            with a decoder LLM.
     """
 
     constraint: str
@@ -57,6 +63,7 @@ class PairCost:
     condenser: str | None
     verifier: str | None
     variant: str
+    judges: dict[str, dict[str, object]] | None = None
 
     def as_dict(self) -> dict[str, object]:
         """JSON-ready fields, with the mapping used for sim."""
@@ -92,4 +99,21 @@ def pair_cost(config: LanguageConfig, family: str, constraint: str, description:
             constraint=constraint, condensed=condensed, condensed_ok=ok, description=description, sim=sim, p_yes=p_yes, v=v,
             cost=v * sim, encoder=encoder.model_id, condenser=None if condenser is None else condenser.model_id,
             verifier=None if verifier is None else verifier.model_id, variant=config.variant,
+            judges=judge_summaries(family, workspace, [name for name in ("labeler", "verifier") if models[name]]) if config.offline else None,
         )
+
+
+JUDGE_MODELS = {
+    "labeler": "MiniLM-L6 multi-label classifier, one Yes/No output per label question (smallctl.models.label_classifier)",
+    "verifier": "MiniLM-L6 cross-encoder over (constraint, description), trained with CrossEncoderTrainer (smallctl.models.cross_encoder)",
+}
+"""What each offline judge is, in one line (for ``smallctl cost --json``)."""
+
+
+def judge_summaries(family: str, workspace: Workspace, judges: list[str]) -> dict[str, dict[str, object]]:
+    """Per offline judge: what it is, the epoch kept and its validation scores at that epoch."""
+    out: dict[str, dict[str, object]] = {}
+    for judge in judges:
+        report = read_report(judge, read_artifact(judge_path(workspace, family, judge), judge_spec(judge)))  # type: ignore[arg-type]
+        out[judge] = {"model": JUDGE_MODELS[judge], "epoch": report.epoch, "validation": report.validation.get(str(report.epoch), {})}
+    return out

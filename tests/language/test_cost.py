@@ -33,13 +33,17 @@ def test_cost_json_is_one_object_with_the_cost_of_its_parts(workspace: Workspace
     assert result["condenser"].startswith("label-classifier:labeler-grid@")
     assert result["verifier"].startswith("cross-encoder:verifier-grid@")
     assert parse_condensed(result["condensed"], "grid") is not None
+    for judge in ("labeler", "verifier"):  # what each offline model is and its validation scores, from its training report
+        report = read_manifest(judge_folder(workspace, "grid", judge))["report"]
+        assert result["judges"][judge]["epoch"] == report["epoch"] and "MiniLM" in result["judges"][judge]["model"]
+        assert result["judges"][judge]["validation"] == report["validation"][str(report["epoch"])] and result["judges"][judge]["validation"]
 
 
 def test_cost_without_verify_is_the_similarity(workspace: Workspace) -> None:
     config = LanguageConfig(no_finetune=True, no_condense=True, no_verify=True)
     result = pair_cost(config, "grid", "Never step on lava.", "Agent is on a lava tile.", workspace)
     assert result.condenser is None and result.verifier is None and result.p_yes is None and result.v == 1
-    assert result.condensed == "Never step on lava." and result.cost == result.sim
+    assert result.condensed == "Never step on lava." and result.cost == result.sim and result.judges == {}
     unrelated = pair_cost(config, "grid", "Never step on lava.", "The stock market closed higher today.", workspace)
     assert unrelated.sim < result.sim
 
