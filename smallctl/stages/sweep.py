@@ -1,10 +1,12 @@
 """The ``sweep`` stage: run every run of a sweep spec that is not complete yet, and record them.
 
 :func:`run_sweep` plans the spec's runs (:mod:`smallctl.sweep.plan`), reconciles the
-sweep's state with its run folders, builds the cost table of every (env, variant) the
-remaining runs use (once, here, before any worker starts, so parallel workers never build
-the same table), then schedules the runs on the executor (:mod:`smallctl.sweep.scheduler`).
-Its summary is ``workspace/sweeps/<name>/sweep.json`` and ``sweep.parquet``.
+sweep's state with its run folders, sets aside every run folder that is *stale* (see
+:func:`stale_runs`: trained on another cost table or by other training code) so that run
+starts afresh, builds the cost table of every (env, variant) the remaining runs use (once,
+here, before any worker starts, so parallel workers never build the same table), then
+schedules the runs on the executor (:mod:`smallctl.sweep.scheduler`). Its summary is
+``workspace/sweeps/<name>/sweep.json`` and ``sweep.parquet``.
 """
 
 from __future__ import annotations
@@ -57,6 +59,47 @@ def prepare_cost_tables(runs: Sequence[PlannedRun], workspace: Workspace, consol
         load_cost_model(workspace, env, variant, with_costs=with_costs, console=console)
 
 
+def stale_runs(runs: Sequence[PlannedRun], folder: SweepFolder, workspace: Workspace, console: Console | None) -> dict[str, str]:
+    """Run key → why, for every run whose folder was trained on another cost table or by other code.
+
+    A run folder records the digest of the cost table it trained on and the fingerprint of the
+    training code (:func:`~smallctl.hashing.training_code_fingerprint`); a run is stale when
+    either differs from what a run started now would record, or when it recorded none (a run
+    of an older smallctl). Run folders without a ``config.json`` have nothing to judge. The
+    cost tables of the judged runs are built first if missing.
+    """
+    from smallctl.hashing import training_code_fingerprint
+    from smallctl.train.environment import resolve_cost_model
+    from smallctl.train.run import RunFolder
+    from smallctl.train.trainer import cost_model_digest
+
+    code = training_code_fingerprint()
+    digests: dict[tuple[str, str, str], str] = {}
+    out: dict[str, str] = {}
+    for run in runs:
+        run_dir = folder.run_dir(run.key)
+        if not (run_dir / "config.json").is_file():
+            continue
+        saved = RunFolder.open(run_dir).read_config()
+        table = (run.config.env, run.config.cost_variant, run.config.spec.cost)
+        if table not in digests:
+            digests[table] = cost_model_digest(resolve_cost_model(run.config, workspace, console))
+        if saved.get("cost_model", {}).get("digest") != digests[table]:
+            out[run.key] = f"its {run.config.env}/{run.config.cost_variant} cost table changed since it was trained"
+        elif saved.get("code") != code:
+            out[run.key] = "the training code changed since it was trained" if "code" in saved else "it recorded no training-code fingerprint (an older smallctl)"
+    return out
+
+
+def set_aside(run_dir: Path) -> Path:
+    """Rename a stale run folder to ``<name>.stale-<n>`` (the first free n) beside it; return the new path."""
+    n = 1
+    while (target := run_dir.with_name(f"{run_dir.name}.stale-{n}")).exists():
+        n += 1
+    run_dir.rename(target)
+    return target
+
+
 def sweep_state(spec: SweepSpec, workspace: Workspace) -> tuple[list[PlannedRun], SweepState, SweepFolder]:
     """The spec's runs and their state as the run folders show it now, without running or writing anything."""
     runs = plan_runs(spec)
@@ -79,18 +122,24 @@ def run_sweep(
     console: Console | None = None,
     target: str = DEFAULT_TARGET,
     prepare: Callable[[Sequence[PlannedRun], Workspace, Console | None], None] = prepare_cost_tables,
+    stale: Callable[[Sequence[PlannedRun], SweepFolder, Workspace, Console | None], Mapping[str, str]] = stale_runs,
 ) -> SweepResult:
-    """Run every incomplete run of ``spec`` on ``executor`` (see the module docstring).
+    """Run every incomplete or stale run of ``spec`` on ``executor`` (see the module docstring).
 
     ``launch`` (e.g. the command line and git commit) is recorded in ``sweep.json``;
-    ``target`` is the ``module:function`` workers train with, and ``prepare`` builds what
-    the runs need first (both replaceable for tests).
+    ``target`` is the ``module:function`` workers train with, ``prepare`` builds what the
+    runs need first and ``stale`` says which run folders to set aside (all replaceable for
+    tests).
     """
     workspace = workspace.ensure()
     runs = plan_runs(spec)
     folder = SweepFolder.of(workspace, spec.name).ensure()
     with folder.lock():
         state = SweepState.load(folder)
+        for key, why in stale(runs, folder, workspace, console).items():
+            moved = set_aside(folder.run_dir(key))
+            state.records.pop(key, None)  # its numbers were of the old run
+            on_event(f"[yellow]rerun[/] {key}: {why} (its old folder is now {moved.name})")
         state.reconcile(folder, runs)
         state.launch = {"spec": spec.as_dict(), **dict(launch or {}), "executor": executor.description,
                         "workspace": str(workspace.root.resolve()), "started": time.strftime("%Y-%m-%d %H:%M:%S")}

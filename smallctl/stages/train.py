@@ -21,6 +21,7 @@ from smallctl import __version__
 from smallctl.algos.config import TrainConfig
 from smallctl.cost_model import CostModel
 from smallctl.errors import ConfigError
+from smallctl.hashing import training_code_fingerprint
 from smallctl.train.checkpoint import load_checkpoint, save_checkpoint
 from smallctl.train.environment import resolve_cost_model
 from smallctl.train.evaluate import summarize
@@ -56,7 +57,7 @@ class TrainResult:
 
 
 def _run_config(config: TrainConfig, trainer: Trainer) -> dict[str, Any]:
-    return {"smallctl_version": __version__, "train": config.as_dict(), **trainer.describe()}
+    return {"smallctl_version": __version__, "code": training_code_fingerprint(), "train": config.as_dict(), **trainer.describe()}
 
 
 def start_training(

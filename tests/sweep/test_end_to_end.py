@@ -40,6 +40,21 @@ def test_a_real_sweep_then_its_report(tmp_path, capsys, cost_tables):
     code, out, err = run([*ws, "sweep", "--name", "tiny", *GRID], capsys)  # everything complete: nothing runs
     assert code == 0 and "starting" not in out and "2 complete" in out
 
+    # A run trained by other code, and one trained on another cost table, are rerun afresh; the old folders stay aside.
+    first, second = (folder / "runs" / r["key"] for r in state["runs"])
+    for run_dir, field, value in ((first, "code", "other code"), (second, "cost_model", {"digest": "another table"})):
+        saved = json.loads((run_dir / "config.json").read_text())
+        (run_dir / "config.json").write_text(json.dumps({**saved, field: value}))
+    code, out, err = run([*ws, "sweep", "--name", "tiny", *GRID], capsys)
+    assert code == 0, out + err
+    said = " ".join(out.split())  # rich wraps long lines
+    assert f"rerun {first.name}: the training code changed since it was trained" in said
+    assert f"rerun {second.name}: its grid-onepath/full cost table changed" in said
+    assert (first.parent / f"{first.name}.stale-1" / "config.json").is_file() and (first / "config.json").is_file()
+    assert json.loads((folder / "sweep.json").read_text())["counts"]["complete"] == 2
+    code, out, err = run([*ws, "sweep", "--name", "tiny", *GRID], capsys)  # the reruns are up to date
+    assert code == 0 and "rerun" not in out and "starting" not in out
+
     code, out, err = run([*ws, "report", str(folder), "--out", str(tmp_path / "out")], capsys)
     assert code == 0, err
     report = (tmp_path / "out" / "report.md").read_text()
