@@ -26,6 +26,7 @@ class ReportContent:
         results: The final-evaluation table.
         ablations: Tables in the layout of Table 1.
         cost_model: The cost-model accuracy table, or None.
+        reference: The scripted reference's reward and cost per env, or None.
         untested: Names of claims these runs cannot test.
     """
 
@@ -39,6 +40,7 @@ class ReportContent:
     results: TextTable
     ablations: Sequence[TextTable] = ()
     cost_model: TextTable | None = None
+    reference: TextTable | None = None
     untested: Sequence[str] = field(default_factory=tuple)
 
 
@@ -89,6 +91,8 @@ def render_report(content: ReportContent) -> str:
                 f"Training episodes' reward and cost per iteration, smoothed by a moving average over {SMOOTHING:.0%} of each "
                 "run's points; lines are means over seeds, bands ± one standard deviation.", ""]
     out += [f"## {content.results.title}", "", content.results.markdown(), ""]
+    if content.reference is not None:
+        out += [f"## {content.reference.title}", "", content.reference.markdown(), ""]
     for table in content.ablations:
         out += [f"## {table.title}", "", table.markdown(), ""]
     if content.cost_model is not None:

@@ -114,3 +114,24 @@ def ablation_tables(runs: Sequence[RunData]) -> list[TextTable]:
                 headers=("Ablations", "Reward", "Cost", "seeds", "paper reward (Ant Easy)", "paper cost (Ant Easy)"), rows=tuple(rows),
             ))
     return tables
+
+
+def reference_table(runs: Sequence[RunData], episodes: int = 20, seed: int = 0) -> TextTable | None:
+    """The scripted reference (:func:`smallctl.reference.scripted_reference`) of every panel of
+    ``runs`` on a registered grid or goal env: the yardstick beside the learners' numbers.
+
+    Its episodes draw the test-split constraints, as the runs' final evaluations do; None when
+    no panel has a scripted policy (``module:factory`` envs).
+    """
+    from smallctl.reference import scripted_reference
+
+    rows = []
+    for panel in dict.fromkeys(run.panel for run in runs):
+        if ":" in panel.env:
+            continue
+        result = scripted_reference(panel.env, episodes=episodes, seed=seed, n_agents=panel.n_agents)
+        rows.append((panel.env, str(panel.n_agents), f"{result.reward:.3f}", f"{result.cost:.3f}"))
+    if not rows:
+        return None
+    title = f"Scripted reference (shortest route the episode's constraint allows; {episodes} test-split episodes, seed {seed})"
+    return TextTable(title, ("env", "agents", "reward", "cost"), tuple(rows))

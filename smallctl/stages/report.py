@@ -8,6 +8,7 @@ and writes into the output folder:
 - ``ablation.csv`` (``ablation-<k>.csv`` for several): tables in the layout of Table 1, when
   the runs hold several cost variants of one algorithm;
 - ``costmodel.csv``: F1 of ĉ > 0 against the ground truth behind the runs;
+- ``reference.csv``: the scripted reference's reward and cost on each env, the yardstick;
 - ``report.md``: all of it, the claims' verdicts, and the commands and commit that made it.
 """
 
@@ -26,7 +27,7 @@ from smallctl.report.costmodel import cost_model_scores, cost_model_table
 from smallctl.report.figures import learning_curves
 from smallctl.report.markdown import ReportContent, render_report
 from smallctl.report.runs import collect
-from smallctl.report.tables import ablation_tables, results_table
+from smallctl.report.tables import ablation_tables, reference_table, results_table
 from smallctl.workspace import Workspace
 
 CLAIM_NAMES = ("cost", "reward", "oracles", "ablations")
@@ -87,10 +88,13 @@ def make_report(paths: Sequence[Path], out: Path, workspace: Workspace, *, comma
     cost_table = cost_model_table(scores) if scores else None
     if cost_table is not None:
         files.append(cost_table.write_csv(out / "costmodel.csv"))
+    reference = reference_table(runs)
+    if reference is not None:
+        files.append(reference.write_csv(out / "reference.csv"))
     claims = evaluate_claims(runs)
     content = ReportContent(
         title=heading, command=command, commit=commit, sweeps=sweeps, runs=len(runs), claims=claims, figure=figure, results=results,
-        ablations=ablations, cost_model=cost_table, untested=[n for n in CLAIM_NAMES if n not in {c.name for c in claims}],
+        ablations=ablations, cost_model=cost_table, reference=reference, untested=[n for n in CLAIM_NAMES if n not in {c.name for c in claims}],
     )
     report = out / "report.md"
     with atomic_path(report) as tmp:

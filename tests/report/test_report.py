@@ -114,7 +114,7 @@ def test_a_report_of_a_sweep_folder(make_run, tmp_path):
     assert "| SMALL's cost is well below MAPPO's and HAPPO's. | **held** |" in text
     assert "| s | grid-onepath__happo__full__n2__s0__0123456789 | failed | the worker was killed by SIGKILL |" in text
     assert "![Reward and ground-truth cost against env steps](curves.png)" in text
-    assert {p.name for p in result.files} == {"curves.png", "results.csv", "costmodel.csv", "report.md"} and result.runs == 4
+    assert {p.name for p in result.files} == {"curves.png", "results.csv", "reference.csv", "costmodel.csv", "report.md"} and result.runs == 4
     # the cost tables are looked up in the sweep's own workspace (which has none), not in the one passed
     assert f"{tmp_path / 'ws' / 'artifacts' / 'grid-onepath' / 'full' / 'cost_table.parquet'} is missing" in text
 

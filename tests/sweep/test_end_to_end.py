@@ -61,6 +61,11 @@ def test_a_real_sweep_then_its_report(tmp_path, capsys, cost_tables):
     assert report.startswith("# sweep tiny\n") and "- Sweep: `smallctl --workspace" in report and "- Report: `smallctl --workspace" in report
     assert "(curves.png)" in report and "| grid-onepath | 2 | mappo | 2 |" in report and "| grid-onepath | full | test (eval) | mappo | 1.000 |" in report
     assert (tmp_path / "out" / "curves.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    from smallctl.reference import scripted_reference
+
+    yardstick = scripted_reference("grid-onepath", episodes=20, seed=0, n_agents=2)  # beside the learners, as computed
+    assert "## Scripted reference" in report and f"| grid-onepath | 2 | {yardstick.reward:.3f} | {yardstick.cost:.3f} |" in report
+    assert (tmp_path / "out" / "reference.csv").is_file()
 
 
 @pytest.mark.parametrize(
