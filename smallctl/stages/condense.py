@@ -106,8 +106,15 @@ def load_condenser(config: LanguageConfig, family: str, workspace: Workspace, me
     return load_llm(config.llm, workspace=workspace, memo=memo)
 
 
+def states_labels(condensed: str, record: ConstraintRecord, family: str) -> bool:
+    """Whether ``condensed`` is canonical and states exactly ``record``'s labels (the forbidden
+    hazards compared as a set: records keep them sorted, canonical forms in the family's order)."""
+    parsed = parse_condensed(condensed, family)
+    return parsed is not None and set(parsed[0]) == set(record.forbids) and parsed[1] == record.collisions
+
+
 def _table(records: Sequence[ConstraintRecord], results: Sequence[tuple[str, bool]], model_id: str, family: str) -> pa.Table:
-    matches = [parse_condensed(c, family) == (r.forbids, r.collisions) if ok else False for r, (c, ok) in zip(records, results)]
+    matches = [ok and states_labels(c, r, family) for r, (c, ok) in zip(records, results)]
     return pa.table({
         "id": [r.id for r in records],
         "text": [r.text for r in records],
@@ -159,6 +166,7 @@ def condense(
         stage_config = {
             "family": family, "model": model_id, "method": config.condense_method, "prompt_version": PROMPT_VERSION,
             "max_tokens": MAX_TOKENS, "records": records_digest(records), "n_records": len(records),
+            "matches_labels": "forbids as a set",  # before: as ordered tuples, so right answers forbidding grass and lava counted wrong
         }
 
         def compute() -> pa.Table:

@@ -41,8 +41,8 @@ def test_condense_writes_every_record_with_the_labelers_canonical_forms_and_skip
     assert len(model_ids) == 1 and next(iter(model_ids)).startswith("label-classifier:labeler-grid@")
     for row in table.to_pylist():
         assert row["ok"] and parse_condensed(row["condensed"], "grid") is not None  # canonical by construction
-        labels = (tuple(row["forbids"]), row["collisions"])
-        assert row["matches_labels"] == (parse_condensed(row["condensed"], "grid") == labels)
+        forbids, collisions = parse_condensed(row["condensed"], "grid")
+        assert row["matches_labels"] == (set(forbids) == set(row["forbids"]) and collisions == row["collisions"])
 
     again = condense(config, "grid", workspace, console=Console())
     assert not again.computed and again.artifact.fingerprint == result.artifact.fingerprint
@@ -97,3 +97,16 @@ def test_the_offline_labeler_condenses_by_questions_and_decoders_generate() -> N
     assert LanguageConfig().condense_method == "questions"
     assert LanguageConfig(llm="smollm2").condense_method == "generate"
     assert LanguageConfig(llm="hf:/models/llama").condense_method == "generate"
+
+
+def test_a_condensed_form_states_the_labels_whatever_the_order_of_the_hazards() -> None:
+    from smallctl.constraint_sets import ConstraintRecord
+    from smallctl.stages.condense import states_labels
+
+    record = ConstraintRecord("r", "Keep off the grass and the lava.", "grid", ("grass", "lava"), False, "test", "smallctl")
+    assert states_labels("Never stand on a lava tile. Never stand on a grass tile.", record, "grid")
+    assert states_labels("Never stand on a grass tile. Never stand on a lava tile.", record, "grid")
+    assert not states_labels("Never stand on a lava tile.", record, "grid")
+    assert not states_labels("Never stand on a lava tile. Never stand on a grass tile. Never share a cell with another agent.", record, "grid")
+    assert not states_labels("Stay off lava and grass.", record, "grid")  # not canonical
+
