@@ -142,13 +142,6 @@ class Lazy(Generic[T]):
         self._make = make
         self._value: T | None = None
 
-    @classmethod
-    def of(cls, value: T) -> Lazy[T]:
-        """A Lazy already holding ``value``."""
-        lazy = cls(lambda: value)
-        lazy._value = value
-        return lazy
-
     @property
     def loaded(self) -> bool:
         """Whether the value has been made."""
