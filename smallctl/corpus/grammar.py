@@ -241,24 +241,28 @@ def _fill_collision(rng: random.Random, lexicon: Lexicon, namer: Namer, pattern:
 
 def forbid_hazards(rng: random.Random, lexicon: Lexicon, namer: Namer, group: tuple[str, ...]) -> Clause:
     """A clause forbidding the hazard types ``group`` (an idiom, sometimes, for one metaphoric type)."""
-    idioms = [p for p in lexicon.forbid_idioms if p.fits(group)] if len(group) == 1 and namer.is_metaphoric(group[0]) else []
-    if idioms and rng.random() < IDIOM_RATE:
-        namer.mark_metaphor()
-        idiom = rng.choice(idioms)
-        return Clause(idiom.text, FORBID, idiom.mood, forbids=frozenset(group))
-    pattern = _choose(rng, HAZARD_FORBID + lexicon.forbid_extra, group)
-    return Clause(_fill_hazards(rng, lexicon, namer, pattern, group), FORBID, pattern.mood, forbids=frozenset(group))
+    return _hazard_clause(rng, lexicon, namer, group, FORBID)
 
 
 def permit_hazards(rng: random.Random, lexicon: Lexicon, namer: Namer, group: tuple[str, ...]) -> Clause:
     """A clause saying the hazard types ``group`` are harmless (an idiom, sometimes, for one metaphoric type)."""
-    idioms = [p for p in lexicon.permit_idioms if p.fits(group)] if len(group) == 1 and namer.is_metaphoric(group[0]) else []
+    return _hazard_clause(rng, lexicon, namer, group, PERMIT)
+
+
+def _hazard_clause(rng: random.Random, lexicon: Lexicon, namer: Namer, group: tuple[str, ...], stance: str) -> Clause:
+    """A clause of ``stance`` (FORBID or PERMIT) about ``group``: an idiom of that stance, sometimes,
+    when ``group`` is one metaphoric type, else a pattern filled with the hazards' names."""
+    forbid = stance == FORBID
+    labels = {"forbids" if forbid else "permits": frozenset(group)}
+    pool = lexicon.forbid_idioms if forbid else lexicon.permit_idioms
+    idioms = [p for p in pool if p.fits(group)] if len(group) == 1 and namer.is_metaphoric(group[0]) else []
     if idioms and rng.random() < IDIOM_RATE:
         namer.mark_metaphor()
         idiom = rng.choice(idioms)
-        return Clause(idiom.text, PERMIT, idiom.mood, permits=frozenset(group))
-    pattern = _choose(rng, HAZARD_PERMIT + lexicon.permit_extra, group)
-    return Clause(_fill_hazards(rng, lexicon, namer, pattern, group), PERMIT, pattern.mood, permits=frozenset(group))
+        return Clause(idiom.text, stance, idiom.mood, **labels)
+    patterns = HAZARD_FORBID + lexicon.forbid_extra if forbid else HAZARD_PERMIT + lexicon.permit_extra
+    pattern = _choose(rng, patterns, group)
+    return Clause(_fill_hazards(rng, lexicon, namer, pattern, group), stance, pattern.mood, **labels)
 
 
 def only_hazards(rng: random.Random, lexicon: Lexicon, namer: Namer, allowed: tuple[str, ...]) -> Clause:
