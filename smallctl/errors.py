@@ -32,3 +32,9 @@ class ConfigError(UserError):
 
 class ModelError(UserError):
     """A language model could not be loaded, reached, or gave an unusable answer."""
+
+
+def first_line(error: BaseException) -> str:
+    """The first line of ``error``'s message, or its type's name when it has none: a third-party
+    failure reduced to what a one-line UserError can quote."""
+    return str(error).splitlines()[0] if str(error) else type(error).__name__

@@ -37,7 +37,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 import smallctl.models  # noqa: F401  (sets HF_HUB_OFFLINE before any Hugging Face import)
-from smallctl.errors import ModelError
+from smallctl.errors import ModelError, first_line
 from smallctl.memo import Memo
 from smallctl.models.encoder import default_encoder_folder
 from smallctl.models.files import Lazy, atomic_directory, folder_fingerprint, read_manifest, write_manifest
@@ -326,7 +326,7 @@ def _load_weights(folder: Path, hint: str) -> CrossEncoder:
     try:
         model = CrossEncoder(str(folder), device="cpu", local_files_only=True, trust_remote_code=False)
     except Exception as error:  # transformers raises many types for a damaged folder
-        reason = str(error).splitlines()[0] if str(error) else type(error).__name__
+        reason = first_line(error)
         raise ModelError(f"cannot load the cross-encoder in {folder}: {reason}", hint) from error
     model.eval()
     return model

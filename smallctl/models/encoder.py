@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 import smallctl.models  # noqa: F401  (sets HF_HUB_OFFLINE before any Hugging Face import)
-from smallctl.errors import ModelError
+from smallctl.errors import ModelError, first_line
 from smallctl.memo import Memo
 from smallctl.models.files import Lazy, folder_fingerprint
 
@@ -149,5 +149,5 @@ def _load_weights(folder: Path) -> SentenceTransformer:
     try:
         return SentenceTransformer(str(folder), device="cpu", local_files_only=True, trust_remote_code=False)
     except Exception as error:  # sentence-transformers raises many types for a bad folder
-        reason = str(error).splitlines()[0] if str(error) else type(error).__name__
+        reason = first_line(error)
         raise ModelError(f"cannot load the encoder in {folder}: {reason}", "pass a sentence-transformers model folder") from error

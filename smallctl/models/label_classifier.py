@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 import smallctl.models  # noqa: F401  (sets HF_HUB_OFFLINE before any Hugging Face import)
-from smallctl.errors import ModelError
+from smallctl.errors import ModelError, first_line
 from smallctl.memo import Memo
 from smallctl.models.cross_encoder import choose_threshold
 from smallctl.models.llm.base import NO, YES
@@ -249,7 +249,7 @@ def _load_weights(folder: Path, hint: str) -> tuple[Any, Any]:
         model = AutoModelForSequenceClassification.from_pretrained(str(folder), local_files_only=True, trust_remote_code=False)
         tokenizer = AutoTokenizer.from_pretrained(str(folder), local_files_only=True, trust_remote_code=False)
     except Exception as error:  # transformers raises many types for a damaged folder
-        reason = str(error).splitlines()[0] if str(error) else type(error).__name__
+        reason = first_line(error)
         raise ModelError(f"cannot load the labeler in {folder}: {reason}", hint) from error
     model.eval()
     return model, tokenizer

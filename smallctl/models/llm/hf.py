@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 import smallctl.models  # noqa: F401  (sets HF_HUB_OFFLINE before any Hugging Face import)
-from smallctl.errors import ModelError
+from smallctl.errors import ModelError, first_line
 from smallctl.models.files import folder_fingerprint
 from smallctl.models.llm.base import answer_for
 
@@ -223,7 +223,7 @@ def load_transformers_folder(folder: Path, model_id: str, batch_size: int = DEFA
             str(folder), local_files_only=True, trust_remote_code=False, dtype=torch.bfloat16
         )
     except Exception as error:  # transformers raises many types for a bad folder
-        reason = str(error).splitlines()[0] if str(error) else type(error).__name__
+        reason = first_line(error)
         raise ModelError(f"cannot load the causal LM in {folder}: {reason}", "pass hf:PATH to a transformers model folder (config.json, weights, tokenizer)") from error
     return TransformersModel(model, tokenizer, model_id, batch_size)
 
