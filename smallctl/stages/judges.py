@@ -213,9 +213,9 @@ def expected_fingerprint(judge: Judge, family: str, config: JudgeConfig, workspa
     return fingerprint(stage_config(judge, family, config), [corpus.fingerprint])
 
 
-def is_fresh(judge: Judge, family: str, config: JudgeConfig, workspace: Workspace) -> bool:
-    """Whether the judge's artifact and model folder both carry the expected fingerprint."""
-    expected = expected_fingerprint(judge, family, config, workspace)
+def is_fresh(judge: Judge, family: str, expected: str, workspace: Workspace) -> bool:
+    """Whether the judge's artifact and model folder both carry the ``expected`` fingerprint
+    (:func:`expected_fingerprint`)."""
     manifest = read_manifest(judge_folder(workspace, family, judge)) or {}
     return stored_fingerprint(judge_path(workspace, family, judge)) == expected and manifest.get("stage_fingerprint") == expected
 
@@ -234,7 +234,7 @@ def train_judge(
     workspace = workspace.ensure()
     path, folder, spec = judge_path(workspace, family, judge), judge_folder(workspace, family, judge), judge_spec(judge)
     expected = expected_fingerprint(judge, family, config, workspace)
-    if not force and is_fresh(judge, family, config, workspace):
+    if not force and is_fresh(judge, family, expected, workspace):
         artifact = read_artifact(path, spec)
         if console is not None:
             console.print(f"[green]the {family} {judge} is up to date[/] ({folder}); --force retrains it")
