@@ -9,7 +9,7 @@ REPRO := grid goal agents4 oracle ablation learners learners-goal
 UV_VERSION := 0.13.15
 UV := .uv/bin/uv
 
-.PHONY: venv demo test bench lock lock-check clean-venv $(addprefix repro-,$(REPRO))
+.PHONY: venv demo test bench lock lock-check clean-venv results-table $(addprefix repro-,$(REPRO))
 
 $(UV):
 	$(PYTHON) -m venv .uv
@@ -54,6 +54,10 @@ bench: venv
 
 clean-venv:
 	rm -rf $(VENV) .uv
+
+# The README's results table, rewritten from docs/results/*/report.md (after a repro-* target).
+results-table: venv
+	$(BIN)/python -m smallctl.report.readme_table README.md docs/results
 
 # Reproductions of the paper's figures and table (issue 6): `make repro-<name>` runs the sweep
 # experiments/<name>.toml and writes its report (report.md and figures) to docs/results/<name>.

@@ -25,6 +25,18 @@ VIOLATION_RGB = (220, 30, 30)
 _TEXT_RGB, _BAND_RGB = (240, 240, 240), (24, 24, 24)
 _FONT_SIZE, _LINE_GAP, _MARGIN, _BORDER = 12, 3, 6, 4
 
+GIF_FPS = 10
+"""Most frames per second an episode GIF keeps; faster envs (MuJoCo's 50) are subsampled."""
+
+
+def gif_timing(env: Any) -> tuple[int, int]:
+    """``(stride, fps)``: keep every ``stride``-th step's frame and play them at ``fps``, so an
+    episode of ``env`` runs in real time (its ``metadata["render_fps"]``) with no more than
+    :data:`GIF_FPS` frames per second."""
+    render_fps = float(getattr(env, "metadata", {}).get("render_fps", GIF_FPS))
+    stride = max(1, round(render_fps / GIF_FPS))
+    return stride, max(1, round(render_fps / stride))
+
 
 @dataclass(frozen=True)
 class Caption:

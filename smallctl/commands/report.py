@@ -22,11 +22,12 @@ def report(
     paths: Annotated[list[Path], typer.Argument(metavar="RUN_OR_SWEEP...", help="Run folders and sweep folders (workspace/sweeps/<name>).")],
     out: Annotated[Path | None, typer.Option("--out", help="Output folder (default: <sweep>/report for one sweep, else <workspace>/reports/report).")] = None,
     title: Annotated[str | None, typer.Option("--title", help="Heading of report.md (default: the sweep spec's title).")] = None,
+    gifs: Annotated[bool, typer.Option("--gifs/--no-gifs", help="Render one captioned episode GIF per env (needs the runs' checkpoints and cost tables).")] = True,
 ) -> None:
     """Write learning curves, result and ablation tables, cost-model accuracy and claim verdicts."""
     app = ctx.obj
     folder = out if out is not None else default_output(paths, app.workspace)
-    result = make_report(paths, folder, app.workspace, command=command_line(ctx), commit=git_commit(), title=title)
+    result = make_report(paths, folder, app.workspace, command=command_line(ctx), commit=git_commit(), title=title, gifs=gifs)
     table = Table(title=f"the paper's claims, from {result.runs} runs")
     table.add_column("claim")
     table.add_column("verdict")

@@ -6,9 +6,14 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 from smallctl.report.claims import Claim
+from smallctl.report.episodes import EpisodeGif
 from smallctl.report.figures import SMOOTHING
 from smallctl.report.runs import SweepInfo
 from smallctl.report.tables import TextTable
+
+
+SWEEP_TIME = "Sweep time:"
+"""What starts the header line giving a sweep's wall time (read back by :mod:`smallctl.report.readme_table`)."""
 
 
 @dataclass(frozen=True)
@@ -28,6 +33,7 @@ class ReportContent:
         cost_model: The cost-model accuracy table, or None.
         reference: The scripted reference's reward and cost per env, or None.
         untested: Names of claims these runs cannot test.
+        episodes: One episode GIF per panel (or why there is none).
     """
 
     title: str
@@ -42,6 +48,7 @@ class ReportContent:
     cost_model: TextTable | None = None
     reference: TextTable | None = None
     untested: Sequence[str] = field(default_factory=tuple)
+    episodes: Sequence[EpisodeGif] = ()
 
 
 def _header(content: ReportContent) -> list[str]:
@@ -54,6 +61,9 @@ def _header(content: ReportContent) -> list[str]:
         spec = sweep.launch.get("spec", {})
         budget = f"budget `{spec.get('budget', '?')}`: {spec.get('steps', 0):,} env steps per run"
         out.append(f"- {spec.get('paper') or spec.get('name', sweep.path.name)}, {budget}" + (f". {spec['note']}" if spec.get("note") else ""))
+        if "seconds" in sweep.launch:
+            out.append(f"- {SWEEP_TIME} {sweep.launch['seconds'] / 60:.1f} min ({sweep.launch.get('executor', 'unknown executor')}; "
+                       "the sweep's last invocation, from its start to its last run's end, building missing cost tables included)")
     out += ["", f"Numbers come from {content.runs} complete runs. Tables and claims use each run's final evaluation "
             "(the trainer's deterministic episodes on the test-split constraints, never trained on, after its last "
             "iteration), as mean ± sample std over seeds. Costs are ground-truth episode costs (the env's total: "
@@ -72,6 +82,23 @@ def _claims(content: ReportContent) -> list[str]:
         out += [f"### {claim.name}: {claim.verdict}", "", TextTable("", ("where", "compared", "numbers", "holds"), rows).markdown(), ""]
     if content.untested:
         out += [f"Not testable from these runs: {', '.join(content.untested)}.", ""]
+    return out
+
+
+def _episodes(content: ReportContent) -> list[str]:
+    if not content.episodes:
+        return []
+    out = ["## One episode per env", "",
+           "A deterministic episode of one run per env, at its newest checkpoint, under the test constraint that forbids "
+           "the most. The band under each frame gives the constraint, the step and each agent's ground-truth and "
+           "predicted cost so far; a red border and a red line mark the agent that violates the constraint on that frame.", ""]
+    for episode in content.episodes:
+        run, label = episode.run, episode.panel.label(episode.panel.n_agents != 2)
+        if episode.file is None:
+            out += [f"- {label}: no GIF ({episode.reason}).", ""]
+            continue
+        out += [f"{label}: {run.line.label}, seed {run.seed}, constraint `{episode.constraint_id}`, {episode.steps} steps.", "",
+                f"![{label}: one episode of {run.line.label}]({episode.file})", ""]
     return out
 
 
@@ -97,5 +124,6 @@ def render_report(content: ReportContent) -> str:
         out += [f"## {table.title}", "", table.markdown(), ""]
     if content.cost_model is not None:
         out += [f"## {content.cost_model.title}", "", content.cost_model.markdown(), ""]
+    out += _episodes(content)
     out += _unfinished(content)
     return "\n".join(out).rstrip() + "\n"

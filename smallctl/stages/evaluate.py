@@ -2,7 +2,9 @@
 
 Deterministic episodes (argmax / mean actions) on the run's ``eval_split`` (``test`` by
 default); the rows are added to the run's ``eval.parquet`` with ``origin = "eval"`` and the
-checkpoint's name, replacing an earlier evaluation of the same checkpoint.
+checkpoint's name, replacing an earlier evaluation of the same checkpoint. :func:`load_run`
+(a checkpoint in its learner, with the cost model it was trained with) is also what reports
+use to render an episode of a run.
 """
 
 from __future__ import annotations
@@ -10,10 +12,13 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+import numpy as np
 from rich.console import Console
 
+from smallctl.algos.base import PPOLearner
 from smallctl.algos.config import TrainConfig
 from smallctl.cost_model import CostModel
+from smallctl.envs.batch_api import BatchedEnv
 from smallctl.errors import ConfigError
 from smallctl.train.checkpoint import load_checkpoint
 from smallctl.train.costs import PredictedCost
@@ -47,6 +52,65 @@ class EvalResult:
     gif: Path | None
 
 
+@dataclass(frozen=True)
+class LoadedRun:
+    """A run's checkpoint, loaded into its learner, with the cost model it was trained with.
+
+    Attributes:
+        run: The run folder.
+        config: Its training config.
+        checkpoint: The checkpoint loaded.
+        state: The checkpoint's contents (``iteration``, ``env_steps``, ...).
+        cost_model: The cost model it was trained with (its digest checked).
+        learner: The learner, its parameters from the checkpoint.
+        env: A batched env of its eval split (as many copies as episodes asked for).
+        rows: The cost-table rows of the eval split.
+    """
+
+    run: RunFolder
+    config: TrainConfig
+    checkpoint: Path
+    state: dict
+    cost_model: CostModel
+    learner: PPOLearner
+    env: BatchedEnv
+    rows: np.ndarray
+
+    @property
+    def pass_constraint(self) -> bool:
+        """Whether the env is told the episode's constraint (not for envs without language constraints)."""
+        return self.cost_model.variant != NULL_VARIANT
+
+    def render(self, gif: Path, row: int, seed: int, *, predicted: np.ndarray | None, env_kwargs: dict | None = None) -> int:
+        """Render one deterministic episode under the table's constraint ``row`` to ``gif``
+        (:func:`~smallctl.train.evaluate.render_episode`); ``env_kwargs`` override the run's
+        for this episode only (e.g. a smaller ``render_size``). Returns its length in steps."""
+        config = replace(self.config, env_kwargs={**self.config.env_kwargs, **(env_kwargs or {})})
+        return render_episode(self.learner.actor, config, constraint=self.cost_model.constraints[row], row=row, seed=seed, path=gif,
+                              pass_constraint=self.pass_constraint, predicted_row=predicted)
+
+
+def load_run(run_path: Path, workspace: Workspace, *, checkpoint: Path | None = None, episodes: int = 1,
+             cost_model: CostModel | None = None, console: Console | None = None) -> LoadedRun:
+    """Load ``checkpoint`` (default: the run's newest) of the run at ``run_path`` with the cost
+    model it was trained with (``cost_model``, or the workspace's, built if missing); a
+    ConfigError if that table changed since."""
+    run = RunFolder.open(run_path)
+    saved = run.read_config()
+    config = replace(TrainConfig.from_dict(saved["train"]), eval_episodes=episodes)
+    path = Path(checkpoint) if checkpoint is not None else run.latest_checkpoint()
+    state = load_checkpoint(path)
+    cost_model = cost_model or resolve_cost_model(config, workspace, console)
+    if cost_model_digest(cost_model) != saved["cost_model"]["digest"]:
+        raise ConfigError(f"the {config.env}/{config.cost_variant} cost table changed since run {run.path.name} was trained",
+                          "restore the cost table the run was trained with, or train a new run")
+    rows = split_rows(cost_model, config.eval_split)
+    env = make_batched_env(config, [cost_model.constraints[k] for k in rows], episodes, pass_constraint=cost_model.variant != NULL_VARIANT)
+    learner = build_learner(config, env, cost_model)
+    learner.load_state_dict(state["learner"])
+    return LoadedRun(run=run, config=config, checkpoint=path, state=state, cost_model=cost_model, learner=learner, env=env, rows=rows)
+
+
 def evaluate_run(
     run_path: Path,
     workspace: Workspace,
@@ -66,30 +130,17 @@ def evaluate_run(
     """
     if episodes < 1:
         raise ConfigError(f"--episodes must be at least 1, not {episodes}", "pass --episodes 1 or more")
-    run = RunFolder.open(run_path)
-    saved = run.read_config()
-    config = replace(TrainConfig.from_dict(saved["train"]), eval_episodes=episodes)
-    path = Path(checkpoint) if checkpoint is not None else run.latest_checkpoint()
-    state = load_checkpoint(path)
-    cost_model = cost_model or resolve_cost_model(config, workspace, console)
-    if cost_model_digest(cost_model) != saved["cost_model"]["digest"]:
-        raise ConfigError(f"the {config.env}/{config.cost_variant} cost table changed since run {run.path.name} was trained",
-                          "restore the cost table the run was trained with, or train a new run")
-    rows = split_rows(cost_model, config.eval_split)
-    pass_constraint = cost_model.variant != NULL_VARIANT
-    env = make_batched_env(config, [cost_model.constraints[k] for k in rows], episodes, pass_constraint=pass_constraint)
-    learner = build_learner(config, env, cost_model)
-    learner.load_state_dict(state["learner"])
-    seed = config.seed + EVAL_SEED_OFFSET if seed is None else seed
-    results = play_episodes(learner.actor, env, seed=seed, pool_rows=rows, constraint_ids=cost_model.constraint_ids,
-                            predicted=PredictedCost(cost_model.predicted_cost, rows))
+    loaded = load_run(run_path, workspace, checkpoint=checkpoint, episodes=episodes, cost_model=cost_model, console=console)
+    run, cost_model, state, path = loaded.run, loaded.cost_model, loaded.state, loaded.checkpoint
+    seed = loaded.config.seed + EVAL_SEED_OFFSET if seed is None else seed
+    results = play_episodes(loaded.learner.actor, loaded.env, seed=seed, pool_rows=loaded.rows, constraint_ids=cost_model.constraint_ids,
+                            predicted=PredictedCost(cost_model.predicted_cost, loaded.rows))
     existing = [r for r in run.read_rows(EVAL_FILE) if not (r["origin"] == "eval" and r["checkpoint"] == path.name)]
     new_rows = [{"origin": "eval", "checkpoint": path.name, "iteration": state["iteration"], "env_steps": state["env_steps"],
                  "episode": k, **r.as_row()} for k, r in enumerate(results)]
     run.write_rows(EVAL_FILE, existing + new_rows)
     if gif is not None:
         row = cost_model.row(results[0].constraint_id)
-        render_episode(learner.actor, config, constraint=cost_model.constraints[row], row=row, seed=seed, path=gif,
-                       pass_constraint=pass_constraint, predicted_row=cost_model.predicted_cost[row] if cost_model.has_costs else None)
+        loaded.render(gif, row, seed, predicted=cost_model.predicted_cost[row] if cost_model.has_costs else None)
     return EvalResult(run=run.path, checkpoint=path, iteration=state["iteration"], env_steps=state["env_steps"],
                       episodes=results, summary=summarize(results), gif=gif)

@@ -9,6 +9,8 @@ and writes into the output folder:
   the runs hold several cost variants of one algorithm;
 - ``costmodel.csv``: F1 of ĉ > 0 against the ground truth behind the runs;
 - ``reference.csv``: the scripted reference's reward and cost on each env, the yardstick;
+- ``episode-<env>.gif``: one captioned episode per env (:mod:`smallctl.report.episodes`),
+  unless ``gifs=False``;
 - ``report.md``: all of it, the claims' verdicts, and the commands and commit that made it.
 """
 
@@ -24,6 +26,7 @@ from smallctl.atomic import atomic_path
 from smallctl.errors import ArtifactError
 from smallctl.report.claims import Claim, evaluate_claims
 from smallctl.report.costmodel import cost_model_scores, cost_model_table
+from smallctl.report.episodes import episode_gifs
 from smallctl.report.figures import learning_curves
 from smallctl.report.markdown import ReportContent, render_report
 from smallctl.report.runs import collect
@@ -59,11 +62,12 @@ def default_output(paths: Sequence[Path], workspace: Workspace) -> Path:
     return workspace.root / "reports" / "report"
 
 
-def make_report(paths: Sequence[Path], out: Path, workspace: Workspace, *, command: str, commit: str, title: str | None = None) -> ReportResult:
+def make_report(paths: Sequence[Path], out: Path, workspace: Workspace, *, command: str, commit: str, title: str | None = None,
+                gifs: bool = True) -> ReportResult:
     """Write the report of the complete runs in ``paths`` (run or sweep folders) into ``out``.
 
     The cost tables are read from the sweeps' workspace when every path is a sweep of one
-    workspace, else from ``workspace``.
+    workspace, else from ``workspace``. ``gifs`` renders one episode per env.
     """
     runs, sweeps = collect(paths)
     if not runs:
@@ -92,9 +96,11 @@ def make_report(paths: Sequence[Path], out: Path, workspace: Workspace, *, comma
     if reference is not None:
         files.append(reference.write_csv(out / "reference.csv"))
     claims = evaluate_claims(runs)
+    episodes = episode_gifs(runs, workspace, out) if gifs else []
+    files += [out / e.file for e in episodes if e.file is not None]
     content = ReportContent(
         title=heading, command=command, commit=commit, sweeps=sweeps, runs=len(runs), claims=claims, figure=figure, results=results,
-        ablations=ablations, cost_model=cost_table, reference=reference, untested=[n for n in CLAIM_NAMES if n not in {c.name for c in claims}],
+        ablations=ablations, cost_model=cost_table, reference=reference, untested=[n for n in CLAIM_NAMES if n not in {c.name for c in claims}], episodes=episodes,
     )
     report = out / "report.md"
     with atomic_path(report) as tmp:

@@ -12,7 +12,7 @@ import numpy as np
 
 from smallctl.envs import make
 from smallctl.errors import ConfigError
-from smallctl.gif import Caption, EpisodeCaptions, write_gif
+from smallctl.gif import Caption, EpisodeCaptions, gif_timing, write_gif
 
 POLICIES = ("random", "scripted")
 
@@ -28,7 +28,7 @@ class RolloutConfig:
         policy: ``"random"`` (uniform actions) or ``"scripted"`` (the env's hand-written policy).
         n_agents: Number of agents.
         gif: If set, the first episode is rendered to this GIF, in real time (the env's
-            ``render_fps``), keeping at most ``GIF_FPS`` frames per second of it, each frame
+            ``render_fps``), keeping at most :data:`~smallctl.gif.GIF_FPS` frames per second of it, each frame
             captioned with the constraint and the agents' ground-truth costs so far.
     """
 
@@ -38,10 +38,6 @@ class RolloutConfig:
     policy: str = "random"
     n_agents: int = 2
     gif: Path | None = None
-
-
-GIF_FPS = 10
-"""Most frames per second a rollout GIF keeps; faster envs (MuJoCo's 50) are subsampled."""
 
 
 @dataclass
@@ -124,14 +120,13 @@ def run_rollout(config: RolloutConfig, on_episode: Callable[[EpisodeSummary], No
     act = _policy(env, config.policy, config.seed)
     frames: list[np.ndarray] | None = [] if config.gif else None
     captions: list[Caption] = []
-    render_fps = float(getattr(env, "metadata", {}).get("render_fps", GIF_FPS))
-    frame_every = max(1, round(render_fps / GIF_FPS))
+    frame_every, fps = gif_timing(env)
     summaries = []
     for episode in range(config.episodes):
         summaries.append(run_episode(env, config.seed + episode, act, frames if episode == 0 else None, frame_every, captions))
         if on_episode is not None:
             on_episode(summaries[-1])
     if config.gif is not None and frames:
-        write_gif(config.gif, frames, fps=max(1, round(render_fps / frame_every)), captions=captions)
+        write_gif(config.gif, frames, fps=fps, captions=captions)
     env.close()
     return summaries

@@ -141,6 +141,7 @@ def run_sweep(
             state.records.pop(key, None)  # its numbers were of the old run
             on_event(f"[yellow]rerun[/] {key}: {why} (its old folder is now {moved.name})")
         state.reconcile(folder, runs)
+        started = time.monotonic()
         state.launch = {"spec": spec.as_dict(), **dict(launch or {}), "executor": executor.description,
                         "workspace": str(workspace.root.resolve()), "started": time.strftime("%Y-%m-%d %H:%M:%S")}
         state.save(folder, runs)
@@ -160,6 +161,7 @@ def run_sweep(
             record = state.records[run.key]
             if record.status == COMPLETE and record.final is None:
                 record.final, _ = final_evaluation(read_rows(folder.run_dir(run.key) / "eval.parquet"))
+        state.launch["seconds"] = round(time.monotonic() - started, 1)  # this invocation's, cost tables built included
         state.save(folder, runs)
     failures = [(key, r.error or "") for key, r in state.records.items() if r.status == FAILED]
     return SweepResult(folder=folder.path, counts=state.counts(), failures=failures, stopped=stop_requested)

@@ -16,7 +16,7 @@ from smallctl.algos.networks import Actor
 from smallctl.constraint import Constraint
 from smallctl.envs.batch_api import GROUND_TRUTH_COSTS, BatchedEnv
 from smallctl.envs.registry import load_entry_point, make
-from smallctl.gif import EpisodeCaptions, write_gif
+from smallctl.gif import EpisodeCaptions, gif_timing, write_gif
 from smallctl.train.costs import PredictedCost
 from smallctl.train.episode_sums import EPISODE_SUMS, step_increments
 from smallctl.train.environment import is_import_path
@@ -100,8 +100,8 @@ def render_episode(actor: Actor, config: TrainConfig, *, constraint: Constraint,
                    predicted_row: np.ndarray | None = None) -> int:
     """Play one deterministic episode of the ParallelEnv with ``constraint`` and write it to ``path``
     as a captioned GIF (:mod:`smallctl.gif`: the constraint, each agent's ground-truth cost and,
-    given ``predicted_row`` (ĉ per description id), its predicted cost so far); return the
-    number of steps."""
+    given ``predicted_row`` (ĉ per description id), its predicted cost so far), in real time
+    at no more than :data:`~smallctl.gif.GIF_FPS` frames per second; return the number of steps."""
     if is_import_path(config.env):
         env = load_entry_point(config.env)(render_mode="rgb_array", **config.env_kwargs)
     else:
@@ -109,6 +109,7 @@ def render_episode(actor: Actor, config: TrainConfig, *, constraint: Constraint,
     names = list(env.possible_agents)
     observations, _ = env.reset(seed=seed, options={"constraint": constraint} if pass_constraint else None)
     obs = np.zeros((1, len(names), actor.net.in_dim), np.float32)
+    stride, fps = gif_timing(env)
     frames = [env.render()]
     episode = EpisodeCaptions(constraint.text if pass_constraint else "", names, predicted_row)
     captions = [episode.caption()]
@@ -124,9 +125,10 @@ def render_episode(actor: Actor, config: TrainConfig, *, constraint: Constraint,
         joint = {name: (int(chosen[i]) if actor.discrete else chosen[i]) for i, name in enumerate(names) if name in env.agents}
         observations, _, _, _, infos = env.step(joint)
         episode.step(infos)
-        frames.append(env.render())
-        captions.append(episode.caption())
         steps += 1
+        if steps % stride == 0:
+            frames.append(env.render())
+            captions.append(episode.caption())
     env.close()
-    write_gif(path, frames, captions=captions)
+    write_gif(path, frames, fps=fps, captions=captions)
     return steps

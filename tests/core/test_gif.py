@@ -1,12 +1,14 @@
-"""Captioned GIFs: the band under each frame, the running costs and the violation mark."""
+"""Captioned GIFs: the band under each frame, the running costs, the violation mark and the frame rate."""
 
 from __future__ import annotations
+
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 from PIL import Image, ImageSequence
 
-from smallctl.gif import VIOLATION_RGB, EpisodeCaptions, captioned, write_gif
+from smallctl.gif import GIF_FPS, VIOLATION_RGB, EpisodeCaptions, captioned, gif_timing, write_gif
 
 
 def test_episode_captions_sum_costs_and_mark_violations_since_the_last_frame():
@@ -38,3 +40,10 @@ def test_captioned_frames_get_one_band_height_and_a_red_border_when_violating(tm
     assert len(images) == 2 and images[0].size == (60, out[0].shape[0])
     with pytest.raises(ValueError, match="2 frames but 1 captions"):
         captioned(frames, captions[:1])
+
+
+@pytest.mark.parametrize(("render_fps", "stride", "fps"), [(50, 5, 10), (10, 1, 10), (4, 1, 4), (None, 1, 10)])
+def test_gif_timing_plays_in_real_time_at_no_more_than_gif_fps(render_fps, stride, fps):
+    env = SimpleNamespace(metadata={} if render_fps is None else {"render_fps": render_fps})
+    assert gif_timing(env) == (stride, fps)
+    assert fps <= GIF_FPS

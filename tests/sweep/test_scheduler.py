@@ -52,6 +52,7 @@ def test_a_sweep_runs_every_run_writes_its_summary_and_a_rerun_skips_them(tmp_pa
     assert result.counts["complete"] == 4 and not result.failures and not result.stopped
     state = json.loads((tmp_path / "sweeps" / "t" / "sweep.json").read_text())
     assert state["counts"]["complete"] == 4 and state["launch"]["executor"] == "2 local workers"
+    assert 0 < state["launch"]["seconds"] < 600  # the invocation's wall time, for the report header
     assert state["launch"]["spec"]["axes"]["algos"] == ["mappo", "happo"]
     table = pq.read_table(tmp_path / "sweeps" / "t" / "sweep.parquet").to_pylist()
     assert sorted((r["algo"], r["seed"], r["status"], r["final_cost"]) for r in table) == [
