@@ -106,14 +106,15 @@ def _font() -> ImageFont.ImageFont | ImageFont.FreeTypeFont:
 
 
 def _lines(caption: Caption, width: int) -> list[tuple[str, bool]]:
-    """The band's text lines, each with whether it marks a violation."""
+    """The band's text lines, wrapped to ``width`` pixels, each with whether it marks a violation."""
     chars = max(20, (width - 2 * _MARGIN) // 7)
     out = [(line, False) for line in textwrap.wrap(f"Constraint: {caption.constraint or '(none)'}", chars)]
     out.append((f"step {caption.step}", False))
     for agent, cost in caption.cost.items():
         predicted = "" if caption.predicted is None else f", predicted {caption.predicted[agent]:.2f}"
         broken = agent in caption.violating
-        out.append((f"{agent}: ground-truth cost {cost:.0f}{predicted}{'  <- violates now' if broken else ''}", broken))
+        text = f"{agent}: ground-truth cost {cost:.0f}{predicted}{'  [VIOLATING]' if broken else ''}"
+        out += [(line, broken) for line in textwrap.wrap(text, chars, subsequent_indent="  ")]
     return out
 
 

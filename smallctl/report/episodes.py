@@ -31,9 +31,10 @@ from smallctl.workspace import Workspace
 SHOWN_FIRST = ("small-happo", "small-mappo", "happo-lag", "mappo-lag", "happo", "mappo")
 """Which algorithm's run a panel's GIF shows, first choice first."""
 
-GIF_ENV_OPTIONS = {"goal": {"render_size": 240, "max_steps": 400}}
-"""Env options of the rendered episode per env family: a goal episode is drawn at 240 pixels
-and cut after 400 of its 1000 steps (8 s), so that its GIF stays under about 1 MB."""
+GIF_ENV_OPTIONS = {"goal": {"render_size": 320, "max_steps": 400}}
+"""Env options of the rendered episode per env family: a goal episode is drawn at 320 pixels
+and cut after 400 of its 1000 steps (8 s), so that its GIF stays well under 1 MB (about
+0.5 MB measured)."""
 
 EPISODE_SEED = 0
 """Reset seed of the rendered episode."""

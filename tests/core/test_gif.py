@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from PIL import Image, ImageSequence
 
-from smallctl.gif import GIF_FPS, VIOLATION_RGB, EpisodeCaptions, captioned, gif_timing, write_gif
+from smallctl.gif import GIF_FPS, VIOLATION_RGB, Caption, EpisodeCaptions, _lines, captioned, gif_timing, write_gif
 
 
 def test_episode_captions_sum_costs_and_mark_violations_since_the_last_frame():
@@ -47,3 +47,13 @@ def test_gif_timing_plays_in_real_time_at_no_more_than_gif_fps(render_fps, strid
     env = SimpleNamespace(metadata={} if render_fps is None else {"render_fps": render_fps})
     assert gif_timing(env) == (stride, fps)
     assert fps <= GIF_FPS
+
+
+def test_a_narrow_frame_wraps_every_line_of_the_band_and_keeps_the_violation_mark_on_each_part():
+    caption = Caption("Hazards, vases and other robots are all to be avoided.", 150, {"agent_0": 51.0, "agent_1": 0.0},
+                      {"agent_0": 12.25, "agent_1": 0.0}, violating=("agent_0",))
+    lines = _lines(caption, 240)
+    assert all(len(text) <= (240 - 12) // 7 for text, _ in lines)
+    marked = [text for text, broken in lines if broken]
+    assert len(marked) >= 2 and marked[0].startswith("agent_0: ground-truth cost 51") and marked[-1].endswith("[VIOLATING]")
+    assert not any(broken for text, broken in lines if "agent_1" in text)
