@@ -6,10 +6,12 @@ internal error prints one line and exits with 1. ``--debug`` shows the traceback
 
 from __future__ import annotations
 
+import functools
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 from rich.console import Console
@@ -48,6 +50,25 @@ class AppState:
 
 _debug = False
 
+INTERRUPTED = "interrupted by Ctrl-C (what was written before is kept, nothing is half-written; rerun the command to go on)"
+"""The one line a Ctrl-C inside a command prints (``train`` first stops at an iteration's end and says so itself)."""
+
+
+class Interrupted(Exception):
+    """A Ctrl-C inside a command, carried past typer, which would turn the KeyboardInterrupt
+    into a silent exit code 130."""
+
+
+def _interruptible(command: Callable[..., Any]) -> Callable[..., Any]:
+    """``command`` with a KeyboardInterrupt re-raised as :class:`Interrupted` (same signature)."""
+    @functools.wraps(command)
+    def run(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return command(*args, **kwargs)
+        except KeyboardInterrupt as error:
+            raise Interrupted from error
+    return run
+
 
 def _print_version(value: bool) -> None:
     if value:
@@ -71,18 +92,19 @@ def _global_options(
 
 
 # Registration block: one line per command, in pipeline order.
-app.command("demo")(demo.demo)
-app.command("envs")(envs.envs)
-app.command("rollout")(rollout.rollout)
-app.command("reference")(reference.reference)
-app.command("condense")(condense.condense)
-app.command("finetune")(finetune.finetune)
-app.command("precompute")(precompute.precompute)
-app.command("cost")(cost.cost)
-app.command("train")(train_command.train)
-app.command("eval")(eval_command.evaluate)
-app.command("sweep")(sweep.sweep)
-app.command("report")(report.report)
+app.command("demo")(_interruptible(demo.demo))
+app.command("envs")(_interruptible(envs.envs))
+app.command("rollout")(_interruptible(rollout.rollout))
+app.command("reference")(_interruptible(reference.reference))
+app.command("condense")(_interruptible(condense.condense))
+app.command("finetune")(_interruptible(finetune.finetune))
+app.command("precompute")(_interruptible(precompute.precompute))
+app.command("cost")(_interruptible(cost.cost))
+app.command("train")(_interruptible(train_command.train))
+app.command("eval")(_interruptible(eval_command.evaluate))
+app.command("sweep")(_interruptible(sweep.sweep))
+app.command("report")(_interruptible(report.report))
+
 
 def _fail(message: str, code: int) -> int:
     Console(stderr=True).print(f"[bold red]error:[/] {escape(message)}", highlight=False, soft_wrap=True)
@@ -102,10 +124,10 @@ def main(argv: list[str] | None = None) -> int:
         return _fail(str(error), error.exit_code)
     except typer.Abort:
         return _fail("interrupted", 130)
-    except KeyboardInterrupt:
+    except (Interrupted, KeyboardInterrupt):
         if _debug:
             raise
-        return _fail("interrupted by Ctrl-C", 130)
+        return _fail(INTERRUPTED, 130)
     except typer.TyperException as error:  # typer's (vendored) click usage errors: bad option, bad value
         context = getattr(error, "ctx", None)
         command = context.command_path if context is not None else "smallctl"

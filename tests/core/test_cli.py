@@ -1,4 +1,4 @@
-"""CLI error reporting: one line, exit 2 for user errors, 1 for internal ones, tracebacks with --debug."""
+"""CLI error reporting: one line, exit 2 for user errors, 1 for internal ones, 130 for Ctrl-C, tracebacks with --debug."""
 
 from __future__ import annotations
 
@@ -54,6 +54,17 @@ def test_internal_errors_exit_1_and_debug_shows_the_traceback(monkeypatch: pytes
     code, _, err = run(["envs"], capsys)
     assert code == 1 and "internal error" in err and "--debug" in err and len(err.strip().splitlines()) == 1
     with pytest.raises(RuntimeError, match="registry exploded"):
+        cli.main(["--debug", "envs"])
+
+
+def test_ctrl_c_inside_any_command_is_one_line_and_exit_130(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    def interrupted() -> list[object]:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(envs_command, "registered_envs", interrupted)
+    code, out, err = run(["envs"], capsys)  # typer alone would return 130 and print nothing
+    assert code == 130 and err.strip() == f"error: {cli.INTERRUPTED}" and not out
+    with pytest.raises(cli.Interrupted):
         cli.main(["--debug", "envs"])
 
 
