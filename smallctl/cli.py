@@ -91,19 +91,15 @@ def _global_options(
     ctx.obj = AppState(workspace=resolve_workspace(workspace), debug=debug, console=Console())
 
 
-# Registration block: one line per command, in pipeline order.
-app.command("demo")(_interruptible(demo.demo))
-app.command("envs")(_interruptible(envs.envs))
-app.command("rollout")(_interruptible(rollout.rollout))
-app.command("reference")(_interruptible(reference.reference))
-app.command("condense")(_interruptible(condense.condense))
-app.command("finetune")(_interruptible(finetune.finetune))
-app.command("precompute")(_interruptible(precompute.precompute))
-app.command("cost")(_interruptible(cost.cost))
-app.command("train")(_interruptible(train_command.train))
-app.command("eval")(_interruptible(eval_command.evaluate))
-app.command("sweep")(_interruptible(sweep.sweep))
-app.command("report")(_interruptible(report.report))
+# Registration block: one entry per command, in pipeline order; each is registered wrapped so
+# that a Ctrl-C inside it reaches main() (see _interruptible).
+COMMANDS = (
+    ("demo", demo.demo), ("envs", envs.envs), ("rollout", rollout.rollout), ("reference", reference.reference),
+    ("condense", condense.condense), ("finetune", finetune.finetune), ("precompute", precompute.precompute), ("cost", cost.cost),
+    ("train", train_command.train), ("eval", eval_command.evaluate), ("sweep", sweep.sweep), ("report", report.report),
+)
+for _name, _command in COMMANDS:
+    app.command(_name)(_interruptible(_command))
 
 
 def _fail(message: str, code: int) -> int:

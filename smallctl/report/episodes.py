@@ -25,7 +25,7 @@ from smallctl.cost_model import CostModel, read_cost_model
 from smallctl.envs.registry import env_spec
 from smallctl.errors import UserError
 from smallctl.report.runs import Panel, RunData, group
-from smallctl.train.environment import is_import_path, null_cost_model
+from smallctl.train.environment import is_import_path
 from smallctl.workspace import Workspace
 
 SHOWN_FIRST = ("small-happo", "small-mappo", "happo-lag", "mappo-lag", "happo", "mappo")
@@ -75,41 +75,36 @@ def most_forbidding_row(cost_model: CostModel, rows: np.ndarray) -> int:
     return max((int(r) for r in rows), key=lambda r: (forbidden(r), -r))
 
 
-def _trained_table(run: RunData, workspace: Workspace) -> CostModel:
-    """The cost model ``run`` was trained with, read from ``workspace`` (never built)."""
-    env, algo = run.config["env"], run.line.algo
-    if is_import_path(env):
-        return null_cost_model(env)
-    return read_cost_model(workspace, env, run.line.variant, with_costs=algo.startswith("small-"))
-
-
-def _predicted_row(run: RunData, table: CostModel, workspace: Workspace, row: int) -> np.ndarray | None:
+def _predicted_row(table: CostModel, workspace: Workspace, row: int) -> np.ndarray | None:
     """ĉ of constraint ``row`` per description, for the caption: from the run's table, or for an
     algorithm that never read ĉ, from the full table beside its embeddings if there is one."""
     if table.has_costs:
         return table.predicted_cost[row]
-    if is_import_path(run.config["env"]):
-        return None
     try:
-        full = read_cost_model(workspace, run.config["env"], run.line.variant)
+        full = read_cost_model(workspace, table.env_id, table.variant)
         return full.predicted_cost[full.row(table.constraint_ids[row])]
     except (UserError, KeyError):
         return None
 
 
+def gif_name(panel: Panel) -> str:
+    """``episode-<env>[-<n>agents].gif``, the env id made a plain file name."""
+    agents = f"-{panel.n_agents}agents" if panel.n_agents != 2 else ""
+    return f"episode-{panel.env.replace(':', '-').replace('.', '_')}{agents}.gif"
+
+
 def render_panel_gif(run: RunData, workspace: Workspace, out: Path) -> EpisodeGif:
     """Play and write the GIF of ``run``'s panel into folder ``out`` (see the module docstring)."""
-    from smallctl.stages.evaluate import load_run  # imports torch and the learners: only when GIFs are made
+    from smallctl.stages.evaluate import restore_run  # imports torch and the learners: only when GIFs are made
 
-    panel = run.panel
-    name = f"episode-{panel.env.replace(':', '-').replace('.', '_')}" + (f"-{panel.n_agents}agents" if panel.n_agents != 2 else "") + ".gif"
+    panel, name = run.panel, gif_name(run.panel)
     try:
-        table = _trained_table(run, workspace)
-        loaded = load_run(run.path, workspace, cost_model=table)
-        row = most_forbidding_row(table, loaded.rows)
-        family = None if is_import_path(panel.env) else env_spec(panel.env).family
-        steps = loaded.render(out / name, row, EPISODE_SEED, predicted=_predicted_row(run, table, workspace, row),
-                              env_kwargs=GIF_ENV_OPTIONS.get(family or "", {}))
+        restored = restore_run(run.path, workspace, build=False)
+        table = restored.cost_model
+        row = most_forbidding_row(table, restored.rows)
+        family = "" if is_import_path(panel.env) else env_spec(panel.env).family
+        steps = restored.render(out / name, row, EPISODE_SEED, predicted=_predicted_row(table, workspace, row),
+                                env_kwargs=GIF_ENV_OPTIONS.get(family, {}))
     except UserError as error:
         return EpisodeGif(panel=panel, run=run, file=None, reason=error.message)
     return EpisodeGif(panel=panel, run=run, file=name, constraint_id=table.constraint_ids[row], steps=steps)

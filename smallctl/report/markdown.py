@@ -4,12 +4,15 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 from smallctl.report.claims import Claim
-from smallctl.report.episodes import EpisodeGif
 from smallctl.report.figures import SMOOTHING
 from smallctl.report.runs import SweepInfo
 from smallctl.report.tables import TextTable
+
+if TYPE_CHECKING:
+    from smallctl.report.episodes import EpisodeGif
 
 
 SWEEP_TIME = "Sweep time:"

@@ -2,7 +2,7 @@
 
 Deterministic episodes (argmax / mean actions) on the run's ``eval_split`` (``test`` by
 default); the rows are added to the run's ``eval.parquet`` with ``origin = "eval"`` and the
-checkpoint's name, replacing an earlier evaluation of the same checkpoint. :func:`load_run`
+checkpoint's name, replacing an earlier evaluation of the same checkpoint. :func:`restore_run`
 (a checkpoint in its learner, with the cost model it was trained with) is also what reports
 use to render an episode of a run.
 """
@@ -53,7 +53,7 @@ class EvalResult:
 
 
 @dataclass(frozen=True)
-class LoadedRun:
+class RestoredRun:
     """A run's checkpoint, loaded into its learner, with the cost model it was trained with.
 
     Attributes:
@@ -65,6 +65,8 @@ class LoadedRun:
         learner: The learner, its parameters from the checkpoint.
         env: A batched env of its eval split (as many copies as episodes asked for).
         rows: The cost-table rows of the eval split.
+        pass_constraint: Whether the env is told the episode's constraint (not for envs
+            without language constraints).
     """
 
     run: RunFolder
@@ -75,11 +77,7 @@ class LoadedRun:
     learner: PPOLearner
     env: BatchedEnv
     rows: np.ndarray
-
-    @property
-    def pass_constraint(self) -> bool:
-        """Whether the env is told the episode's constraint (not for envs without language constraints)."""
-        return self.cost_model.variant != NULL_VARIANT
+    pass_constraint: bool
 
     def render(self, gif: Path, row: int, seed: int, *, predicted: np.ndarray | None, env_kwargs: dict | None = None) -> int:
         """Render one deterministic episode under the table's constraint ``row`` to ``gif``
@@ -90,25 +88,27 @@ class LoadedRun:
                               pass_constraint=self.pass_constraint, predicted_row=predicted)
 
 
-def load_run(run_path: Path, workspace: Workspace, *, checkpoint: Path | None = None, episodes: int = 1,
-             cost_model: CostModel | None = None, console: Console | None = None) -> LoadedRun:
+def restore_run(run_path: Path, workspace: Workspace, *, checkpoint: Path | None = None, episodes: int = 1,
+                cost_model: CostModel | None = None, build: bool = True, console: Console | None = None) -> RestoredRun:
     """Load ``checkpoint`` (default: the run's newest) of the run at ``run_path`` with the cost
-    model it was trained with (``cost_model``, or the workspace's, built if missing); a
-    ConfigError if that table changed since."""
+    model it was trained with (``cost_model``, or the workspace's, built if missing unless
+    ``build=False``); a ConfigError if that table changed since."""
     run = RunFolder.open(run_path)
     saved = run.read_config()
     config = replace(TrainConfig.from_dict(saved["train"]), eval_episodes=episodes)
     path = Path(checkpoint) if checkpoint is not None else run.latest_checkpoint()
     state = load_checkpoint(path)
-    cost_model = cost_model or resolve_cost_model(config, workspace, console)
+    cost_model = cost_model or resolve_cost_model(config, workspace, console, build=build)
     if cost_model_digest(cost_model) != saved["cost_model"]["digest"]:
         raise ConfigError(f"the {config.env}/{config.cost_variant} cost table changed since run {run.path.name} was trained",
                           "restore the cost table the run was trained with, or train a new run")
     rows = split_rows(cost_model, config.eval_split)
-    env = make_batched_env(config, [cost_model.constraints[k] for k in rows], episodes, pass_constraint=cost_model.variant != NULL_VARIANT)
+    pass_constraint = cost_model.variant != NULL_VARIANT
+    env = make_batched_env(config, [cost_model.constraints[k] for k in rows], episodes, pass_constraint=pass_constraint)
     learner = build_learner(config, env, cost_model)
     learner.load_state_dict(state["learner"])
-    return LoadedRun(run=run, config=config, checkpoint=path, state=state, cost_model=cost_model, learner=learner, env=env, rows=rows)
+    return RestoredRun(run=run, config=config, checkpoint=path, state=state, cost_model=cost_model, learner=learner, env=env, rows=rows,
+                       pass_constraint=pass_constraint)
 
 
 def evaluate_run(
@@ -130,7 +130,7 @@ def evaluate_run(
     """
     if episodes < 1:
         raise ConfigError(f"--episodes must be at least 1, not {episodes}", "pass --episodes 1 or more")
-    loaded = load_run(run_path, workspace, checkpoint=checkpoint, episodes=episodes, cost_model=cost_model, console=console)
+    loaded = restore_run(run_path, workspace, checkpoint=checkpoint, episodes=episodes, cost_model=cost_model, console=console)
     run, cost_model, state, path = loaded.run, loaded.cost_model, loaded.state, loaded.checkpoint
     seed = loaded.config.seed + EVAL_SEED_OFFSET if seed is None else seed
     results = play_episodes(loaded.learner.actor, loaded.env, seed=seed, pool_rows=loaded.rows, constraint_ids=cost_model.constraint_ids,

@@ -22,7 +22,7 @@ from rich.console import Console
 
 from smallctl.algos.config import TrainConfig
 from smallctl.constraint import Constraint
-from smallctl.cost_model import CostModel
+from smallctl.cost_model import CostModel, read_cost_model
 from smallctl.envs.batch_api import BatchedEnv
 from smallctl.envs.registry import env_spec, load_entry_point, make
 from smallctl.envs.vector import VectorEnv
@@ -47,8 +47,9 @@ def null_cost_model(env_id: str) -> CostModel:
     )
 
 
-def resolve_cost_model(config: TrainConfig, workspace: Workspace, console: Console | None = None) -> CostModel:
-    """The cost model ``config`` trains with (see the module docstring)."""
+def resolve_cost_model(config: TrainConfig, workspace: Workspace, console: Console | None = None, *, build: bool = True) -> CostModel:
+    """The cost model ``config`` trains with (see the module docstring). With ``build=False``
+    a missing artifact is an ArtifactError instead of being built."""
     if is_import_path(config.env):
         if config.spec.cost == "predicted":
             raise ConfigError(f"{config.algo} learns from a language cost table, which {config.env} has none of",
@@ -57,7 +58,10 @@ def resolve_cost_model(config: TrainConfig, workspace: Workspace, console: Conso
     from smallctl.pipeline import load_cost_model
 
     env_spec(config.env)
-    return load_cost_model(workspace, config.env, config.cost_variant, with_costs=config.spec.cost == "predicted", console=console)
+    with_costs = config.spec.cost == "predicted"
+    if not build:
+        return read_cost_model(workspace, config.env, config.cost_variant, with_costs=with_costs)
+    return load_cost_model(workspace, config.env, config.cost_variant, with_costs=with_costs, console=console)
 
 
 def split_rows(cost_model: CostModel, split: str) -> np.ndarray:
