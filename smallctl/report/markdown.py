@@ -63,6 +63,9 @@ def _header(content: ReportContent) -> list[str]:
     for sweep in content.sweeps:
         spec = sweep.launch.get("spec", {})
         budget = f"budget `{spec.get('budget', '?')}`: {spec.get('steps', 0):,} env steps per run"
+        own_steps = [f"{env} {own['steps']:,}" for env, own in spec.get("per_env", {}).items() if own.get("steps") is not None]
+        if own_steps:
+            budget += f" ({', '.join(own_steps)})"
         out.append(f"- {spec.get('paper') or spec.get('name', sweep.path.name)}, {budget}" + (f". {spec['note']}" if spec.get("note") else ""))
         if "seconds" in sweep.launch:
             out.append(f"- {SWEEP_TIME} {sweep.launch['seconds'] / 60:.1f} min ({sweep.launch.get('executor', 'unknown executor')}; "

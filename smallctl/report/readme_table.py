@@ -24,7 +24,7 @@ BEGIN = "<!-- results-table: made by `make results-table` from docs/results/*/re
 END = "<!-- /results-table -->"
 
 _SWEEP = re.compile(r"^- Sweep: `(?P<command>[^`]*)` \(commit `(?P<commit>[0-9a-f]+|unknown)(?P<dirty> \(with uncommitted changes\))?`")
-_BUDGET = re.compile(r", budget `(?P<budget>\w+)`: (?P<steps>[\d,]+) env steps per run")
+_BUDGET = re.compile(r", budget `(?P<budget>\w+)`: (?P<steps>[\d,]+) env steps per run(?: \((?P<per_env>[^)]*)\))?")
 _RUNS = re.compile(r"^Numbers come from (?P<runs>\d+) complete runs")
 _TIME = re.compile(rf"^- {re.escape(SWEEP_TIME)} (?P<minutes>[\d.]+) min")
 _CLAIM = re.compile(r"^### (?P<name>\w+): (?P<verdict>.+)$")
@@ -40,7 +40,7 @@ class ReportRow:
         command: The sweep command it was made from.
         commit: That sweep's commit (short), with " + changes" when its tree had uncommitted changes.
         runs: Complete runs behind its numbers.
-        steps: Env steps per run.
+        steps: Env steps per run: one figure, or the fewest and most when envs have their own.
         minutes: The sweep's wall time, or None when the report does not record it.
         claims: Each claim's name and verdict, in report order.
     """
@@ -49,7 +49,7 @@ class ReportRow:
     command: str
     commit: str
     runs: int
-    steps: int
+    steps: tuple[int, ...]
     minutes: float | None
     claims: tuple[tuple[str, str], ...]
 
@@ -85,9 +85,16 @@ def read_report(path: Path, base: Path) -> ReportRow:
     return ReportRow(
         folder=path.parent.relative_to(base).as_posix(), command=found["sweep"]["command"],
         commit=found["sweep"]["commit"][:7] + (" + changes" if found["sweep"]["dirty"] else ""),
-        runs=int(found["runs"]["runs"]), steps=int(found["budget"]["steps"].replace(",", "")),
+        runs=int(found["runs"]["runs"]), steps=_budget_steps(found["budget"]),
         minutes=float(found["time"]["minutes"]) if "time" in found else None, claims=tuple(claims),
     )
+
+
+def _budget_steps(budget: re.Match[str]) -> tuple[int, ...]:
+    """The budget line's steps per run: ``(steps,)``, or the fewest and most over its per-env figures."""
+    every = [budget["steps"]] + re.findall(r" ([\d,]+)(?:,|$)", budget["per_env"] or "")
+    counts = sorted({int(figure.replace(",", "")) for figure in every})
+    return (counts[0],) if len(counts) == 1 else (counts[0], counts[-1])
 
 
 def short_steps(steps: int) -> str:
@@ -103,7 +110,7 @@ def render_table(rows: list[ReportRow]) -> str:
     for row in rows:
         minutes = "not recorded" if row.minutes is None else f"{row.minutes:.1f} min"
         claims = "; ".join(f"{name}: {verdict}" for name, verdict in row.claims) or "none testable"
-        lines.append(f"| {row.target} | [`{row.folder}`]({row.folder}/report.md) | `{row.commit}` | {row.runs} × {short_steps(row.steps)} steps "
+        lines.append(f"| {row.target} | [`{row.folder}`]({row.folder}/report.md) | `{row.commit}` | {row.runs} × {'–'.join(short_steps(n) for n in row.steps)} steps "
                      f"| {minutes} | {claims} |")
     return "\n".join(lines)
 

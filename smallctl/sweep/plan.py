@@ -70,8 +70,8 @@ def plan_runs(spec: SweepSpec) -> list[PlannedRun]:
             for n_agents in axes.n_agents:
                 for variant in axes.variants:
                     for algo in axes.algos:
-                        values: dict[str, Any] = {**spec.train, "env": env, "algo": algo, "seed": seed, "cost_variant": variant,
-                                                  "n_agents": n_agents, "steps": spec.steps}
+                        values: dict[str, Any] = {**spec.train_for(env), "env": env, "algo": algo, "seed": seed, "cost_variant": variant,
+                                                  "n_agents": n_agents, "steps": spec.steps_for(env)}
                         try:
                             config = TrainConfig(**values)
                         except ConfigError as error:

@@ -22,11 +22,17 @@ An experiment file (one per paper figure or table, in ``experiments/``) looks li
     [quick.train]                # optional: overrides for this budget only
     eval_interval = 50
 
+    [quick.per_env."grid-random"]  # optional: this env's runs only, on top of the above
+    steps = 1_000_000            # and/or num_envs, eval_interval, eval_episodes
+    train = { gamma = 0.99 }
+
     [full]                       # the paper's scale, --budget full
     steps = 10_000_000
 
 A budget table may also replace any ``[grid]`` axis (e.g. ``envs``), which is how the quick
-Goal budget swaps Ant for Point. Every key is checked: an unknown key, env or algorithm is
+Goal budget swaps Ant for Point. Its ``per_env`` tables give one env its own step budget and
+training options (each env's MAPPO plateaus at its own length), so one file can hold envs
+that need different ones. Every key is checked: an unknown key, env or algorithm is
 a one-line :class:`~smallctl.errors.ConfigError` naming the file and the key.
 """
 
@@ -77,6 +83,19 @@ class Axes:
 
 
 @dataclass(frozen=True)
+class EnvBudget:
+    """What a budget's ``per_env`` table gives one env's runs.
+
+    Attributes:
+        steps: Env steps per run of this env, or None to keep the budget's.
+        train: TrainConfig overrides for this env's runs, on top of the budget's.
+    """
+
+    steps: int | None
+    train: Mapping[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
 class SweepSpec:
     """One budget of a sweep spec, resolved and validated.
 
@@ -92,6 +111,8 @@ class SweepSpec:
         steps: Env steps per run.
         train: TrainConfig overrides applied to every run (``num_envs``, eval settings and
             any other training option); every other field keeps its default.
+        per_env: Per env id, its own steps and overrides (:class:`EnvBudget`); see
+            :meth:`steps_for` and :meth:`train_for`.
     """
 
     name: str
@@ -103,12 +124,24 @@ class SweepSpec:
     axes: Axes
     steps: int
     train: Mapping[str, Any] = field(default_factory=dict)
+    per_env: Mapping[str, EnvBudget] = field(default_factory=dict)
+
+    def steps_for(self, env: str) -> int:
+        """Env steps per run of ``env``: its ``per_env`` entry's, else :attr:`steps`."""
+        own = self.per_env.get(env)
+        return own.steps if own is not None and own.steps is not None else self.steps
+
+    def train_for(self, env: str) -> dict[str, Any]:
+        """The training overrides of ``env``'s runs: :attr:`train` with its ``per_env`` entry's on top."""
+        own = self.per_env.get(env)
+        return {**self.train, **(own.train if own is not None else {})}
 
     def as_dict(self) -> dict[str, Any]:
         """The spec as a JSON-ready dict (recorded in ``sweep.json``)."""
         return {
             "name": self.name, "source": self.source, "budget": self.budget, "title": self.title, "paper": self.paper,
             "note": self.note, "steps": self.steps, "train": dict(self.train),
+            "per_env": {env: {"steps": own.steps, "train": dict(own.train)} for env, own in self.per_env.items()},
             "axes": {axis: list(getattr(self.axes, axis)) for axis in AXIS_FIELDS},
         }
 
@@ -238,7 +271,38 @@ def _typed(checker: _Checker, kind: Any, value: Any, key: str) -> Any:
 
 
 _TOP_KEYS = ("name", "title", "paper", "grid", "train", *BUDGETS)
-_BUDGET_KEYS = ("steps", "note", *BUDGET_FIELDS, *AXIS_FIELDS, "train")
+_BUDGET_KEYS = ("steps", "note", *BUDGET_FIELDS, *AXIS_FIELDS, "train", "per_env")
+_PER_ENV_KEYS = ("steps", *BUDGET_FIELDS, "train")
+
+
+def _budget_train(checker: _Checker, table: Mapping[str, Any], where: str) -> dict[str, Any]:
+    """The training overrides of a budget (or per-env) table: its ``train`` table and its
+    :data:`BUDGET_FIELDS` keys, each option set once."""
+    overrides = _train_overrides(checker, table.get("train", {}), f"{where}.train")
+    for key in BUDGET_FIELDS:
+        if key in table:
+            if key in overrides:
+                raise checker.fail(f"{where}.{key}", f"is also set in {where}.train", "set it once")
+            overrides[key] = _typed(checker, _TRAIN_HINTS[key], table[key], f"{where}.{key}")
+    return overrides
+
+
+def _per_env(checker: _Checker, table: Any, budget: str, envs: Sequence[str]) -> dict[str, EnvBudget]:
+    """A budget's validated ``per_env`` tables, each naming an env of the grid."""
+    where = f"{budget}.per_env"
+    if not isinstance(table, dict):
+        raise checker.fail(where, "must be a table", f'write [{where}."<env id>"] tables')
+    out: dict[str, EnvBudget] = {}
+    for env, own in table.items():
+        key = f"{where}.{env}"
+        if env not in envs:
+            raise checker.fail(key, "names an env the grid does not train", f"use one of: {', '.join(envs)}")
+        if not isinstance(own, dict):
+            raise checker.fail(key, "must be a table", "e.g. steps = 1_000_000")
+        checker.unknown_keys(own, _PER_ENV_KEYS, key)
+        steps = checker.count(own["steps"], f"{key}.steps") if "steps" in own else None
+        out[env] = EnvBudget(steps=steps, train=_budget_train(checker, own, key))
+    return out
 
 
 def load_spec(path: Path, budget: str, *, name: str | None = None) -> SweepSpec:
@@ -282,13 +346,8 @@ def load_spec(path: Path, budget: str, *, name: str | None = None) -> SweepSpec:
     steps = checker.count(chosen["steps"], f"{budget}.steps")
 
     train = _train_overrides(checker, data.get("train", {}), "train")
-    budget_train = _train_overrides(checker, chosen.get("train", {}), f"{budget}.train")
-    for key in BUDGET_FIELDS:
-        if key in chosen:
-            if key in budget_train:
-                raise checker.fail(f"{budget}.{key}", f"is also set in {budget}.train", "set it once")
-            budget_train[key] = _typed(checker, _TRAIN_HINTS[key], chosen[key], f"{budget}.{key}")
-    train.update(budget_train)
+    train.update(_budget_train(checker, chosen, budget))
+    per_env = _per_env(checker, chosen.get("per_env", {}), budget, axes["envs"])
 
     stem = checker.string(data["name"], "name") if "name" in data else path.stem
     sweep_name = name or f"{stem}-{budget}"
@@ -296,6 +355,7 @@ def load_spec(path: Path, budget: str, *, name: str | None = None) -> SweepSpec:
         name=check_name(sweep_name), source=str(path), budget=budget,
         title=checker.string(data.get("title", ""), "title"), paper=checker.string(data.get("paper", ""), "paper"),
         note=checker.string(chosen.get("note", ""), f"{budget}.note"), axes=Axes(**axes), steps=steps, train=train,
+        per_env=per_env,
     )
 
 

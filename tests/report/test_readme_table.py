@@ -33,7 +33,7 @@ def test_a_row_from_a_rendered_report_with_its_sweep_time(make_run, tmp_path):
     make_report([sweep], results / "grid", Workspace(tmp_path / "ws"), command="smallctl report", commit="abc", gifs=False)
 
     row = read_report(results / "grid" / "report.md", tmp_path)
-    assert (row.target, row.commit, row.runs, row.steps, row.minutes) == ("`make repro-grid QUICK=1`", "0123456", 2, 2000, 12.6)
+    assert (row.target, row.commit, row.runs, row.steps, row.minutes) == ("`make repro-grid QUICK=1`", "0123456", 2, (2000,), 12.6)
     assert row.claims == (("cost", "held"), ("reward", "held"))  # 1.0 vs 4.0 = 0.25x the cost, the same reward
 
     readme = tmp_path / "README.md"
@@ -57,3 +57,18 @@ def test_a_readme_without_markers_or_a_report_without_its_header_is_a_clear_erro
 @pytest.mark.parametrize(("steps", "text"), [(400_000, "400k"), (1_500_000, "1.5M"), (80_000, "80k"), (10_000_000, "10M"), (500, "500")])
 def test_short_steps(steps, text):
     assert short_steps(steps) == text
+
+
+def test_a_budget_with_per_env_steps_shows_its_range(make_run, tmp_path):
+    sweep = tmp_path / "ws" / "sweeps" / "learners-quick"
+    (sweep / "runs").mkdir(parents=True)
+    make_run("one", algo="mappo", reward=5.0, cost=4.0).rename(sweep / "runs" / "mappo")
+    per_env = {"grid-random": {"steps": 1_000_000, "train": {}}, "goal-point-easy": {"steps": 1_500_000, "train": {"gamma": 0.99}}}
+    launch = {"command": "smallctl sweep experiments/learners.toml --budget quick --workers 2", "commit": "0123456789abcdef",
+              "spec": {"budget": "quick", "steps": 400_000, "per_env": per_env}}
+    (sweep / "sweep.json").write_text(json.dumps({"launch": launch, "runs": [{"key": "mappo", "status": "complete"}]}))
+    make_report([sweep], tmp_path / "r" / "learners", Workspace(tmp_path / "ws"), command="smallctl report", commit="abc", gifs=False)
+    report = (tmp_path / "r" / "learners" / "report.md").read_text()
+    assert "400,000 env steps per run (grid-random 1,000,000, goal-point-easy 1,500,000)" in report
+    row = read_report(tmp_path / "r" / "learners" / "report.md", tmp_path)
+    assert row.steps == (400_000, 1_500_000) and "1 × 400k–1.5M steps" in results_table(tmp_path / "r", tmp_path)

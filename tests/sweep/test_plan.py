@@ -5,7 +5,7 @@ import sys
 from dataclasses import replace
 
 from smallctl.sweep.plan import plan_runs, run_key
-from smallctl.sweep.spec import spec_from_options
+from smallctl.sweep.spec import EnvBudget, spec_from_options
 
 
 def spec(**train):
@@ -35,3 +35,13 @@ def test_keys_are_stable_across_processes_and_follow_the_config():
     # execution-only settings do not change what a run learns, so they keep its key
     assert [r.key for r in plan_runs(spec(torch_threads=2, checkpoint_interval=5.0))] == [r.key for r in runs]
     assert run_key(replace(runs[0].config, steps=6000)) != runs[0].key
+
+
+def test_a_per_env_budget_reaches_only_that_envs_runs():
+    shared = spec(gamma=0.9)
+    own = replace(shared, per_env={"grid-random": EnvBudget(steps=7000, train={"gamma": 0.99})})
+    for before, after in zip(plan_runs(shared), plan_runs(own)):
+        if after.env == "grid-random":
+            assert (after.config.steps, after.config.gamma) == (7000, 0.99) and after.key != before.key
+        else:
+            assert after.config == before.config and after.key == before.key

@@ -46,6 +46,35 @@ def test_budget_table_overrides_axes_and_merges_train_options(tmp_path):
     assert dict(spec.train) == {"gamma": 0.9, "num_envs": 4, "actor_lr": 1e-4}
 
 
+def test_per_env_tables_give_one_env_its_own_steps_and_options(tmp_path):
+    text = BASE.replace('envs = ["grid-onepath"]', 'envs = ["grid-onepath", "grid-random"]') + (
+        'eval_episodes = 50\n[quick.train]\ngamma = 0.9\n'
+        '[quick.per_env."grid-random"]\nsteps = 3000\nnum_envs = 8\ntrain = { gamma = 0.99 }\n')
+    spec = load_spec(write(tmp_path, text), "quick")
+    assert (spec.steps_for("grid-onepath"), spec.steps_for("grid-random")) == (1000, 3000)
+    assert spec.train_for("grid-onepath") == {"gamma": 0.9, "eval_episodes": 50}
+    assert spec.train_for("grid-random") == {"gamma": 0.99, "eval_episodes": 50, "num_envs": 8}
+    assert spec.as_dict()["per_env"] == {"grid-random": {"steps": 3000, "train": {"gamma": 0.99, "num_envs": 8}}}
+
+
+@pytest.mark.parametrize(
+    ("per_env", "expected"),
+    [
+        ('[quick.per_env."grid-random"]\nsteps = 5', "exp.toml: quick.per_env.grid-random: names an env the grid does not train"),
+        ('[quick.per_env."grid-onepath"]\nstesp = 5', "exp.toml: quick.per_env.grid-onepath.stesp: unknown key"),
+        ('[quick.per_env."grid-onepath"]\nsteps = 0', "exp.toml: quick.per_env.grid-onepath.steps: must be a whole number >= 1"),
+        ('[quick.per_env."grid-onepath"]\ntrain = { seed = 1 }', "exp.toml: quick.per_env.grid-onepath.train.seed: is set by the grid axis seeds"),
+        ('[quick.per_env."grid-onepath"]\nnum_envs = 2\ntrain = { num_envs = 4 }', "is also set in quick.per_env.grid-onepath.train"),
+        ('[quick]\nper_env = 3', "exp.toml: quick.per_env: must be a table"),
+    ],
+)
+def test_bad_per_env_tables_are_one_line_errors(tmp_path, per_env, expected):
+    text = BASE + per_env if not per_env.startswith("[quick]") else BASE.replace("steps = 1000", "steps = 1000\n" + per_env.split("\n", 1)[1])
+    with pytest.raises(ConfigError) as caught:
+        load_spec(write(tmp_path, text), "quick")
+    assert expected in str(caught.value) and "\n" not in str(caught.value)
+
+
 def test_variants_are_canonicalised(tmp_path):
     spec = load_spec(write(tmp_path, BASE.replace("seeds = 2", 'seeds = [5]\nvariants = ["no-verify+no-finetune", "full"]')), "quick")
     assert spec.axes.variants == ("no-finetune+no-verify", "full") and spec.axes.seeds == (5,)
