@@ -1,6 +1,8 @@
 """The ``sweep`` stage: run every run of a sweep spec that is not complete yet, and record them.
 
-:func:`run_sweep` plans the spec's runs (:mod:`smallctl.sweep.plan`), reconciles the
+:func:`run_sweep` plans the spec's runs (:mod:`smallctl.sweep.plan`), copies in every run it
+lacks that another sweep of the workspace has complete (:func:`adopt_runs`: a run's key is a
+digest of its whole config, so the same key is the same run), reconciles the
 sweep's state with its run folders, sets aside every run folder that is *stale* (see
 :func:`stale_runs`: trained on another cost table or by other training code) so that run
 starts afresh, builds the cost table of every (env, variant) the remaining runs use (once,
@@ -11,6 +13,7 @@ schedules the runs on the executor (:mod:`smallctl.sweep.scheduler`). Its summar
 
 from __future__ import annotations
 
+import shutil
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -24,7 +27,7 @@ from smallctl.sweep.executors import Executor
 from smallctl.sweep.plan import PlannedRun, plan_runs
 from smallctl.sweep.scheduler import Scheduler, Snapshot
 from smallctl.sweep.spec import SweepSpec
-from smallctl.sweep.state import COMPLETE, FAILED, SweepFolder, SweepState
+from smallctl.sweep.state import COMPLETE, FAILED, SweepFolder, SweepState, is_complete
 from smallctl.sweep.worker import DEFAULT_TARGET
 from smallctl.workspace import Workspace
 
@@ -91,6 +94,31 @@ def stale_runs(runs: Sequence[PlannedRun], folder: SweepFolder, workspace: Works
     return out
 
 
+def adopt_runs(runs: Sequence[PlannedRun], folder: SweepFolder) -> dict[str, str]:
+    """Copy into ``folder`` every run of ``runs`` it has no folder for and another sweep beside
+    it has complete; return run key → the sweep it came from.
+
+    Each copy is made under a temporary name and renamed into place, so an interrupted copy
+    never looks like a run. Whether the copy is still fresh is :func:`stale_runs`' to judge,
+    as for any run folder.
+    """
+    others = sorted(p for p in folder.path.parent.iterdir() if p.is_dir() and p != folder.path) if folder.path.parent.is_dir() else []
+    adopted: dict[str, str] = {}
+    for run in runs:
+        target = folder.run_dir(run.key)
+        if target.exists():
+            continue
+        source = next((p / "runs" / run.key for p in others if is_complete(run, p / "runs" / run.key)), None)
+        if source is None:
+            continue
+        partial = target.with_name(f"{target.name}.copying")
+        shutil.rmtree(partial, ignore_errors=True)
+        shutil.copytree(source, partial)
+        partial.rename(target)
+        adopted[run.key] = source.parent.parent.name
+    return adopted
+
+
 def set_aside(run_dir: Path) -> Path:
     """Rename a stale run folder to ``<name>.stale-<n>`` (the first free n) beside it; return the new path."""
     n = 1
@@ -136,6 +164,8 @@ def run_sweep(
     folder = SweepFolder.of(workspace, spec.name).ensure()
     with folder.lock():
         state = SweepState.load(folder)
+        for key, source in adopt_runs(runs, folder).items():
+            on_event(f"[green]reused[/] {key}: complete in sweep {source} (the same config, hence the same key)")
         for key, why in stale(runs, folder, workspace, console).items():
             moved = set_aside(folder.run_dir(key))
             state.records.pop(key, None)  # its numbers were of the old run
