@@ -70,6 +70,11 @@ def _header(content: ReportContent) -> list[str]:
         if "seconds" in sweep.launch:
             out.append(f"- {SWEEP_TIME} {sweep.launch['seconds'] / 60:.1f} min ({sweep.launch.get('executor', 'unknown executor')}; "
                        "the sweep's last invocation, from its start to its last run's end, building missing cost tables included)")
+        reused = sweep.launch.get("reused") or {}
+        if reused:
+            sources = ", ".join(f"`{name}`" for name in sorted(set(reused.values())))
+            out.append(f"- {len(reused)} of its runs were trained by sweep {sources} and copied in (the same config, hence the same "
+                       "run key); the sweep time leaves their training out")
     out += ["", f"Numbers come from {content.runs} complete runs. Tables and claims use each run's final evaluation "
             "(the trainer's deterministic episodes on the test-split constraints, never trained on, after its last "
             "iteration), as mean ± sample std over seeds. Costs are ground-truth episode costs (the env's total: "

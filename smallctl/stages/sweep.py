@@ -164,18 +164,23 @@ def run_sweep(
     folder = SweepFolder.of(workspace, spec.name).ensure()
     with folder.lock():
         state = SweepState.load(folder)
-        for key, source in adopt_runs(runs, folder).items():
+        adopted = adopt_runs(runs, folder)
+        for key, source in adopted.items():
             on_event(f"[green]reused[/] {key}: complete in sweep {source} (the same config, hence the same key)")
         for key, why in stale(runs, folder, workspace, console).items():
             moved = set_aside(folder.run_dir(key))
             state.records.pop(key, None)  # its numbers were of the old run
+            adopted.pop(key, None)
             on_event(f"[yellow]rerun[/] {key}: {why} (its old folder is now {moved.name})")
         state.reconcile(folder, runs)
         started = time.monotonic()
-        state.launch = {"spec": spec.as_dict(), **dict(launch or {}), "executor": executor.description,
-                        "workspace": str(workspace.root.resolve()), "started": time.strftime("%Y-%m-%d %H:%M:%S")}
-        state.save(folder, runs)
         todo = [r for r in runs if state.records[r.key].status != COMPLETE]
+        fresh = bool(todo or adopted or not state.launch)
+        if fresh:  # an invocation that finds everything done keeps the launch (command, commit, time) that did it
+            state.launch = {"spec": spec.as_dict(), **dict(launch or {}), "executor": executor.description,
+                            "workspace": str(workspace.root.resolve()), "started": time.strftime("%Y-%m-%d %H:%M:%S"),
+                            "reused": {key: source for key, source in adopted.items()}}
+        state.save(folder, runs)
         if todo:
             prepare(todo, workspace, console)
         stop_requested = False
@@ -191,7 +196,8 @@ def run_sweep(
             record = state.records[run.key]
             if record.status == COMPLETE and record.final is None:
                 record.final, _ = final_evaluation(read_rows(folder.run_dir(run.key) / "eval.parquet"))
-        state.launch["seconds"] = round(time.monotonic() - started, 1)  # this invocation's, cost tables built included
+        if fresh:
+            state.launch["seconds"] = round(time.monotonic() - started, 1)  # this invocation's, cost tables built included
         state.save(folder, runs)
     failures = [(key, r.error or "") for key, r in state.records.items() if r.status == FAILED]
     return SweepResult(folder=folder.path, counts=state.counts(), failures=failures, stopped=stop_requested)

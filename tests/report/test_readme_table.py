@@ -59,16 +59,17 @@ def test_short_steps(steps, text):
     assert short_steps(steps) == text
 
 
-def test_a_budget_with_per_env_steps_shows_its_range(make_run, tmp_path):
+def test_a_budget_with_per_env_steps_shows_its_range_and_reused_runs_are_said(make_run, tmp_path):
     sweep = tmp_path / "ws" / "sweeps" / "learners-quick"
     (sweep / "runs").mkdir(parents=True)
     make_run("one", algo="mappo", reward=5.0, cost=4.0).rename(sweep / "runs" / "mappo")
     per_env = {"grid-random": {"steps": 1_000_000, "train": {}}, "goal-point-easy": {"steps": 1_500_000, "train": {"gamma": 0.99}}}
     launch = {"command": "smallctl sweep experiments/learners.toml --budget quick --workers 2", "commit": "0123456789abcdef",
-              "spec": {"budget": "quick", "steps": 400_000, "per_env": per_env}}
+              "spec": {"budget": "quick", "steps": 400_000, "per_env": per_env}, "reused": {"mappo": "grid-quick"}}
     (sweep / "sweep.json").write_text(json.dumps({"launch": launch, "runs": [{"key": "mappo", "status": "complete"}]}))
     make_report([sweep], tmp_path / "r" / "learners", Workspace(tmp_path / "ws"), command="smallctl report", commit="abc", gifs=False)
     report = (tmp_path / "r" / "learners" / "report.md").read_text()
     assert "400,000 env steps per run (grid-random 1,000,000, goal-point-easy 1,500,000)" in report
+    assert "- 1 of its runs were trained by sweep `grid-quick` and copied in" in report
     row = read_report(tmp_path / "r" / "learners" / "report.md", tmp_path)
     assert row.steps == (400_000, 1_500_000) and "1 × 400k–1.5M steps" in results_table(tmp_path / "r", tmp_path)

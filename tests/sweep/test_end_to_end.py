@@ -39,6 +39,7 @@ def test_a_real_sweep_then_its_report(tmp_path, capsys, cost_tables):
 
     code, out, err = run([*ws, "sweep", "--name", "tiny", *GRID], capsys)  # everything complete: nothing runs
     assert code == 0 and "starting" not in out and "2 complete" in out
+    assert json.loads((folder / "sweep.json").read_text())["launch"] == state["launch"]  # the time of the sweep that trained them
 
     # Another sweep with the same runs copies them in instead of training them again.
     code, out, err = run([*ws, "sweep", "--name", "again", *GRID], capsys)
@@ -46,6 +47,7 @@ def test_a_real_sweep_then_its_report(tmp_path, capsys, cost_tables):
     assert code == 0 and "starting" not in said and "2 complete" in said, out + err
     assert all(f"reused {r['key']}: complete in sweep tiny" in said for r in state["runs"])
     assert sorted(p.name for p in (tmp_path / "sweeps" / "again" / "runs").iterdir()) == sorted(r["key"] for r in state["runs"])
+    assert json.loads((tmp_path / "sweeps" / "again" / "sweep.json").read_text())["launch"]["reused"] == {r["key"]: "tiny" for r in state["runs"]}
 
     # A run trained by other code, and one trained on another cost table, are rerun afresh; the old folders stay aside.
     first, second = (folder / "runs" / r["key"] for r in state["runs"])
