@@ -16,12 +16,22 @@ when every comparison the runs allow holds, else *not held* with the count that 
    at most :data:`ORACLE_FACTOR` times X-L's plus :data:`ORACLE_SLACK`.
 4. **Ablation ordering** (Table 1): for each ablation, the signs of (ablation − full
    SMALL-HAPPO) in reward and in cost are those of the paper's Table 1.
+
+A comparison of claims 1-3 that does not hold also says what limits it (:func:`limits`), by
+rules as fixed: the **cost model** when SMALL-X's own ground-truth-cost oracle X-L (the same
+learner on the env's cost) passes the same rule, or for claim 3 always (SMALL-X and X-L differ
+in nothing else), with SMALL-X's ĉ against its ground-truth cost; the **learner** when X-L
+fails the same rule too; and the **budget** when a compared run's training curve of the
+measure is still moving at the end (:data:`STILL_MOVING`).
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+
+import numpy as np
 
 from smallctl.report.runs import Line, RunData, Stat, final_stat, group
 from smallctl.report.tables import PAPER_TABLE1, variant_label
@@ -39,6 +49,12 @@ episode, so that two near-zero costs count as similar)."""
 
 PAIRS: tuple[tuple[str, str], ...] = (("small-mappo", "mappo"), ("small-happo", "happo"))
 ORACLE_PAIRS: tuple[tuple[str, str], ...] = (("small-mappo", "mappo-lag"), ("small-happo", "happo-lag"))
+ORACLE_OF: dict[str, str] = dict(ORACLE_PAIRS)
+"""Each SMALL algorithm's oracle: the same backbone and multiplier on the ground-truth cost."""
+
+STILL_MOVING = 0.05
+"""A training curve is still moving when the mean of its last tenth of iterations differs from
+that of the tenth before by more than 5% of the latter's size (means over seeds)."""
 
 
 @dataclass(frozen=True)
@@ -51,6 +67,7 @@ class Comparison:
         reference: What it is compared with (e.g. ``mappo``).
         numbers: The numbers behind the verdict, as text.
         held: Whether the rule holds.
+        limits: For one that does not hold, what limits it (see :func:`limits`), else "".
     """
 
     where: str
@@ -58,6 +75,7 @@ class Comparison:
     reference: str
     numbers: str
     held: bool
+    limits: str = ""
 
 
 @dataclass(frozen=True)
@@ -94,25 +112,104 @@ def _stats(members: Sequence[RunData]) -> tuple[Stat, Stat]:
 
 
 def _pairs(runs: Sequence[RunData], pairs: Sequence[tuple[str, str]]):
-    """(panel label, subject, reference, subject runs, reference runs) of every pair present with final evaluations."""
+    """(panel label, subject, reference, subject runs, reference runs, the panel's runs by line)
+    of every pair present with final evaluations."""
     panels = group(runs)
     show_agents = len({p.n_agents for p in panels}) > 1 or any(p.n_agents != 2 for p in panels)
     for panel, by_line in panels.items():
         for subject, reference in pairs:
             a, b = by_line.get(Line(subject, "full")), by_line.get(Line(reference, "full"))
             if a and b and final_stat(a, "cost").n and final_stat(b, "cost").n:
-                yield panel.label(show_agents), subject, reference, a, b
+                yield panel.label(show_agents), subject, reference, a, b, by_line
+
+
+def _tenths(members: Sequence[RunData], column: str) -> tuple[float, float] | None:
+    """Means over seeds of the training curve ``column`` over its second-to-last and last tenth
+    of iterations (NaN iterations skipped), or None when the runs logged too little of it."""
+    pairs = []
+    for run in members:
+        values = np.asarray(run.curve.get(column, []), dtype=float)
+        tenth = len(values) // 10
+        if tenth < 1:
+            continue
+        before, last = values[-2 * tenth:-tenth], values[-tenth:]
+        if np.isfinite(before).any() and np.isfinite(last).any():
+            pairs.append((np.nanmean(before), np.nanmean(last)))
+    if not pairs:
+        return None
+    before, last = np.mean(pairs, axis=0)
+    return float(before), float(last)
+
+
+def _still_moving(members: Sequence[RunData], column: str) -> str:
+    """"budget: ..." when the runs' training ``column`` is still moving at the end, else ""."""
+    tenths = _tenths(members, column)
+    if tenths is None:
+        return ""
+    before, last = tenths
+    if abs(last - before) <= STILL_MOVING * max(abs(before), 1e-9):
+        return ""
+    trend = "rising" if last > before else "falling"
+    return f"budget: {members[0].line.algo}'s training {column} still {trend} ({before:.2f} → {last:.2f} from the second-last to the last tenth of its iterations)"
+
+
+def _predicted(members: Sequence[RunData]) -> str:
+    """SMALL-X's predicted against ground-truth cost per test episode, as text."""
+    predicted, truth = final_stat(members, "cost_predicted"), final_stat(members, "cost")
+    if not predicted.n or math.isnan(predicted.mean):
+        return ""
+    return f"; its ĉ per test episode {predicted.mean:.2f} against ground truth {truth.mean:.2f}"
+
+
+Rule = Callable[[Stat, Stat], bool]
+
+
+def limits(subject: str, reference: str, a: Sequence[RunData], b: Sequence[RunData], by_line: dict[Line, list[RunData]],
+           metric: str, rule: Rule) -> str:
+    """What limits a comparison of ``subject`` (runs ``a``) with ``reference`` (runs ``b``) on
+    ``metric`` that fails ``rule`` (see the module docstring)."""
+    if reference == ORACLE_OF.get(subject):  # claim 3: the same learner, only the cost differs
+        found = [f"cost model: {subject} is {reference} learning from ĉ instead of the ground-truth cost{_predicted(a)}"]
+    else:
+        oracle = ORACLE_OF.get(subject)
+        runs = by_line.get(Line(oracle, "full")) if oracle else None
+        if not runs or not final_stat(runs, metric).n:
+            found = [f"no {oracle or 'oracle'} runs here to tell the cost model from the learner"]
+        else:
+            stat, other = final_stat(runs, metric), final_stat(b, metric)
+            if rule(stat, other):
+                found = [f"cost model: {oracle} (the same learner on the ground-truth cost) passes, {metric} {stat}{_predicted(a)}"]
+            else:
+                found = [f"learner: {oracle} (the same learner on the ground-truth cost) fails it too, {metric} {stat}"]
+    found += [moving for members in (a, b) if (moving := _still_moving(members, metric))]
+    return "; ".join(found)
+
+
+def _cost_rule(a: Stat, b: Stat) -> bool:
+    return b.mean > 0 and a.mean <= COST_RATIO * b.mean
+
+
+def _reward_rule(a: Stat, b: Stat) -> bool:
+    return a.mean >= b.mean - REWARD_MARGIN * abs(b.mean)
+
+
+def _oracle_rule(a: Stat, b: Stat) -> bool:
+    return a.mean <= ORACLE_FACTOR * b.mean + ORACLE_SLACK
+
+
+def _compare(where: str, subject: str, reference: str, a: Sequence[RunData], b: Sequence[RunData],
+             by_line: dict[Line, list[RunData]], metric: str, rule: Rule, numbers: str) -> Comparison:
+    held = rule(final_stat(a, metric), final_stat(b, metric))
+    return Comparison(where, subject, reference, numbers, held, "" if held else limits(subject, reference, a, b, by_line, metric, rule))
 
 
 def cost_claim(runs: Sequence[RunData]) -> Claim:
     """Claim 1 (see the module docstring)."""
     comparisons = []
-    for where, subject, reference, a, b in _pairs(runs, PAIRS):
+    for where, subject, reference, a, b, by_line in _pairs(runs, PAIRS):
         cost_a, cost_b = final_stat(a, "cost"), final_stat(b, "cost")
-        ratio = cost_a.mean / cost_b.mean if cost_b.mean > 0 else float("nan")
-        held = cost_b.mean > 0 and cost_a.mean <= COST_RATIO * cost_b.mean
-        note = f" = {ratio:.2f}×" if cost_b.mean > 0 else f" ({reference} has no cost to reduce)"
-        comparisons.append(Comparison(where, subject, reference, f"cost {cost_a} vs {cost_b}{note}", held))
+        note = f" = {cost_a.mean / cost_b.mean:.2f}×" if cost_b.mean > 0 else f" ({reference} has no cost to reduce)"
+        comparisons.append(_compare(where, subject, reference, a, b, by_line, "cost", _cost_rule, f"cost {cost_a} vs {cost_b}{note}"))
     return Claim("cost", "SMALL's cost is well below MAPPO's and HAPPO's.",
                  f"SMALL-X's mean cost ≤ {COST_RATIO} × X's (X = MAPPO, HAPPO), X's cost > 0.", tuple(comparisons))
 
@@ -120,10 +217,11 @@ def cost_claim(runs: Sequence[RunData]) -> Claim:
 def reward_claim(runs: Sequence[RunData]) -> Claim:
     """Claim 2 (see the module docstring)."""
     comparisons = []
-    for where, subject, reference, a, b in _pairs(runs, PAIRS):
+    for where, subject, reference, a, b, by_line in _pairs(runs, PAIRS):
         reward_a, reward_b = final_stat(a, "reward"), final_stat(b, "reward")
         floor = reward_b.mean - REWARD_MARGIN * abs(reward_b.mean)
-        comparisons.append(Comparison(where, subject, reference, f"reward {reward_a} vs {reward_b} (floor {floor:.2f})", reward_a.mean >= floor))
+        comparisons.append(_compare(where, subject, reference, a, b, by_line, "reward", _reward_rule,
+                                    f"reward {reward_a} vs {reward_b} (floor {floor:.2f})"))
     return Claim("reward", "SMALL's reward stays close to (slightly below) MAPPO's and HAPPO's.",
                  f"SMALL-X's mean reward ≥ X's − {REWARD_MARGIN} × abs(X's).", tuple(comparisons))
 
@@ -131,10 +229,11 @@ def reward_claim(runs: Sequence[RunData]) -> Claim:
 def oracle_claim(runs: Sequence[RunData]) -> Claim:
     """Claim 3 (see the module docstring)."""
     comparisons = []
-    for where, subject, reference, a, b in _pairs(runs, ORACLE_PAIRS):
+    for where, subject, reference, a, b, by_line in _pairs(runs, ORACLE_PAIRS):
         cost_a, cost_b = final_stat(a, "cost"), final_stat(b, "cost")
         bound = ORACLE_FACTOR * cost_b.mean + ORACLE_SLACK
-        comparisons.append(Comparison(where, subject, reference, f"cost {cost_a} vs {cost_b} (bound {bound:.2f})", cost_a.mean <= bound))
+        comparisons.append(_compare(where, subject, reference, a, b, by_line, "cost", _oracle_rule,
+                                    f"cost {cost_a} vs {cost_b} (bound {bound:.2f})"))
     return Claim("oracles", "SMALL's cost is similar to (or slightly above) that of the ground-truth-cost oracles MAPPO-L and HAPPO-L.",
                  f"SMALL-X's mean cost ≤ {ORACLE_FACTOR} × X-L's + {ORACLE_SLACK}.", tuple(comparisons))
 

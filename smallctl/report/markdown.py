@@ -89,8 +89,9 @@ def _claims(content: ReportContent) -> list[str]:
     verdicts = TextTable("", ("claim", "verdict", "rule"), tuple((c.statement, f"**{c.verdict}**", c.rule) for c in content.claims))
     out += [verdicts.markdown(), ""]
     for claim in content.claims:
-        rows = tuple((c.where, f"{c.subject} vs {c.reference}", c.numbers, "yes" if c.held else "no") for c in claim.comparisons)
-        out += [f"### {claim.name}: {claim.verdict}", "", TextTable("", ("where", "compared", "numbers", "holds"), rows).markdown(), ""]
+        rows = tuple((c.where, f"{c.subject} vs {c.reference}", c.numbers, "yes" if c.held else "no", c.limits) for c in claim.comparisons)
+        columns = ("where", "compared", "numbers", "holds", "what limits it")
+        out += [f"### {claim.name}: {claim.verdict}", "", TextTable("", columns, rows).markdown(), ""]
     if content.untested:
         out += [f"Not testable from these runs: {', '.join(content.untested)}.", ""]
     return out

@@ -85,3 +85,33 @@ def test_runs_with_a_total_cost_column_use_it(make_run):
     assert "vase cost" in table.headers
     vase = table.headers.index("vase cost")
     assert table.rows[0][vase] == "n/a" and table.rows[1][vase] == "1.50 ± 0.00"
+
+
+def flat_runs_of(make_run, spec, slope=0.0):
+    """Like :func:`runs_of`, with training curves rising by ``slope`` per iteration."""
+    folders = []
+    for (algo, variant), (reward, cost) in spec.items():
+        for seed, spread in ((0, -1.0), (1, 1.0)):
+            folders.append(make_run(f"{algo}-{variant}-{seed}", algo=algo, variant=variant, seed=seed, reward=reward + spread,
+                                    cost=cost + spread, curve_slope=slope))
+    return collect(folders)[0]
+
+
+def test_a_comparison_that_fails_says_whether_the_cost_model_or_the_learner_limits_it(make_run):
+    runs = flat_runs_of(make_run, {("mappo", "full"): (10.0, 10.0), ("small-mappo", "full"): (10.0, 6.0), ("mappo-lag", "full"): (10.0, 2.0),
+                                   ("happo", "full"): (10.0, 10.0), ("small-happo", "full"): (10.0, 6.0), ("happo-lag", "full"): (10.0, 7.0)})
+    by_subject = {c.subject: c for c in cost_claim(runs).comparisons}
+    assert not by_subject["small-mappo"].held and not by_subject["small-happo"].held
+    assert by_subject["small-mappo"].limits == ("cost model: mappo-lag (the same learner on the ground-truth cost) passes, cost 2.00 ± 1.41; "
+                                                "its ĉ per test episode 0.00 against ground truth 6.00")
+    assert by_subject["small-happo"].limits == "learner: happo-lag (the same learner on the ground-truth cost) fails it too, cost 7.00 ± 1.41"
+    assert all(c.held and c.limits == "" for c in reward_claim(runs).comparisons)
+    oracle = {c.subject: c for c in oracle_claim(runs).comparisons}
+    assert oracle["small-happo"].held and oracle["small-mappo"].limits.startswith("cost model: small-mappo is mappo-lag learning from ĉ")
+
+
+def test_without_an_oracle_the_cause_stays_open_and_a_curve_still_moving_blames_the_budget(make_run):
+    runs = flat_runs_of(make_run, {("mappo", "full"): (10.0, 10.0), ("small-mappo", "full"): (2.0, 2.0)}, slope=0.5)
+    (reward,) = reward_claim(runs).comparisons  # small-mappo: 2 + 0.5 per iteration, a tenth is 2 iterations, every third has no episode
+    assert not reward.held and reward.limits.startswith("no mappo-lag runs here to tell the cost model from the learner; ")
+    assert "budget: small-mappo's training reward still rising (10.25 → 11.50 from the second-last to the last tenth" in reward.limits
