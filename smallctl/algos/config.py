@@ -107,6 +107,8 @@ class TrainConfig:
     hidden: int = _option(64, "Width of the two hidden layers of every actor and critic (paper: 64).")
     gamma: float = _option(0.95, "Discount factor (paper: 0.95).")
     gae_lambda: float = _option(0.95, "GAE lambda.")
+    cost_gamma: float | None = _option(None, "Discount of the cost critics and cost advantages (Safety Starter Agents' cost_gamma); default: --gamma.")
+    cost_gae_lambda: float | None = _option(None, "GAE lambda of the cost advantages (Safety Starter Agents' cost_lam); default: --gae-lambda.")
     actor_lr: float = _option(9e-5, "Adam learning rate of the actors (paper: 9e-5).")
     critic_lr: float = _option(3e-4, "Adam learning rate of the reward and cost critics (paper: 3e-4).")
     adam_eps: float = _option(1e-5, "Adam epsilon.")
@@ -151,6 +153,10 @@ class TrainConfig:
                 raise ConfigError(f"--{name.replace('_', '-')} must be at least 1, not {getattr(self, name)}", "pass a positive integer")
         if not 0.0 < self.gamma <= 1.0 or not 0.0 <= self.gae_lambda <= 1.0:
             raise ConfigError("--gamma must be in (0, 1] and --gae-lambda in [0, 1]", "e.g. --gamma 0.95 --gae-lambda 0.95")
+        if self.cost_gamma is not None and not 0.0 < self.cost_gamma <= 1.0:
+            raise ConfigError(f"--cost-gamma must be in (0, 1], not {self.cost_gamma}", "e.g. --cost-gamma 0.9, or leave it out to use --gamma")
+        if self.cost_gae_lambda is not None and not 0.0 <= self.cost_gae_lambda <= 1.0:
+            raise ConfigError(f"--cost-gae-lambda must be in [0, 1], not {self.cost_gae_lambda}", "e.g. --cost-gae-lambda 0.8, or leave it out")
         if self.cost_adv_norm not in COST_ADV_NORMS:
             raise ConfigError(f"--cost-adv-norm must be one of {', '.join(COST_ADV_NORMS)}, not {self.cost_adv_norm!r}", "e.g. --cost-adv-norm center")
         if not 0 <= self.lambda_init <= self.lambda_max:

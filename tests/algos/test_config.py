@@ -90,6 +90,10 @@ def test_bad_values_are_one_line_config_errors():
         TrainConfig(algo="ppo")
     with pytest.raises(ConfigError, match="--num-envs must be at least 1"):
         TrainConfig(num_envs=0)
+    with pytest.raises(ConfigError, match=r"--cost-gamma must be in \(0, 1\], not 0.0"):
+        TrainConfig(cost_gamma=0.0)
+    with pytest.raises(ConfigError, match=r"--cost-gae-lambda must be in \[0, 1\], not 1.5"):
+        TrainConfig(cost_gae_lambda=1.5)
 
 
 def test_derived_sizes():

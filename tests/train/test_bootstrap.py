@@ -7,6 +7,9 @@ The check: replay the rollout's first episodes in the ParallelEnv to get each s_
 the advantages ``Critics.targets`` computes with r + gamma V(s_T) - V(s_{T-1}), computed directly.
 """
 
+import copy
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import torch
@@ -35,10 +38,11 @@ def _first_episode_ends(trainer: Trainer, seeds: np.ndarray, picks: np.ndarray) 
     return ends
 
 
-@pytest.mark.parametrize("native", [True, False])
-def test_truncated_episodes_bootstrap_from_the_true_final_state(cost_model_for, native):
+@pytest.mark.parametrize(("native", "cost_gamma"), [(True, None), (False, None), (True, 0.8)])
+def test_truncated_episodes_bootstrap_from_the_true_final_state(cost_model_for, native, cost_gamma):
     config = TrainConfig(env="grid-onepath", algo="mappo-lag", seed=4, num_envs=6, rollout_steps=2 * MAX_STEPS + 5,
-                         minibatch_size=64, native_batch=native, env_kwargs={"max_steps": MAX_STEPS}, torch_threads=1)
+                         minibatch_size=64, native_batch=native, env_kwargs={"max_steps": MAX_STEPS}, torch_threads=1,
+                         cost_gamma=cost_gamma)
     trainer = Trainer(config, cost_model_for("grid-onepath"))
     env = trainer.env
     seeds, picks = (env.episode_seeds, env.constraint_index) if native else (env._seeds, env._constraint)
@@ -62,7 +66,8 @@ def test_truncated_episodes_bootstrap_from_the_true_final_state(cost_model_for, 
         v_final, c_final = values([final for _, _, final in truncations])
         v_last, c_last = values(rollout.state[t_idx, b_idx])
     expected = rollout.reward[t_idx, b_idx] + gamma * v_final - v_last
-    expected_cost = rollout.cost[t_idx, b_idx] + gamma * c_final - c_last
+    cost_gamma = gamma if cost_gamma is None else cost_gamma  # the cost critics' own discount, when given
+    expected_cost = rollout.cost[t_idx, b_idx] + cost_gamma * c_final - c_last
     # The test can tell: the step's start state (the old stand-in) has another value, for some of
     # the cut-off steps at least (two different states can be worth nearly the same).
     assert (v_final - v_last).abs().max() > 1e-4
@@ -73,3 +78,16 @@ def test_truncated_episodes_bootstrap_from_the_true_final_state(cost_model_for, 
     acting = rollout.active[t_idx, b_idx] & ~rollout.terminated[t_idx, b_idx]
     assert acting.any()
     torch.testing.assert_close(targets.cost_adv[t_idx, b_idx][acting], expected_cost[acting], rtol=1e-5, atol=1e-6)
+
+
+def test_the_cost_gae_lambda_reaches_the_cost_advantages_only(cost_model_for):
+    config = TrainConfig(env="grid-onepath", algo="mappo-lag", seed=4, num_envs=6, rollout_steps=30, minibatch_size=64, torch_threads=1)
+    trainer = Trainer(config, cost_model_for("grid-onepath"))
+    collect(trainer.env, trainer.learner, trainer.buffer, trainer.carry, pool_rows=trainer.pool_rows, cost_source=trainer.cost_source,
+            episode_log=trainer.episode_log, training_episodes=trainer.training_episodes, timings=trainer.timings)
+    rollout = trainer.buffer.rollout()
+    default, one_step = (copy.deepcopy(trainer.learner.critics) for _ in range(2))  # targets() moves the normalisers
+    one_step.config = replace(config, cost_gae_lambda=0.0)
+    a, b = default.targets(rollout), one_step.targets(rollout)
+    torch.testing.assert_close(a.reward_adv, b.reward_adv)
+    assert not torch.allclose(a.cost_adv, b.cost_adv)
