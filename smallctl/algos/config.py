@@ -168,6 +168,16 @@ class TrainConfig:
         return algo_spec(self.algo)
 
     @property
+    def cost_discount(self) -> float:
+        """The cost critics' discount: :attr:`cost_gamma`, else :attr:`gamma`."""
+        return self.gamma if self.cost_gamma is None else self.cost_gamma
+
+    @property
+    def cost_trace(self) -> float:
+        """The cost advantages' GAE lambda: :attr:`cost_gae_lambda`, else :attr:`gae_lambda`."""
+        return self.gae_lambda if self.cost_gae_lambda is None else self.cost_gae_lambda
+
+    @property
     def batch_steps(self) -> int:
         """Env steps per iteration: ``rollout_steps * num_envs``."""
         return self.rollout_steps * self.num_envs

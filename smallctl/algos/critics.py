@@ -167,8 +167,7 @@ class Critics(nn.Module):
         cost_norm_values, cost_next_norm = next_values(cost_values)
         cost_adv, cost_ret = gae(
             rollout.cost, self.cost_norm.denormalize(cost_norm_values), self.cost_norm.denormalize(cost_next_norm),
-            rollout.terminated, rollout.terminated | rollout.done.unsqueeze(-1),
-            cfg.gamma if cfg.cost_gamma is None else cfg.cost_gamma, cfg.gae_lambda if cfg.cost_gae_lambda is None else cfg.cost_gae_lambda,
+            rollout.terminated, rollout.terminated | rollout.done.unsqueeze(-1), cfg.cost_discount, cfg.cost_trace,
         )
         self.cost_norm.update(cost_ret, rollout.active)
         return Targets(reward_adv, reward_ret, reward_norm_values, cost_adv, cost_ret, cost_norm_values)

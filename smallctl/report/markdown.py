@@ -69,7 +69,8 @@ def _header(content: ReportContent) -> list[str]:
         out.append(f"- {spec.get('paper') or spec.get('name', sweep.path.name)}, {budget}" + (f". {spec['note']}" if spec.get("note") else ""))
         if "seconds" in sweep.launch:
             out.append(f"- {SWEEP_TIME} {sweep.launch['seconds'] / 60:.1f} min ({sweep.launch.get('executor', 'unknown executor')}; "
-                       "the sweep's last invocation, from its start to its last run's end, building missing cost tables included)")
+                       "the sweep's last invocation that ran or reused runs, from its start to its last run's end, "
+                       "building missing cost tables included)")
         reused = sweep.launch.get("reused") or {}
         if reused:
             sources = ", ".join(f"`{name}`" for name in sorted(set(reused.values())))

@@ -179,7 +179,7 @@ def run_sweep(
         if fresh:  # an invocation that finds everything done keeps the launch (command, commit, time) that did it
             state.launch = {"spec": spec.as_dict(), **dict(launch or {}), "executor": executor.description,
                             "workspace": str(workspace.root.resolve()), "started": time.strftime("%Y-%m-%d %H:%M:%S"),
-                            "reused": {key: source for key, source in adopted.items()}}
+                            "reused": dict(adopted)}
         state.save(folder, runs)
         if todo:
             prepare(todo, workspace, console)
