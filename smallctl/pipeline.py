@@ -6,20 +6,22 @@ Data flow one way, and a newcomer can read the stages in this order::
        │                                    v
        ├──> labeler ──> condensed ──> embeddings ──> cost_table
        │                                                 ^
-       └──> verifier ────────────────────────────────────┘
+       ├──> verifier ────────────────────────────────────┤
+       └──> raw_verifier (only for --no-condense) ───────┘
 
 - ``corpus`` (:mod:`smallctl.stages.corpus`): the family's finetune corpus, generated
   constraints plus the hand-written ``finetune`` split, with a validation part;
 - ``encoder`` (:mod:`smallctl.stages.finetune`): the sentence encoder, triplet fine-tuned;
-- ``labeler``, ``verifier`` (:mod:`smallctl.stages.judges`): the offline cross-encoders;
+- ``labeler``, ``verifier``, ``raw_verifier`` (:mod:`smallctl.stages.judges`): the offline
+  judges (the raw verifier verifies raw constraint texts, for ``--no-condense``);
 - ``condensed`` (:mod:`smallctl.stages.condense`): l → l_c for every constraint;
 - ``embeddings`` (:mod:`smallctl.stages.embed`): E_l and E_o of one env's cost-table variant;
 - ``cost_table`` (:mod:`smallctl.stages.precompute`): ĉ = v · sim for that variant.
 
 Each :class:`Stage` declares the stages it reads, which may depend on the config: an ablation
 drops an input (``--no-finetune`` the encoder, ``--no-condense`` the condensed forms,
-``--no-verify`` the verifier) and a decoder LLM (``--llm hf:``/``openai:``) replaces both
-judges. No stage calls another: :func:`build` walks the declarations, runs every stage a target
+``--no-verify`` the verifier; ``--no-condense`` swaps the verifier for the raw verifier) and
+a decoder LLM (``--llm hf:``/``openai:``) replaces the judges. No stage calls another: :func:`build` walks the declarations, runs every stage a target
 needs in order, and each stage skips itself when its fingerprint (its config and its inputs'
 fingerprints) is what it stored. Training algorithms that never read ĉ need only
 ``embeddings``, so they never wait for the verifier.
@@ -102,11 +104,21 @@ def judge_config(config: LanguageConfig) -> judges.JudgeConfig:
     )
 
 
-def _judge(name: judges.Judge) -> Stage:
+def judge_stage(judge: judges.Judge) -> str:
+    """The stage that trains a judge: its name with ``_`` for ``-`` (``raw-verifier`` → ``raw_verifier``)."""
+    return judge.replace("-", "_")
+
+
+def _judge(judge: judges.Judge) -> Stage:
     return Stage(
-        name, "family", lambda c: ("corpus",), lambda r: judges.judge_path(r.workspace, r.family, name),
-        lambda r: judges.train_judge(name, r.family, r.workspace, judge_config(r.config), force=r.force, console=r.console, progress=r.progress),
+        judge_stage(judge), "family", lambda c: ("corpus",), lambda r: judges.judge_path(r.workspace, r.family, judge),
+        lambda r: judges.train_judge(judge, r.family, r.workspace, judge_config(r.config), force=r.force, console=r.console, progress=r.progress),
     )
+
+
+def _cost_table_reads(config: LanguageConfig) -> tuple[str, ...]:
+    verifier = () if config.no_verify or not config.offline else (judge_stage(judges.verifier_judge(config.no_condense)),)
+    return ("embeddings", *verifier)
 
 
 def _variant_path(spec: Any) -> Callable[[Request], Path]:
@@ -120,12 +132,12 @@ STAGES: tuple[Stage, ...] = (
           lambda r: finetune.finetune(r.config, r.family, r.workspace, force=r.force, console=r.console, progress=r.progress)),
     _judge("labeler"),
     _judge("verifier"),
+    _judge("raw-verifier"),
     Stage("condensed", "family", lambda c: ("labeler",) if c.offline else (), lambda r: condense.condensed_path(r.workspace, r.family),
           lambda r: condense.condense(r.config, r.family, r.workspace, force=r.force, console=r.console)),
     Stage("embeddings", "env", lambda c: (() if c.no_finetune else ("encoder",)) + (() if c.no_condense else ("condensed",)),
           _variant_path(CONSTRAINTS_SPEC), lambda r: embed.embed(r.config, r.env_id or "", r.workspace, force=r.force, console=r.console)),
-    Stage("cost_table", "env", lambda c: ("embeddings",) + (("verifier",) if c.offline and not c.no_verify else ()),
-          _variant_path(COST_TABLE_SPEC),
+    Stage("cost_table", "env", _cost_table_reads, _variant_path(COST_TABLE_SPEC),
           lambda r: precompute.precompute(r.config, r.env_id or "", r.workspace, force=r.force, console=r.console, progress=r.progress)),
 )
 """The whole chain, in an order in which every stage comes after the stages it reads."""

@@ -26,7 +26,6 @@ fingerprint, so retrained weights never reuse old answers.
 from __future__ import annotations
 
 import copy
-import math
 import time
 from collections import defaultdict
 from collections.abc import Callable, Mapping, Sequence
@@ -39,6 +38,7 @@ import numpy as np
 import smallctl.models  # noqa: F401  (sets HF_HUB_OFFLINE before any Hugging Face import)
 from smallctl.errors import ModelError, first_line
 from smallctl.memo import Memo
+from smallctl.models.batching import batch_count, trainer_batch_sampler
 from smallctl.models.encoder import default_encoder_folder
 from smallctl.models.files import Lazy, atomic_directory, folder_fingerprint, read_manifest, write_manifest
 from smallctl.models.llm.base import NO, YES
@@ -77,6 +77,9 @@ class CrossEncoderConfig:
         trainable_layers: How many of the top transformer layers are trained (MiniLM-L6 has
             6); the embeddings and the layers below stay as shipped. The backward pass stops at
             the lowest trained layer, so fewer layers make a CPU step cheaper.
+        length_pool: Batches per length-sorted pool (:mod:`smallctl.models.batching`): each
+            batch holds pairs of similar length, so little of it is padding; 1 gives plain
+            random batches.
         seed: Seeds the head's initialisation and the batch order.
     """
 
@@ -86,10 +89,11 @@ class CrossEncoderConfig:
     warmup_ratio: float = 0.1
     max_length: int = 64
     trainable_layers: int = 6
+    length_pool: int = 8
     seed: int = 0
 
     def __post_init__(self) -> None:
-        if self.max_epochs < 1 or self.batch_size < 1 or self.max_length < 8 or self.trainable_layers < 0:
+        if self.max_epochs < 1 or self.batch_size < 1 or self.max_length < 8 or self.trainable_layers < 0 or self.length_pool < 1:
             raise ValueError(f"invalid cross-encoder config {self}")
 
 
@@ -209,7 +213,7 @@ def train_cross_encoder(
     smallctl.models.quiet_transformers()
     model = base_model(config)
     report = TrainingReport(train_pairs=len(train), validation_pairs=len(validation))
-    steps_per_epoch = math.ceil(len(train) / config.batch_size)
+    steps_per_epoch = batch_count(len(train), config.batch_size, config.length_pool)
     total_steps = steps_per_epoch * config.max_epochs
     log_every = max(1, steps_per_epoch // 20)
     pairs = [(e.first, e.second) for e in validation]
@@ -237,11 +241,14 @@ def train_cross_encoder(
     dataset = Dataset.from_dict({
         "first": [e.first for e in train], "second": [e.second for e in train], "label": [float(e.label) for e in train],
     })
+    encoded = model.tokenizer([e.first for e in train], [e.second for e in train], truncation=True, max_length=config.max_length)
+    batches = trainer_batch_sampler([len(ids) for ids in encoded["input_ids"]], config.length_pool)
     args = CrossEncoderTrainingArguments(
         output_dir=str(Path("/tmp") / "smallctl-cross-encoder-unused"), num_train_epochs=config.max_epochs,
         per_device_train_batch_size=config.batch_size, learning_rate=config.learning_rate, warmup_steps=config.warmup_ratio,
         lr_scheduler_type="linear", seed=config.seed, data_seed=config.seed, save_strategy="no", eval_strategy="no",
         logging_steps=log_every, report_to="none", use_cpu=True, disable_tqdm=True, dataloader_num_workers=0,
+        batch_sampler=batches,
     )
     trainer = CrossEncoderTrainer(model=model, args=args, train_dataset=dataset, loss=BinaryCrossEntropyLoss(model), callbacks=[_Monitor()])
     for printer in (PrinterCallback, ProgressCallback):  # smallctl reports progress itself, never on stdout

@@ -20,7 +20,7 @@ from smallctl.memo import Memo
 from smallctl.models.encoder import load_encoder
 from smallctl.stages.condense import condense_texts, load_condenser
 from smallctl.stages.finetune import encoder_folder
-from smallctl.stages.judges import judge_path, judge_spec, read_report
+from smallctl.stages.judges import judge_path, judge_spec, read_report, verifier_judge
 from smallctl.stages.language_config import LanguageConfig
 from smallctl.stages.precompute import SIM_MAPPING, load_verifier, similarity
 from smallctl.workspace import Workspace
@@ -76,13 +76,14 @@ def pair_cost(config: LanguageConfig, family: str, constraint: str, description:
         raise ConfigError("the constraint and the description must be non-empty", 'e.g. smallctl cost "Avoid lava." "Agent is on a lava tile."')
     if config.no_descriptor:
         raise ConfigError("--no-descriptor does not apply to one given description", "pass the raw text you want as the DESCRIPTION instead")
-    from smallctl.pipeline import ensure_built
+    from smallctl.pipeline import ensure_built, judge_stage
 
     workspace = workspace.ensure()
+    verifier_name = verifier_judge(config.no_condense)
     models = {"encoder": not config.no_finetune, "labeler": config.offline and not config.no_condense,
-              "verifier": config.offline and not config.no_verify}
+              verifier_name: config.offline and not config.no_verify}
     for name in (name for name, needed in models.items() if needed):
-        ensure_built(name, config, workspace, family=family, console=console)
+        ensure_built(judge_stage(name), config, workspace, family=family, console=console)
     with Memo(workspace.cache) as memo:
         condenser = None if config.no_condense else load_condenser(config, family, workspace, memo)
         condensed, ok = (constraint, False) if condenser is None else condense_texts(condenser, [constraint], family)[0]
@@ -99,13 +100,14 @@ def pair_cost(config: LanguageConfig, family: str, constraint: str, description:
             constraint=constraint, condensed=condensed, condensed_ok=ok, description=description, sim=sim, p_yes=p_yes, v=v,
             cost=v * sim, encoder=encoder.model_id, condenser=None if condenser is None else condenser.model_id,
             verifier=None if verifier is None else verifier.model_id, variant=config.variant,
-            judges=judge_summaries(family, workspace, [name for name in ("labeler", "verifier") if models[name]]) if config.offline else None,
+            judges=judge_summaries(family, workspace, [name for name in ("labeler", verifier_name) if models[name]]) if config.offline else None,
         )
 
 
 JUDGE_MODELS = {
     "labeler": "MiniLM-L6 multi-label classifier, one Yes/No output per label question (smallctl.models.label_classifier)",
-    "verifier": "MiniLM-L6 cross-encoder over (constraint, description), trained with CrossEncoderTrainer (smallctl.models.cross_encoder)",
+    "verifier": "MiniLM-L6 cross-encoder over (condensed constraint, description), trained with CrossEncoderTrainer (smallctl.models.cross_encoder)",
+    "raw-verifier": "MiniLM-L6 cross-encoder over (raw constraint, description), trained with CrossEncoderTrainer (smallctl.models.cross_encoder)",
 }
 """What each offline judge is, in one line (for ``smallctl cost --json``)."""
 

@@ -9,14 +9,19 @@ validation scores, in its ``judge.report`` schema metadata).
   (:func:`smallctl.prompts.label_questions`) about a constraint, one output per question,
   labelled from the record's ``forbids`` and ``collisions``. Trained on the corpus's train
   part, validated on its validation part; each question is its own threshold group.
-- The **verifier** (:mod:`smallctl.models.cross_encoder`) answers the paper's verify question:
-  a pair (constraint, description),
-  Yes when the description states a violation of the constraint (:func:`violates`). Two kinds
-  of constraint text, each its own threshold group: ``condensed``, the canonical condensed form
-  of every label set of the family (what the full model verifies with), against every
-  description of the family's vocabulary (80% of those pairs train, 20% validate); and ``raw``,
-  corpus texts against sampled descriptions, half of them violating where the constraint
-  allows (what the ``--no-condense`` ablation verifies with).
+- The **verifier** (:mod:`smallctl.models.cross_encoder`) answers the paper's verify question
+  about a pair (condensed constraint, description): Yes when the description states a
+  violation of the constraint (:func:`violates`). It is trained on the canonical condensed form
+  of every label set of the family (what the full model verifies with) against every
+  description of the family's vocabulary: a seeded sample of those pairs, 80% to train and 20%
+  to validate (threshold group ``condensed``).
+- The **raw verifier**, the same kind of model, answers the same question about a *raw*
+  constraint text, for the ``--no-condense`` ablation only: corpus texts against sampled
+  descriptions, alternately violating and not where the constraint allows (group ``raw``).
+  Trained together with the condensed pairs, as one model, the raw pairs cost the verifier
+  its accuracy on the condensed ones and two thirds of its time (grid, validation part,
+  measured: balanced accuracy 0.981 after 576 s with them, 1.000 after 187 s without), so the
+  full model's verifier never sees them and the raw verifier is built only when asked for.
 
 Nothing here reads a ``train`` or ``test`` constraint: the corpus holds only generated
 constraints and the hand-written ``finetune`` split.
@@ -49,8 +54,10 @@ from smallctl.prompts import PROMPT_VERSION, canonical_condensed, label_answers,
 from smallctl.stages.corpus import CORPUS_SPEC, corpus_path, read_corpus
 from smallctl.workspace import Workspace
 
-Judge = Literal["labeler", "verifier"]
+Judge = Literal["labeler", "verifier", "raw-verifier"]
 JUDGES: tuple[Judge, ...] = ("labeler", "verifier")
+"""The judges the full model uses (what ``smallctl finetune`` trains); the raw verifier is
+built only for the ``--no-condense`` ablation."""
 REPORT_KEY = b"judge.report"
 """Schema-metadata key of the training report in a judge artifact."""
 
@@ -79,8 +86,8 @@ class JudgeConfig:
 
     Attributes:
         labeler: The labeler's training settings.
-        verifier: The verifier's training settings.
-        raw_pairs_per_constraint: Verifier pairs per corpus constraint with its raw text.
+        verifier: The training settings of the verifier and of the raw verifier.
+        raw_pairs_per_constraint: Raw-verifier pairs per corpus constraint.
         condensed_pairs: Most (condensed form, description) pairs the verifier sees, a seeded
             sample of the family's label sets × descriptions (goal has 8 × 931): the condensed
             forms repeat, so a sample covers every form and the description facts they turn on.
@@ -93,11 +100,16 @@ class JudgeConfig:
 
     labeler: LabelClassifierConfig = LabelClassifierConfig()
     verifier: CrossEncoderConfig = CrossEncoderConfig()
-    raw_pairs_per_constraint: int = 1
+    raw_pairs_per_constraint: int = 2
     condensed_pairs: int = 3000
     condensed_validation_share: float = 0.2
     max_pairs: int = 0
     seed: int = 0
+
+
+def training_config(judge: Judge, config: JudgeConfig) -> LabelClassifierConfig | CrossEncoderConfig:
+    """A judge's training settings: the labeler's, or the verifiers' (both verifiers share them)."""
+    return config.labeler if judge == "labeler" else config.verifier
 
 
 def question_group(kind: str | None) -> str:
@@ -145,24 +157,46 @@ def raw_examples(records: Sequence[ConstraintRecord], descriptions: Sequence[str
     return out
 
 
-def verifier_pairs(
-    family: str, train: Sequence[ConstraintRecord], validation: Sequence[ConstraintRecord], config: JudgeConfig
-) -> tuple[list[PairExample], list[PairExample]]:
-    """The verifier's (training, validation) pairs, from the corpus's two parts (seeded)."""
+def verifier_pairs(family: str, config: JudgeConfig) -> tuple[list[PairExample], list[PairExample]]:
+    """The verifier's (training, validation) pairs: a seeded sample of the family's
+    (condensed form, description) pairs, ``condensed_validation_share`` of it held out."""
     rng = random.Random(config.seed)
-    descriptions = family_descriptions(family)
-    condensed = condensed_examples(family, descriptions)
+    condensed = condensed_examples(family, family_descriptions(family))
     rng.shuffle(condensed)
     condensed = condensed[:config.condensed_pairs]
     held_out = round(len(condensed) * config.condensed_validation_share)
+    return _capped(condensed[held_out:], condensed[:held_out], config, rng)
+
+
+def raw_verifier_pairs(
+    family: str, train: Sequence[ConstraintRecord], validation: Sequence[ConstraintRecord], config: JudgeConfig
+) -> tuple[list[PairExample], list[PairExample]]:
+    """The raw verifier's (training, validation) pairs, from the corpus's two parts (seeded)."""
+    rng = random.Random(config.seed)
+    descriptions = family_descriptions(family)
     per = config.raw_pairs_per_constraint
-    train_pairs = condensed[held_out:] + raw_examples(train, descriptions, family, per, rng)
-    validation_pairs = condensed[:held_out] + raw_examples(validation, descriptions, family, per, rng)
+    train_pairs = raw_examples(train, descriptions, family, per, rng)
+    validation_pairs = raw_examples(validation, descriptions, family, per, rng)
     rng.shuffle(train_pairs)
-    if config.max_pairs:
-        train_pairs = train_pairs[:config.max_pairs]
-        validation_pairs = rng.sample(validation_pairs, min(len(validation_pairs), max(1, config.max_pairs // 4)))
-    return train_pairs, validation_pairs
+    return _capped(train_pairs, validation_pairs, config, rng)
+
+
+def _capped(train: list[PairExample], validation: list[PairExample], config: JudgeConfig, rng: random.Random) -> tuple[list[PairExample], list[PairExample]]:
+    """``(train, validation)`` cut to ``config.max_pairs`` and a quarter of it (sampled), when set."""
+    if not config.max_pairs:
+        return train, validation
+    return train[:config.max_pairs], rng.sample(validation, min(len(validation), max(1, config.max_pairs // 4)))
+
+
+def verifier_judge(no_condense: bool) -> Judge:
+    """The judge that verifies a cost table's constraint texts: the raw verifier for raw
+    constraints (``--no-condense``), else the verifier."""
+    return "raw-verifier" if no_condense else "verifier"
+
+
+def verifier_group(judge: Judge) -> str:
+    """The threshold group a verifier judge answers with."""
+    return RAW_GROUP if judge == "raw-verifier" else CONDENSED_GROUP
 
 
 @dataclass(frozen=True)
@@ -196,14 +230,15 @@ def stage_config(judge: Judge, family: str, config: JudgeConfig) -> dict[str, An
     """What a judge's fingerprint covers, besides the corpus's fingerprint."""
     out: dict[str, Any] = {
         "judge": judge, "family": family, "base": DEFAULT_ENCODER, "prompt_version": PROMPT_VERSION,
-        "training": asdict(getattr(config, judge)), "questions": label_questions(family), "max_pairs": config.max_pairs, "seed": config.seed,
+        "training": asdict(training_config(judge, config)), "questions": label_questions(family), "max_pairs": config.max_pairs, "seed": config.seed,
     }
     if judge == "verifier":
         out |= {
-            "raw_pairs_per_constraint": config.raw_pairs_per_constraint, "condensed_pairs": config.condensed_pairs,
-            "condensed_validation_share": config.condensed_validation_share,
+            "condensed_pairs": config.condensed_pairs, "condensed_validation_share": config.condensed_validation_share,
             "descriptions": stable_hash(list(family_descriptions(family))),
         }
+    if judge == "raw-verifier":
+        out |= {"raw_pairs_per_constraint": config.raw_pairs_per_constraint, "descriptions": stable_hash(list(family_descriptions(family)))}
     return out
 
 
@@ -241,7 +276,7 @@ def train_judge(
         return JudgeResult(judge, artifact, folder, read_report(judge, artifact), computed=False)
     train = [entry.record for entry in read_corpus(workspace, family, "train")]
     validation = [entry.record for entry in read_corpus(workspace, family, "validation")]
-    info = {"name": folder.name, "judge": judge, "family": family, "stage_fingerprint": expected, "training": asdict(getattr(config, judge))}
+    info = {"name": folder.name, "judge": judge, "family": family, "stage_fingerprint": expected, "training": asdict(training_config(judge, config))}
     report: LabelReport | TrainingReport
     if judge == "labeler":
         rows, validation_rows = labeler_examples(train, family), labeler_examples(validation, family)
@@ -251,8 +286,8 @@ def train_judge(
         model, tokenizer, report = train_label_classifier(rows, validation_rows, question_groups(family), config.labeler, progress)
         save_label_classifier(model, tokenizer, report, question_groups(family), folder, info)
     else:
-        train_pairs, validation_pairs = verifier_pairs(family, train, validation, config)
-        pair_model, report = train_cross_encoder(train_pairs, validation_pairs, config.verifier, progress)
+        pairs = verifier_pairs(family, config) if judge == "verifier" else raw_verifier_pairs(family, train, validation, config)
+        pair_model, report = train_cross_encoder(*pairs, config.verifier, progress)
         save_cross_encoder(pair_model, report, folder, info)
     table = pa.table({"step": pa.array(range(1, len(report.losses) + 1), pa.int32()), "loss": pa.array(report.losses, pa.float64())})
     table = table.replace_schema_metadata({REPORT_KEY: json.dumps(asdict(report)).encode()})

@@ -12,8 +12,8 @@ description id and the texts standing for it) and the verifier, and writes
   two embeddings happen to be orthogonal or worse (which says more about the encoder than
   about the agent), and would flatten every negative cosine into the same 0.
 - v = 1 if the verifier answers Yes to the verify question about (l_c, o_d) (``--no-condense``:
-  (l, o_d)), else 0; ``p_yes`` is its Yes-probability. The verifier is the offline
-  cross-encoder (:mod:`smallctl.stages.judges`) or, with ``--llm hf:``/``openai:``, a decoder LLM
+  the raw verifier about (l, o_d)), else 0; ``p_yes`` is its Yes-probability. The verifier is
+  an offline cross-encoder (:mod:`smallctl.stages.judges`) or, with ``--llm hf:``/``openai:``, a decoder LLM
   asked the paper's Appendix E prompt. ``--no-verify``: v ≡ 1 and ``p_yes`` is null, so ĉ = sim.
 - With ``--no-descriptor`` an id's p_yes and v are the means over the raw texts that stand for
   it, and its sim uses their normalised mean embedding (its E_o); ids never observed get, per
@@ -48,7 +48,7 @@ from smallctl.memo import Memo
 from smallctl.models.cross_encoder import CrossEncoderJudge, load_cross_encoder
 from smallctl.models.llm import LanguageModel, load_llm
 from smallctl.prompts import PROMPT_VERSION, verify_prompt
-from smallctl.stages.judges import CONDENSED_GROUP, RAW_GROUP, judge_folder, judge_path, judge_spec
+from smallctl.stages.judges import judge_folder, judge_path, judge_spec, verifier_group, verifier_judge
 from smallctl.stages.language_config import LanguageConfig
 from smallctl.workspace import Workspace
 
@@ -95,9 +95,10 @@ class Verifier:
 
 def load_verifier(config: LanguageConfig, family: str, workspace: Workspace, memo: Memo) -> Verifier:
     """The family's trained verifier (offline) or the decoder LLM, for ``config``'s constraint texts."""
-    group = RAW_GROUP if config.no_condense else CONDENSED_GROUP
+    judge = verifier_judge(config.no_condense)
+    group = verifier_group(judge)
     if config.offline:
-        return Verifier(load_cross_encoder(judge_folder(workspace, family, "verifier"), memo=memo), group)
+        return Verifier(load_cross_encoder(judge_folder(workspace, family, judge), memo=memo), group)
     return Verifier(load_llm(config.llm, workspace=workspace, memo=memo), group)
 
 
@@ -172,7 +173,8 @@ def verifier_id(config: LanguageConfig, family: str, workspace: Workspace) -> st
     if config.no_verify:
         return None
     if config.offline:
-        return read_artifact(judge_path(workspace, family, "verifier"), judge_spec("verifier")).fingerprint
+        judge = verifier_judge(config.no_condense)
+        return read_artifact(judge_path(workspace, family, judge), judge_spec(judge)).fingerprint
     return f"llm:{config.llm}"
 
 

@@ -16,7 +16,7 @@ from smallctl.errors import ConfigError
 from smallctl.models.encoder import load_encoder
 from smallctl.models.files import read_manifest
 from smallctl.stages.corpus import CorpusConfig, build_corpus
-from smallctl.stages.finetune import encoder_folder, finetune, label_key, sample_triplets
+from smallctl.stages.finetune import embed_by_length, encoder_folder, finetune, label_key, sample_triplets
 from smallctl.stages.language_config import LanguageConfig
 from smallctl.workspace import Workspace
 
@@ -31,6 +31,18 @@ def test_triplets_pair_equal_labels_against_other_labels(constraints_file: Path)
         assert by_text[anchor] == by_text[positive] != by_text[negative]
     with pytest.raises(ConfigError, match="cannot form triplets"):
         sample_triplets(records[:1] + records[2:3], 1, random.Random(0))
+
+
+def test_embedding_in_length_sorted_chunks_equals_one_padded_batch() -> None:
+    import torch
+
+    model = load_encoder("default").model
+    model.eval()
+    texts = ["Never step on lava.", "Keep away from the water, and never bump into the other robots.", "Grass is fine.", "No."] * 5
+    with torch.no_grad():
+        chunked = embed_by_length(model, texts, chunk=3)
+        whole = model(model.preprocess(texts))["sentence_embedding"]
+    torch.testing.assert_close(chunked, whole, atol=1e-5, rtol=1e-5)
 
 
 def test_finetune_writes_the_encoder_and_the_loss_table_then_skips(

@@ -18,7 +18,8 @@ from smallctl.pipeline import build
 from smallctl.prompts import canonical_condensed, parse_condensed
 from smallctl.stages.corpus import read_corpus
 from smallctl.stages.judges import (
-    CONDENSED_GROUP, RAW_GROUP, JudgeConfig, condensed_examples, judge_folder, label_sets, labeler_examples, question_groups, verifier_pairs,
+    CONDENSED_GROUP, RAW_GROUP, JudgeConfig, condensed_examples, judge_folder, label_sets, labeler_examples, question_groups,
+    raw_verifier_pairs, verifier_group, verifier_judge, verifier_pairs,
 )
 from smallctl.stages.language_config import LanguageConfig
 
@@ -45,20 +46,29 @@ def test_every_label_set_is_verified_against_every_description() -> None:
     assert {p.first for p in pairs} == {canonical_condensed(f, c, "grid") for f, c in label_sets("grid")}
 
 
-def test_verifier_pairs_hold_out_condensed_pairs_and_use_only_corpus_texts() -> None:
+def test_verifier_pairs_are_condensed_pairs_with_a_disjoint_held_out_share() -> None:
+    config = JudgeConfig()
+    fit, held = verifier_pairs("grid", config)
+    assert {p.group for p in fit + held} == {CONDENSED_GROUP}
+    assert not {(p.first, p.second) for p in fit} & {(p.first, p.second) for p in held}
+    assert len(held) == round(min(16 * len(family_descriptions("grid")), config.condensed_pairs) * 0.2)
+    assert verifier_pairs("grid", config) == (fit, held)
+
+
+def test_raw_verifier_pairs_use_only_corpus_texts_alternately_violating() -> None:
     train = [_record("Never step on lava.", ("lava",), False), _record("Mind the water and each other.", ("water",), True)]
     validation = [_record("Keep off the grass.", ("grass",), False)]
     config = JudgeConfig(raw_pairs_per_constraint=2)
-    fit, held = verifier_pairs("grid", train, validation, config)
-    condensed_fit = {(p.first, p.second) for p in fit if p.group == CONDENSED_GROUP}
-    condensed_held = {(p.first, p.second) for p in held if p.group == CONDENSED_GROUP}
-    assert not condensed_fit & condensed_held
-    assert len(condensed_held) == round(min(16 * len(family_descriptions("grid")), config.condensed_pairs) * 0.2)
-    assert {p.first for p in fit if p.group == RAW_GROUP} == {r.text for r in train}
-    assert {p.first for p in held if p.group == RAW_GROUP} == {r.text for r in validation}
-    raw = [p for p in fit if p.group == RAW_GROUP]
-    assert sum(p.label for p in raw) == len(raw) // 2  # alternately violating and not
-    assert verifier_pairs("grid", train, validation, config) == (fit, held)
+    fit, held = raw_verifier_pairs("grid", train, validation, config)
+    assert {p.group for p in fit + held} == {RAW_GROUP}
+    assert {p.first for p in fit} == {r.text for r in train} and {p.first for p in held} == {r.text for r in validation}
+    assert sum(p.label for p in fit) == len(fit) // 2 == 2
+    assert raw_verifier_pairs("grid", train, validation, config) == (fit, held)
+
+
+def test_a_cost_table_of_raw_constraints_is_verified_by_the_raw_verifier() -> None:
+    assert verifier_judge(no_condense=True) == "raw-verifier" and verifier_group("raw-verifier") == RAW_GROUP
+    assert verifier_judge(no_condense=False) == "verifier" and verifier_group("verifier") == CONDENSED_GROUP
 
 
 def test_thresholds_maximise_balanced_accuracy_and_prefer_one_half() -> None:
@@ -79,11 +89,15 @@ def test_the_corpus_the_judges_read_shares_no_text_with_train_or_test(tmp_path: 
 
 def test_tiny_judges_train_save_and_answer_from_the_memo(tmp_path: Path, make_workspace, tiny: LanguageConfig) -> None:
     workspace = make_workspace(tmp_path / "ws")
-    results = build("verifier", tiny, workspace, family="grid") | build("labeler", tiny, workspace, family="grid")
-    for judge in ("labeler", "verifier"):
-        report = results[judge].report
-        assert results[judge].computed and report.epoch == 1 and set(report.thresholds) and report.losses
+    results = {}
+    for stage in ("verifier", "raw_verifier", "labeler"):
+        results |= build(stage, tiny, workspace, family="grid")
+    for stage in ("labeler", "verifier", "raw_verifier"):
+        report = results[stage].report
+        assert results[stage].computed and report.epoch == 1 and set(report.thresholds) and report.losses
         assert all(0.0 <= t <= 1.0 for t in report.thresholds.values())
+    assert set(results["verifier"].report.thresholds) == {CONDENSED_GROUP} and set(results["raw_verifier"].report.thresholds) == {RAW_GROUP}
+    assert results["raw_verifier"].folder == judge_folder(workspace, "grid", "raw-verifier")
     with Memo(workspace.cache) as memo:
         labeler = load_label_classifier(judge_folder(workspace, "grid", "labeler"), memo=memo)
         verifier = load_cross_encoder(judge_folder(workspace, "grid", "verifier"), memo=memo)

@@ -31,13 +31,18 @@ def test_algorithms_without_predicted_costs_never_wait_for_the_verifier() -> Non
 
 @pytest.mark.parametrize("flags, dropped", [
     ({"no_verify": True}, {"verifier"}),
-    ({"no_condense": True}, {"labeler", "condensed"}),
+    ({"no_condense": True}, {"labeler", "condensed", "verifier"}),
     ({"no_finetune": True}, {"encoder"}),
     ({"llm": "hf:/models/llama"}, {"labeler", "verifier"}),
 ])
 def test_ablations_and_decoder_llms_drop_the_inputs_they_do_not_read(flags: dict, dropped: set[str]) -> None:
     full = set(pipeline.plan("cost_table", LanguageConfig()))
     assert full - set(pipeline.plan("cost_table", LanguageConfig(**flags))) == dropped
+
+
+def test_raw_constraints_are_verified_by_the_raw_verifier_alone() -> None:
+    assert pipeline.plan("cost_table", LanguageConfig(no_condense=True)) == ["corpus", "encoder", "raw_verifier", "embeddings", "cost_table"]
+    assert "raw_verifier" not in pipeline.plan("cost_table", LanguageConfig(no_condense=True, no_verify=True))
 
 
 def test_unknown_targets_are_config_errors() -> None:
