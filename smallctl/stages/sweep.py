@@ -1,10 +1,10 @@
 """The ``sweep`` stage: run every run of a sweep spec that is not complete yet, and record them.
 
 :func:`run_sweep` plans the spec's runs (:mod:`smallctl.sweep.plan`), copies in every run it
-lacks that another sweep of the workspace has complete (:func:`adopt_runs`: a run's key is a
-digest of its whole config, so the same key is the same run), reconciles the
+lacks that another sweep of the workspace has complete and fresh (:func:`adopt_runs`: a run's
+key is a digest of its whole config, so the same key is the same run), reconciles the
 sweep's state with its run folders, sets aside every run folder that is *stale* (see
-:func:`stale_runs`: trained on another cost table or by other training code) so that run
+:func:`staleness`: trained on another cost table or by other training code) so that run
 starts afresh, builds the cost table of every (env, variant) the remaining runs use (once,
 here, before any worker starts, so parallel workers never build the same table), then
 schedules the runs on the executor (:mod:`smallctl.sweep.scheduler`). Its summary is
@@ -62,14 +62,19 @@ def prepare_cost_tables(runs: Sequence[PlannedRun], workspace: Workspace, consol
         load_cost_model(workspace, env, variant, with_costs=with_costs, console=console)
 
 
-def stale_runs(runs: Sequence[PlannedRun], folder: SweepFolder, workspace: Workspace, console: Console | None) -> dict[str, str]:
-    """Run key → why, for every run whose folder was trained on another cost table or by other code.
+StaleJudge = Callable[[PlannedRun, Path], "str | None"]
+"""Says why a run folder of a planned run is stale, or None when it is fresh."""
+
+
+def staleness(workspace: Workspace, console: Console | None) -> StaleJudge:
+    """A judge of run folders: why a run folder was trained on another cost table or by other
+    code than a run of its config started now would be, or None.
 
     A run folder records the digest of the cost table it trained on and the fingerprint of the
-    training code (:func:`~smallctl.hashing.training_code_fingerprint`); a run is stale when
-    either differs from what a run started now would record, or when it recorded none (a run
-    of an older smallctl). Run folders without a ``config.json`` have nothing to judge. The
-    cost tables of the judged runs are built first if missing.
+    training code (:func:`~smallctl.hashing.training_code_fingerprint`); it is stale when either
+    differs from what a run started now would record, or when it recorded none (a run of an
+    older smallctl). A folder without a ``config.json`` has nothing to judge. The cost tables
+    of the judged runs are built first if missing, each digest once.
     """
     from smallctl.hashing import training_code_fingerprint
     from smallctl.train.environment import resolve_cost_model
@@ -78,29 +83,36 @@ def stale_runs(runs: Sequence[PlannedRun], folder: SweepFolder, workspace: Works
 
     code = training_code_fingerprint()
     digests: dict[tuple[str, str, str], str] = {}
-    out: dict[str, str] = {}
-    for run in runs:
-        run_dir = folder.run_dir(run.key)
+
+    def judge(run: PlannedRun, run_dir: Path) -> str | None:
         if not (run_dir / "config.json").is_file():
-            continue
+            return None
         saved = RunFolder.open(run_dir).read_config()
         table = (run.config.env, run.config.cost_variant, run.config.spec.cost)
         if table not in digests:
             digests[table] = cost_model_digest(resolve_cost_model(run.config, workspace, console))
         if saved.get("cost_model", {}).get("digest") != digests[table]:
-            out[run.key] = f"its {run.config.env}/{run.config.cost_variant} cost table changed since it was trained"
-        elif saved.get("code") != code:
-            out[run.key] = "the training code changed since it was trained" if "code" in saved else "it recorded no training-code fingerprint (an older smallctl)"
-    return out
+            return f"its {run.config.env}/{run.config.cost_variant} cost table changed since it was trained"
+        if saved.get("code") != code:
+            return "the training code changed since it was trained" if "code" in saved else "it recorded no training-code fingerprint (an older smallctl)"
+        return None
+
+    return judge
 
 
-def adopt_runs(runs: Sequence[PlannedRun], folder: SweepFolder) -> dict[str, str]:
+def stale_runs(runs: Sequence[PlannedRun], folder: SweepFolder, judge: StaleJudge) -> dict[str, str]:
+    """Run key → why, for every run of ``folder`` that ``judge`` finds stale."""
+    reasons = {run.key: judge(run, folder.run_dir(run.key)) for run in runs}
+    return {key: why for key, why in reasons.items() if why is not None}
+
+
+def adopt_runs(runs: Sequence[PlannedRun], folder: SweepFolder, judge: StaleJudge) -> dict[str, str]:
     """Copy into ``folder`` every run of ``runs`` it has no folder for and another sweep beside
-    it has complete; return run key → the sweep it came from.
+    it has complete and fresh (``judge`` finds it not stale); return run key → the sweep it
+    came from.
 
     Each copy is made under a temporary name and renamed into place, so an interrupted copy
-    never looks like a run. Whether the copy is still fresh is :func:`stale_runs`' to judge,
-    as for any run folder.
+    never looks like a run.
     """
     others = sorted(p for p in folder.path.parent.iterdir() if p.is_dir() and p != folder.path) if folder.path.parent.is_dir() else []
     adopted: dict[str, str] = {}
@@ -108,7 +120,8 @@ def adopt_runs(runs: Sequence[PlannedRun], folder: SweepFolder) -> dict[str, str
         target = folder.run_dir(run.key)
         if target.exists():
             continue
-        source = next((p / "runs" / run.key for p in others if is_complete(run, p / "runs" / run.key)), None)
+        candidates = (p / "runs" / run.key for p in others)
+        source = next((c for c in candidates if is_complete(run, c) and judge(run, c) is None), None)
         if source is None:
             continue
         partial = target.with_name(f"{target.name}.copying")
@@ -150,27 +163,27 @@ def run_sweep(
     console: Console | None = None,
     target: str = DEFAULT_TARGET,
     prepare: Callable[[Sequence[PlannedRun], Workspace, Console | None], None] = prepare_cost_tables,
-    stale: Callable[[Sequence[PlannedRun], SweepFolder, Workspace, Console | None], Mapping[str, str]] = stale_runs,
+    judge: Callable[[Workspace, Console | None], StaleJudge] = staleness,
 ) -> SweepResult:
     """Run every incomplete or stale run of ``spec`` on ``executor`` (see the module docstring).
 
     ``launch`` (e.g. the command line and git commit) is recorded in ``sweep.json``;
     ``target`` is the ``module:function`` workers train with, ``prepare`` builds what the
-    runs need first and ``stale`` says which run folders to set aside (all replaceable for
-    tests).
+    runs need first and ``judge`` makes the judge of which run folders are stale (all
+    replaceable for tests).
     """
     workspace = workspace.ensure()
     runs = plan_runs(spec)
     folder = SweepFolder.of(workspace, spec.name).ensure()
     with folder.lock():
         state = SweepState.load(folder)
-        adopted = adopt_runs(runs, folder)
+        is_stale = judge(workspace, console)
+        adopted = adopt_runs(runs, folder, is_stale)
         for key, source in adopted.items():
             on_event(f"[green]reused[/] {key}: complete in sweep {source} (the same config, hence the same key)")
-        for key, why in stale(runs, folder, workspace, console).items():
+        for key, why in stale_runs(runs, folder, is_stale).items():
             moved = set_aside(folder.run_dir(key))
             state.records.pop(key, None)  # its numbers were of the old run
-            adopted.pop(key, None)
             on_event(f"[yellow]rerun[/] {key}: {why} (its old folder is now {moved.name})")
         state.reconcile(folder, runs)
         started = time.monotonic()

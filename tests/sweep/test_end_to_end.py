@@ -49,6 +49,15 @@ def test_a_real_sweep_then_its_report(tmp_path, capsys, cost_tables):
     assert sorted(p.name for p in (tmp_path / "sweeps" / "again" / "runs").iterdir()) == sorted(r["key"] for r in state["runs"])
     assert json.loads((tmp_path / "sweeps" / "again" / "sweep.json").read_text())["launch"]["reused"] == {r["key"]: "tiny" for r in state["runs"]}
 
+    # A stale copy is never reused: a third sweep passes over the tampered run of "again" and copies it from "tiny".
+    tampered = tmp_path / "sweeps" / "again" / "runs" / state["runs"][0]["key"]
+    (tampered / "config.json").write_text(json.dumps({**json.loads((tampered / "config.json").read_text()), "code": "other code"}))
+    code, out, err = run([*ws, "sweep", "--name", "third", *GRID], capsys)
+    said = " ".join(out.split())
+    assert code == 0 and "starting" not in said and "rerun" not in said, out + err
+    assert json.loads((tmp_path / "sweeps" / "third" / "sweep.json").read_text())["launch"]["reused"] == {
+        state["runs"][0]["key"]: "tiny", state["runs"][1]["key"]: "again"}
+
     # A run trained by other code, and one trained on another cost table, are rerun afresh; the old folders stay aside.
     first, second = (folder / "runs" / r["key"] for r in state["runs"])
     for run_dir, field, value in ((first, "code", "other code"), (second, "cost_model", {"digest": "another table"})):
