@@ -138,7 +138,10 @@ def embed_by_length(model: Any, texts: Sequence[str], chunk: int = EMBED_CHUNK) 
 
     One padded batch of a round's texts was 1.73 times their real tokens (grid, 20 rounds,
     measured); length-sorted chunks of 16 are 1.14 times. Padding is masked in attention and in
-    mean pooling, so the embeddings are the same either way, and the step is cheaper.
+    mean pooling, so the embeddings are the same either way. The gain is smaller than the
+    tokens saved, since small matrix products use two cores less well: a round's forward pass
+    took 0.61-0.68 s against 0.77 s, its backward pass about the same (1.0 s; 10 rounds each,
+    2 cores, measured).
     """
     import torch
 
