@@ -89,8 +89,9 @@ class JudgeConfig:
         verifier: The training settings of the verifier and of the raw verifier.
         raw_pairs_per_constraint: Raw-verifier pairs per corpus constraint.
         condensed_pairs: Most (condensed form, description) pairs the verifier sees, a seeded
-            sample of the family's label sets × descriptions (goal has 8 × 931): the condensed
-            forms repeat, so a sample covers every form and the description facts they turn on.
+            sample of the family's label sets × descriptions (grid has 16 × 209, so all of
+            them; goal 8 × 931). On goal's validation pairs 3,000 gave balanced accuracy 0.955
+            after 224 s of training, 6,000 gave 0.990 after 431 s (2 cores, measured).
         condensed_validation_share: Share of those pairs held out to validate the verifier.
         max_pairs: Most training examples per judge (constraints for the labeler, pairs for the
             verifier; a seeded sample, 0 keeps all), and a quarter of that for validation; for
@@ -101,7 +102,7 @@ class JudgeConfig:
     labeler: LabelClassifierConfig = LabelClassifierConfig()
     verifier: CrossEncoderConfig = CrossEncoderConfig()
     raw_pairs_per_constraint: int = 2
-    condensed_pairs: int = 3000
+    condensed_pairs: int = 6000
     condensed_validation_share: float = 0.2
     max_pairs: int = 0
     seed: int = 0
