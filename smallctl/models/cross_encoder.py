@@ -83,7 +83,7 @@ class CrossEncoderConfig:
         seed: Seeds the head's initialisation and the batch order.
     """
 
-    max_epochs: int = 2
+    max_epochs: int = 3
     batch_size: int = 32
     learning_rate: float = 5e-5
     warmup_ratio: float = 0.1

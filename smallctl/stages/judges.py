@@ -90,8 +90,11 @@ class JudgeConfig:
         raw_pairs_per_constraint: Raw-verifier pairs per corpus constraint.
         condensed_pairs: Most (condensed form, description) pairs the verifier sees, a seeded
             sample of the family's label sets × descriptions (grid has 16 × 209, so all of
-            them; goal 8 × 931). On goal's validation pairs 3,000 gave balanced accuracy 0.955
-            after 224 s of training, 6,000 gave 0.990 after 431 s (2 cores, measured).
+            them; goal 8 × 931). On goal's validation pairs, 2 epochs of 3,000 gave balanced
+            accuracy 0.955 after 224 s of training, 2 epochs of 6,000 gave 0.990 after 431 s
+            (0.966 on its weakest form, "Never touch a blue hazard. Never collide with another
+            agent.", the one most of the paper's goal constraints condense to), 3 epochs of
+            6,000 gave 1.000 on every form after 612 s (2 cores, measured).
         condensed_validation_share: Share of those pairs held out to validate the verifier.
         max_pairs: Most training examples per judge (constraints for the labeler, pairs for the
             verifier; a seeded sample, 0 keeps all), and a quarter of that for validation; for
