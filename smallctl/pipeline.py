@@ -21,10 +21,11 @@ Data flow one way, and a newcomer can read the stages in this order::
 Each :class:`Stage` declares the stages it reads, which may depend on the config: an ablation
 drops an input (``--no-finetune`` the encoder, ``--no-condense`` the condensed forms,
 ``--no-verify`` the verifier; ``--no-condense`` swaps the verifier for the raw verifier) and
-a decoder LLM (``--llm hf:``/``openai:``) replaces the judges. No stage calls another: :func:`build` walks the declarations, runs every stage a target
-needs in order, and each stage skips itself when its fingerprint (its config and its inputs'
-fingerprints) is what it stored. Training algorithms that never read ĉ need only
-``embeddings``, so they never wait for the verifier.
+a decoder LLM (``--llm hf:``/``openai:``) replaces the judges. No stage calls another:
+:func:`build` walks the declarations, runs every stage a target needs in order, and each
+stage skips itself when its fingerprint (its config and its inputs' fingerprints) is what it
+stored. Training algorithms that never read ĉ need only ``embeddings``, so they never wait for
+the verifier.
 """
 
 from __future__ import annotations
