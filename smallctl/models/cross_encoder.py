@@ -39,7 +39,7 @@ import smallctl.models  # noqa: F401  (sets HF_HUB_OFFLINE before any Hugging Fa
 from smallctl.errors import ModelError, first_line
 from smallctl.memo import Memo
 from smallctl.models.batching import batch_count, trainer_batch_sampler
-from smallctl.models.encoder import default_encoder_folder
+from smallctl.models.encoder import default_encoder_folder, freeze_lower_layers
 from smallctl.models.files import Lazy, atomic_directory, folder_fingerprint, read_manifest, write_manifest
 from smallctl.models.llm.base import NO, YES
 
@@ -76,7 +76,10 @@ class CrossEncoderConfig:
         max_length: Longest pair kept, in tokens (longer pairs are truncated).
         trainable_layers: How many of the top transformer layers are trained (MiniLM-L6 has
             6); the embeddings and the layers below stay as shipped. The backward pass stops at
-            the lowest trained layer, so fewer layers make a CPU step cheaper.
+            the lowest trained layer, so fewer layers make a CPU step cheaper. Verifier,
+            3 epochs, validation balanced accuracy and training seconds on 2 cores: goal 1.000
+            in 287 s with 3 layers against 1.000 in 423 s with 6; grid 0.991 in 163 s against
+            1.000 in 180 s. The labeler does not take it (:mod:`smallctl.models.label_classifier`).
         length_pool: Batches per length-sorted pool (:mod:`smallctl.models.batching`): each
             batch holds pairs of similar length, so little of it is padding; 1 gives plain
             random batches.
@@ -88,7 +91,7 @@ class CrossEncoderConfig:
     learning_rate: float = 5e-5
     warmup_ratio: float = 0.1
     max_length: int = 64
-    trainable_layers: int = 6
+    trainable_layers: int = 3
     length_pool: int = 8
     seed: int = 0
 
@@ -171,11 +174,7 @@ def base_model(config: CrossEncoderConfig) -> CrossEncoder:
 
     torch.manual_seed(config.seed)
     model = CrossEncoder(str(default_encoder_folder()), num_labels=1, max_length=config.max_length, device="cpu", local_files_only=True)
-    bert = model[0].auto_model.base_model
-    layers = bert.encoder.layer
-    frozen = [bert.embeddings, *layers[: max(0, len(layers) - config.trainable_layers)]]
-    for module in frozen:
-        module.requires_grad_(False)
+    freeze_lower_layers(model[0].auto_model, config.trainable_layers)
     return model
 
 

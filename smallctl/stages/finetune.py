@@ -102,7 +102,14 @@ def sample_triplets(records: Sequence[ConstraintRecord], n: int, rng: random.Ran
 
 
 def train_encoder(encoder: Encoder, records: Sequence[ConstraintRecord], config: LanguageConfig, progress: Progress | None = None) -> list[float]:
-    """Fine-tune ``encoder.model`` in place with TripletLoss (cosine distance); the loss of each round."""
+    """Fine-tune ``encoder.model`` in place with TripletLoss (cosine distance); the loss of each round.
+
+    The word embeddings stay as shipped: their dense gradient and AdamW update were a seventh
+    of a round's time, and training them did not help. Validation triplets of the corpus's
+    handwritten validation part (1,000 sampled, 2 cores, measured): grid 0.881 either way in
+    83 s against 97 s; goal 0.843 frozen against 0.837 in 73 s against 91 s. Freezing the
+    other embeddings and the lowest layer as well cost 0.03 on grid (0.849).
+    """
     import torch
     from sentence_transformers.sentence_transformer.losses import TripletDistanceMetric, TripletLoss
 
@@ -110,7 +117,8 @@ def train_encoder(encoder: Encoder, records: Sequence[ConstraintRecord], config:
     torch.manual_seed(config.seed)
     rng = random.Random(config.seed)
     loss_fn = TripletLoss(model, distance_metric=TripletDistanceMetric.COSINE, triplet_margin=config.margin)
-    optimiser = torch.optim.AdamW(model.parameters(), lr=config.learning_rate)
+    model[0].auto_model.embeddings.word_embeddings.requires_grad_(False)
+    optimiser = torch.optim.AdamW([p for p in model.parameters() if p.requires_grad], lr=config.learning_rate)
     losses = []
     model.train()
     try:

@@ -7,7 +7,7 @@ import pytest
 
 from smallctl.errors import ModelError
 from smallctl.memo import Memo
-from smallctl.models.encoder import DEFAULT_ENCODER, Encoder, load_encoder
+from smallctl.models.encoder import DEFAULT_ENCODER, Encoder, default_encoder_folder, freeze_lower_layers, load_encoder
 
 
 @pytest.fixture(scope="module")
@@ -66,3 +66,16 @@ def test_bad_encoder_paths_are_one_line_model_errors(tmp_path):
         with pytest.raises(ModelError) as caught:
             load_encoder(path)
         assert words in str(caught.value) and str(path.resolve()) in str(caught.value) and "\n" not in str(caught.value)
+
+
+@pytest.mark.parametrize("trainable", [0, 2, 6])
+def test_freeze_lower_layers_trains_only_the_top_layers(trainable):
+    from transformers import AutoModelForSequenceClassification
+
+    model = AutoModelForSequenceClassification.from_pretrained(str(default_encoder_folder()), num_labels=2)
+    freeze_lower_layers(model, trainable)
+    bert = model.base_model
+    trained = [any(p.requires_grad for p in layer.parameters()) for layer in bert.encoder.layer]
+    assert trained == [False] * (6 - trainable) + [True] * trainable
+    assert not any(p.requires_grad for p in bert.embeddings.parameters())
+    assert all(p.requires_grad for p in model.classifier.parameters())
