@@ -43,13 +43,6 @@ def length_grouped_batches(lengths: Sequence[int], batch_size: int, rng: random.
     return batches
 
 
-def padded_share(lengths: Sequence[int], batches: Sequence[Sequence[int]]) -> float:
-    """Padded tokens over real tokens when each batch is padded to its longest item (1.0: none)."""
-    real = sum(lengths)
-    padded = sum(max(lengths[i] for i in batch) * len(batch) for batch in batches if batch)
-    return padded / real if real else 1.0
-
-
 def batch_count(items: int, batch_size: int, pool: int) -> int:
     """How many batches :func:`length_grouped_batches` makes of ``items`` items."""
     size = batch_size * pool

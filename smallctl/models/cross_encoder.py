@@ -76,10 +76,8 @@ class CrossEncoderConfig:
         max_length: Longest pair kept, in tokens (longer pairs are truncated).
         trainable_layers: How many of the top transformer layers are trained (MiniLM-L6 has
             6); the embeddings and the layers below stay as shipped. The backward pass stops at
-            the lowest trained layer, so fewer layers make a CPU step cheaper. Verifier,
-            3 epochs, validation balanced accuracy and training seconds on 2 cores: goal 1.000
-            in 287 s with 3 layers against 1.000 in 423 s with 6; grid 0.991 in 163 s against
-            1.000 in 180 s. The labeler does not take it (:mod:`smallctl.models.label_classifier`).
+            the lowest trained layer, so fewer layers make a CPU step cheaper (the verifiers'
+            choice per family: :class:`smallctl.stages.judges.JudgeConfig`).
         length_pool: Batches per length-sorted pool (:mod:`smallctl.models.batching`): each
             batch holds pairs of similar length, so little of it is padding; 1 gives plain
             random batches.
@@ -91,7 +89,7 @@ class CrossEncoderConfig:
     learning_rate: float = 5e-5
     warmup_ratio: float = 0.1
     max_length: int = 64
-    trainable_layers: int = 3
+    trainable_layers: int = 6
     length_pool: int = 8
     seed: int = 0
 

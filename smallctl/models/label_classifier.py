@@ -138,8 +138,8 @@ def train_label_classifier(
     tokenizer = AutoTokenizer.from_pretrained(folder)
     model = AutoModelForSequenceClassification.from_pretrained(folder, num_labels=len(groups), problem_type="multi_label_classification")
     freeze_lower_layers(model, config.trainable_layers)
-    texts = [text for text, _ in train]
-    lengths = [len(ids) for ids in tokenizer(texts, truncation=True, max_length=config.max_length)["input_ids"]]
+    encoded = tokenizer([text for text, _ in train], truncation=True, max_length=config.max_length)
+    lengths = [len(ids) for ids in encoded["input_ids"]]
     answers = torch.tensor([[float(a) for a in row] for _, row in train])
     val_texts = [text for text, _ in validation]
     val_answers = np.array([list(row) for _, row in validation], dtype=bool)
@@ -155,7 +155,7 @@ def train_label_classifier(
     for epoch in range(1, config.max_epochs + 1):
         model.train()
         for batch in length_grouped_batches(lengths, config.batch_size, rng, config.length_pool):
-            features = tokenizer([texts[i] for i in batch], padding=True, truncation=True, max_length=config.max_length, return_tensors="pt")
+            features = tokenizer.pad({key: [column[i] for i in batch] for key, column in encoded.items()}, return_tensors="pt")
             loss = torch.nn.functional.binary_cross_entropy_with_logits(model(**features).logits, answers[batch])
             optimiser.zero_grad(set_to_none=True)
             loss.backward()

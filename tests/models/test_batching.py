@@ -6,7 +6,7 @@ import random
 
 import pytest
 
-from smallctl.models.batching import batch_count, length_grouped_batches, padded_share, trainer_batch_sampler
+from smallctl.models.batching import batch_count, length_grouped_batches, trainer_batch_sampler
 
 
 def _lengths(n: int = 1000) -> list[int]:
@@ -20,6 +20,11 @@ def test_every_item_comes_once_in_as_many_batches_as_counted(n: int, batch_size:
     assert sorted(i for batch in batches for i in batch) == list(range(n))
     assert all(1 <= len(batch) <= batch_size for batch in batches)
     assert len(batches) == batch_count(n, batch_size, pool)
+
+
+def padded_share(lengths: list[int], batches: list[list[int]]) -> float:
+    """Padded tokens over real tokens when each batch is padded to its longest item (1.0: none)."""
+    return sum(max(lengths[i] for i in batch) * len(batch) for batch in batches if batch) / sum(lengths)
 
 
 def test_pools_cut_the_padding_and_one_batch_pools_are_random_batches() -> None:
