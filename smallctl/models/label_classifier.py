@@ -197,9 +197,6 @@ class LabelClassifier:
         groups: The question group of each output, in the order of the label questions.
         thresholds: Per group, the Yes threshold chosen on validation.
         max_length: Longest constraint kept, in tokens.
-        trainable_layers: How many of the top transformer layers are trained (MiniLM-L6 has
-            6); the embeddings and the layers below stay as shipped. Grid validation share of
-            label sets exactly right after 5 epochs: 0.898 with 6 (111 s), 0.751 with 3 (74 s).
         memo: Where answers are memoised, or None.
         misses: How many texts the model itself scored (memo misses).
     """

@@ -88,10 +88,10 @@ class JudgeConfig:
         labeler: The labeler's training settings.
         verifier: The training settings of the verifier and of the raw verifier.
         verifier_layers: (family, layers) pairs: how many of the top transformer layers the
-            family's verifiers train (``trainable_layers``; families not named train all 6). Chosen on the
-            verifier's validation pairs, 3 epochs, training seconds on 2 cores: goal 1.000 with
-            3 layers in 287 s against 1.000 with 6 in 423 s; grid 0.991 with 3 in 163 s
-            against 1.000 with 6 in 180 s, so grid trains all six.
+            family's verifiers train (``trainable_layers``; families not named train all 6).
+            Chosen on the verifier's validation pairs, 3 epochs, training seconds on 2 cores:
+            goal 1.000 with 3 layers in 287 s against 1.000 with 6 in 423 s; grid 0.991 with
+            3 in 163 s against 1.000 with 6 in 180 s, so grid trains all six.
         raw_pairs_per_constraint: Raw-verifier pairs per corpus constraint.
         condensed_pairs: Most (condensed form, description) pairs the verifier sees, a seeded
             sample of the family's label sets × descriptions (grid has 16 × 209, so all of
