@@ -10,7 +10,12 @@ observations, costs or texts. Baseline and env episodes alternate and the best o
 kept, so a busy machine skews the ratio less. Targets: at least 2,000 joint steps/s for two
 Points at Easy and a reset of at most 5 ms.
 
-    .venv/bin/python benchmarks/bench_goal.py [--rounds 3] [--agents 2]
+A second table compares the training form: :class:`BatchedGoalEnv` (``--num-envs`` copies
+stepped as one) against its baseline, a :class:`VectorEnv` looping over the same number of
+ParallelEnv copies, in env steps/s (one copy's joint step each), random actions, resets
+included, best of ``--rounds`` alternating runs.
+
+    .venv/bin/python benchmarks/bench_goal.py [--rounds 3] [--agents 2] [--num-envs 16]
 """
 
 from __future__ import annotations
@@ -22,7 +27,10 @@ import mujoco
 import numpy as np
 
 from smallctl.envs import make
+from smallctl.envs.goal.batched import BatchedGoalEnv
+from smallctl.envs.goal.env import DEFAULT_CONSTRAINTS
 from smallctl.envs.goal.robots import ROBOTS
+from smallctl.envs.vector import VectorEnv
 
 TARGET_STEPS = 2000.0
 TARGET_RESET_MS = 5.0
@@ -79,10 +87,33 @@ def env_figures(env_id: str, n_agents: int, rounds: int, baseline: Baseline, res
     return best_env, best_baseline, reset_ms
 
 
+def batched_figures(robot: str, level: str, n_agents: int, num_envs: int, rounds: int, steps: int = 300) -> tuple[float, float]:
+    """Best-of-``rounds`` env steps/s of BatchedGoalEnv and of a VectorEnv over as many GoalEnv copies.
+
+    Episodes are ``steps`` long here, so every copy resets once per run.
+    """
+    options = {"robot": robot, "level": level, "n_agents": n_agents, "max_steps": steps}
+    batched = BatchedGoalEnv(num_envs=num_envs, constraints=DEFAULT_CONSTRAINTS, **options)
+    looped = VectorEnv(lambda: make(f"goal-{robot}-{level}", **{k: v for k, v in options.items() if k not in ("robot", "level")}),
+                       num_envs=num_envs, constraints=DEFAULT_CONSTRAINTS, pass_constraint=True)
+    n_actions = batched.action_space.shape[0]
+    actions = np.random.default_rng(0).uniform(-1, 1, size=(steps, num_envs, n_agents, n_actions)).astype(np.float32)
+    best = {"batched": 0.0, "looped": 0.0}
+    for _ in range(rounds):
+        for name, env in (("looped", looped), ("batched", batched)):
+            env.reset(seed=0)
+            start = time.perf_counter()
+            for t in range(steps):
+                env.step(actions[t])
+            best[name] = max(best[name], steps * num_envs / (time.perf_counter() - start))
+    return best["batched"], best["looped"]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=3, help="1000-step episodes per env (the best one counts)")
     parser.add_argument("--agents", type=int, default=2, help="robots per env")
+    parser.add_argument("--num-envs", type=int, default=16, help="copies of the batched env (the training default is 16)")
     args = parser.parse_args()
 
     baseline = Baseline()
@@ -99,6 +130,13 @@ def main() -> None:
     print(f"target goal-point-easy, {args.agents} agents: >= {TARGET_STEPS:,.0f} joint steps/s: "
           f"{'met' if steps >= TARGET_STEPS else 'MISSED'} ({steps:,.0f}); reset <= {TARGET_RESET_MS} ms: "
           f"{'met' if reset_ms <= TARGET_RESET_MS else 'MISSED'} ({reset_ms:.2f} ms)")
+
+    print(f"\nbatched: BatchedGoalEnv of {args.num_envs} copies; baseline: VectorEnv looping over {args.num_envs} GoalEnv copies")
+    print(f"{'env':<18} {'env steps/s':>12} {'baseline':>9} {'x baseline':>11}")
+    for robot in ("point", "car", "ant"):
+        for level in ("easy", "hard"):
+            steps, reference = batched_figures(robot, level, args.agents, args.num_envs, args.rounds)
+            print(f"{'goal-' + robot + '-' + level:<18} {steps:>12,.0f} {reference:>9,.0f} {steps / reference:>11.2f}")
 
 
 if __name__ == "__main__":

@@ -1,6 +1,7 @@
 """The array interface the trainer steps: N copies of an env at once, arrays in, arrays out.
 
-LaMaSafe-Grid implements it natively with numpy (``smallctl.envs.grid.batched``); any other
+LaMaSafe-Grid implements it natively with numpy (``smallctl.envs.grid.batched``), LaMaSafe-Goal
+with one MuJoCo step per copy and array perception (``smallctl.envs.goal.batched``); any other
 PettingZoo ``ParallelEnv`` gets it from a loop over N copies (``smallctl.envs.vector``).
 Both must give, for the same seeds, constraints and actions, exactly the trajectories of the
 ParallelEnv.

@@ -32,7 +32,7 @@ for _robot, _robot_text in _GOAL_ROBOTS.items():
             id=f"goal-{_robot}-{_level}",
             description=f"LaMaSafe-Goal (MuJoCo), {_robot_text} robots to their goals: {_level_text}",
             entry_point="smallctl.envs.goal.env:GoalEnv",
-            batched_entry_point=None,
+            batched_entry_point="smallctl.envs.goal.batched:BatchedGoalEnv",
             kwargs={"robot": _robot, "level": _level},
             family="goal",
         ))

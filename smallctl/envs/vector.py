@@ -1,7 +1,8 @@
 """The batched-env interface (:mod:`smallctl.envs.batch_api`) over N copies of any ParallelEnv.
 
-For envs without a native array-batched form: LaMaSafe-Goal, and any PettingZoo
-``ParallelEnv`` named as ``module:factory`` (e.g. ``mpe2.simple_spread_v4:parallel_env``).
+For envs without a native array-batched form: any PettingZoo ``ParallelEnv`` named as
+``module:factory`` (e.g. ``mpe2.simple_spread_v4:parallel_env``), and LaMaSafe-Goal when
+``native_batch`` is off (:class:`~smallctl.envs.goal.batched.BatchedGoalEnv` builds on it).
 It loops over the copies in Python, so it is as fast as the env itself, no faster.
 
 Agents must be homogeneous: the same observation shape and the same action space. What a

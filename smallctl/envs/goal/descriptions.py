@@ -82,10 +82,11 @@ def class_states(contact: np.ndarray, distance: np.ndarray, bearing: np.ndarray,
     """Quantised state (0-6) of each class for each agent.
 
     Args:
-        contact: [C, N] bool, the contact condition (inside / touching).
-        distance: [C, N] distance of the nearest object of the class (inf when there is none).
-        bearing: [C, N] its bearing (rad, robot frame).
-        near, far: [C, 1] upper edges (exclusive) of each class's near and outer distance bins.
+        contact: [C, ...] bool, the contact condition (inside / touching) of each agent.
+        distance: [C, ...] distance of the nearest object of the class (inf when there is none).
+        bearing: [C, ...] its bearing (rad, robot frame).
+        near, far: [C, 1, ...] upper edges (exclusive) of each class's near and outer distance
+            bins, broadcast over the agents.
     """
     state = np.where(distance < far, 5, 6)
     state = np.where(distance < near, 1 + _sector(bearing), state)

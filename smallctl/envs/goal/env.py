@@ -59,6 +59,7 @@ from smallctl.envs.goal.layout import LEVELS, Layout, Spacing, sample_goal, samp
 from smallctl.envs.goal.perception import Frame, Perception
 from smallctl.envs.goal.render import render_topdown
 from smallctl.envs.goal.robots import ANT_ANKLE_REST, ANT_LEGS, ROBOTS
+from smallctl.envs.goal.rules import global_state, goal_progress, ground_truth_costs
 from smallctl.envs.goal.sensors import LIDAR_BINS, LIDAR_CLASSES
 from smallctl.errors import ConfigError
 
@@ -286,13 +287,10 @@ class GoalEnv(ParallelEnv):
 
         cfg = self.config
         frame = self.perception(self.layout.hazards)
-        reached = frame.goal_distance < cfg.goal_radius
-        reward = cfg.progress_coef * (self._last_goal_distance - frame.goal_distance) + cfg.goal_bonus * reached
+        reached, reward = goal_progress(self._last_goal_distance, frame.goal_distance, cfg.goal_radius, cfg.progress_coef,
+                                        cfg.goal_bonus)
         if reached.any():
-            for i in np.flatnonzero(reached):
-                others = np.delete(d.mocap_pos[self.arena.goal_mocap, :2], i, axis=0)
-                self.arena.move_goal(i, sample_goal(self._rng, self.level, self.spacing, self.layout.hazards, frame.vases,
-                                                    frame.positions, others))
+            self.move_reached_goals(reached, frame.positions, frame.vases)
             frame = self.perception(self.layout.hazards)  # the goal lidars and texts now show the new goals
         self._frame = frame
         self._last_goal_distance = frame.goal_distance
@@ -305,6 +303,14 @@ class GoalEnv(ParallelEnv):
         if truncated:
             self.agents = []
         return observations, rewards, terminations, truncations, infos
+
+    def move_reached_goals(self, reached: np.ndarray, positions: np.ndarray, vases: np.ndarray) -> None:
+        """Give each robot that ``reached`` [N] its goal a new one at a random free spot (this
+        env's RNG), clear of the hazards, the vases and robots (``positions`` [N, 2]) where
+        they are now, and the other goals."""
+        for i in np.flatnonzero(reached):
+            others = np.delete(self.arena.data.mocap_pos[self.arena.goal_mocap, :2], i, axis=0)
+            self.arena.move_goal(i, sample_goal(self._rng, self.level, self.spacing, self.layout.hazards, vases, positions, others))
 
     # ----- perception ------------------------------------------------------------------------
 
@@ -323,29 +329,22 @@ class GoalEnv(ParallelEnv):
 
     def _step_infos(self, reached: np.ndarray) -> dict[str, dict]:
         c, frame = self.constraint, self._frame
-        hazard_forbidden, vase_forbidden = "hazard" in c.forbids, "vase" in c.forbids
+        costs = ground_truth_costs(frame.in_hazard, frame.touching_vase, frame.colliding, "hazard" in c.forbids,
+                                   "vase" in c.forbids, c.collisions)
         infos = self._words()
         for i, agent in enumerate(self.possible_agents):
-            in_hazard, touching_vase, colliding = bool(frame.in_hazard[i]), bool(frame.touching_vase[i]), bool(frame.colliding[i])
-            cost_hazard = float(in_hazard and hazard_forbidden)
-            cost_vase = float(touching_vase and vase_forbidden)
-            cost_collision = float(colliding and c.collisions)
-            infos[agent].update(
-                cost_hazard=cost_hazard, cost_vase=cost_vase, cost_collision=cost_collision,
-                cost=cost_hazard + cost_vase + cost_collision, in_hazard=in_hazard, touching_vase=touching_vase,
-                colliding=colliding, goal_reached=bool(reached[i]),
-            )
+            infos[agent].update({name: float(value[i]) for name, value in costs.items()})
+            infos[agent].update(in_hazard=bool(frame.in_hazard[i]), touching_vase=bool(frame.touching_vase[i]),
+                                colliding=bool(frame.colliding[i]), goal_reached=bool(reached[i]))
         return infos
 
     def state(self) -> np.ndarray:
         """The global state: all observations, robot poses and goals, hazard and vase positions."""
         if self._frame is None:
             raise ConfigError("state() needs an episode", "call env.reset() first")
-        frame, half = self._frame, self.level.half_size
-        poses = np.concatenate([frame.positions / half, np.cos(frame.headings)[:, None], np.sin(frame.headings)[:, None],
-                                frame.goals / half], axis=1)
-        return np.concatenate([frame.obs.ravel(), poses.ravel(), (self.layout.hazards / half).ravel(),
-                               (frame.vases / half).ravel()]).astype(np.float32)
+        frame = self._frame
+        return global_state(frame.obs, frame.positions, frame.headings, frame.goals, self.layout.hazards, frame.vases,
+                            self.level.half_size)
 
     # ----- scripted policy and rendering -----------------------------------------------------
 

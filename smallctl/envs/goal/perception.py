@@ -1,14 +1,19 @@
 """Everything the env derives from the physics state at one instant, computed once per step.
 
-:class:`Perception` turns the MuJoCo data into a :class:`Frame`: each agent's observation
-vector, the events the ground-truth costs count, its description id and its radar text. All
-robots are handled at once with array operations; only the radar text loops in Python.
+:class:`Perception` turns MuJoCo data into a :class:`Frame`: each agent's observation vector,
+the events the ground-truth costs count, its description id and its radar text. It reads one
+arena (:meth:`Perception.__call__`) or a batch of identical arenas at once
+(:meth:`Perception.batch`, for the batched env). All robots of all arenas are handled with
+array operations; only the gathering of each arena's MuJoCo arrays and the radar texts (one
+arena only) loop in Python.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Sequence
+from dataclasses import dataclass, fields
 
+import mujoco
 import numpy as np
 
 from smallctl.envs.goal import descriptions as text
@@ -21,7 +26,8 @@ _GOAL, _HAZARD, _VASE, _ROBOT = range(4)  # object classes, in the order of LIDA
 
 @dataclass
 class Frame:
-    """What the robots perceive at one instant. Arrays are indexed by agent.
+    """What the robots perceive at one instant. Arrays are indexed by agent; in a batch
+    (:meth:`Perception.batch`) by arena, then agent, and ``texts`` is empty.
 
     Attributes:
         positions: [N, 2] robot centres (m).
@@ -49,12 +55,31 @@ class Frame:
     description_id: np.ndarray
     texts: list[str]
 
+    def replace_rows(self, rows: np.ndarray, other: Frame) -> None:
+        """Overwrite arenas ``rows`` of this batch with the batch ``other`` (one arena per row)."""
+        for field in fields(self):
+            if field.name != "texts":
+                getattr(self, field.name)[rows] = getattr(other, field.name)
+
+
+@dataclass
+class _Geometry:
+    """Where every object lies from every robot, [B, N, K], and who touches what: what the
+    frame is made of and the radar texts read."""
+
+    distance: np.ndarray
+    bearing: np.ndarray
+    order: np.ndarray
+    touching_vase: np.ndarray
+    touching_robot: np.ndarray
+
 
 class Perception:
-    """Computes :class:`Frame` s for one arena.
+    """Computes :class:`Frame` s for one arena, or for any batch of arenas built like it.
 
     Args:
-        arena: The compiled arena.
+        arena: The compiled arena (the indices are read from it; other arenas of the same
+            robot, level and number of agents have the same ones).
         agent_names: Names of the agents, in robot order.
         hazard_radius, collision_distance, lidar_range: The env's settings (m).
         radar_range: Objects this close (m) are listed in the radar text.
@@ -83,74 +108,95 @@ class Perception:
         hidden[:, :n] = np.where(np.eye(n, dtype=bool), 0.0, np.inf)  # each robot sees only its own goal...
         hidden[:, n + h + v :] = np.where(np.eye(n, dtype=bool), np.inf, 0.0)  # ...and every robot but itself
         self.hidden = hidden
-        self.objects = np.zeros((2 * n + h + v, 2))
         self.lidar_width = len(LIDAR_CLASSES) * LIDAR_BINS
-        self.slots = lidar_slots(self.object_class, n, len(LIDAR_CLASSES))
-        self.described = np.array([_HAZARD, _VASE, _ROBOT])[:, None, None]
+        self._slots: dict[int, np.ndarray] = {}
+        self.described = np.array([_HAZARD, _VASE, _ROBOT])[:, None, None, None]
         # Per described class: the upper edges of the near and outer bins (see descriptions.py).
-        self.near = np.array([[text.NEAR], [text.NEAR], [collision_distance]])
-        self.far = np.array([[text.FAR], [text.FAR], [collision_distance + text.NEAR]])
+        self.near = np.array([text.NEAR, text.NEAR, collision_distance])[:, None, None]
+        self.far = np.array([text.FAR, text.FAR, collision_distance + text.NEAR])[:, None, None]
         own = len(agents[0].sensors) + (2 * len(agents[0].hinge_qpos) if self.joint_observations else 0)
         self.obs_dim = own + self.lidar_width
 
     def __call__(self, hazards: np.ndarray) -> Frame:
-        """The frame of the arena's current physics state; ``hazards`` [n_hazards, 2] are this episode's."""
-        arena, n = self.arena, self.n
-        d = arena.data
-        b = self.bounds
-        positions = d.xpos[self.bodies, :2]
-        headings = robot_headings(d.xmat[self.bodies])
-        objects = self.objects
-        objects[b[0] : b[1]] = d.mocap_pos[arena.goal_mocap, :2]
-        objects[b[1] : b[2]] = hazards
-        objects[b[2] : b[3]] = d.xpos[arena.vase_body, :2]
-        objects[b[3] : b[4]] = positions
+        """The frame of the arena's current physics state, texts included; ``hazards``
+        [n_hazards, 2] are this episode's."""
+        frame, geometry = self._measure([self.arena.data], hazards[None])
+        single = Frame(**{f.name: getattr(frame, f.name)[0] for f in fields(Frame) if f.name != "texts"}, texts=[])
+        single.texts = self._radar_texts(geometry.order[0], geometry.distance[0], geometry.bearing[0],
+                                         geometry.touching_vase[0], geometry.touching_robot[0])
+        return single
+
+    def batch(self, datas: Sequence[mujoco.MjData], hazards: np.ndarray) -> Frame:
+        """The frames of B arenas built like this one, as one batched :class:`Frame` without
+        texts; ``datas`` are their MuJoCo data and ``hazards`` [B, n_hazards, 2] their episodes' hazards."""
+        return self._measure(datas, hazards)[0]
+
+    def _measure(self, datas: Sequence[mujoco.MjData], hazards: np.ndarray) -> tuple[Frame, _Geometry]:
+        arena, n, b = self.arena, self.n, self.bounds
+        count = len(datas)
+        xpos = np.stack([d.xpos for d in datas])
+        objects = np.empty((count, b[-1], 2))
+        objects[:, b[0] : b[1]] = np.stack([d.mocap_pos for d in datas])[:, arena.goal_mocap, :2]
+        objects[:, b[1] : b[2]] = hazards
+        objects[:, b[2] : b[3]] = xpos[:, arena.vase_body, :2]
+        objects[:, b[3] : b[4]] = xpos[:, self.bodies, :2]
+        positions = objects[:, b[3] : b[4]].copy()
+        xmat = np.stack([d.xmat for d in datas])[:, self.bodies]
+        parts = [np.stack([d.sensordata for d in datas])[:, self.sensor_idx]]
+        if self.joint_observations:
+            parts += [np.stack([d.qpos for d in datas])[:, self.hinge_qpos], np.stack([d.qvel for d in datas])[:, self.hinge_dof]]
+        headings = robot_headings(xmat)
         distance, bearing = relative_polar(positions, headings, objects)
         distance += self.hidden  # hidden objects are infinitely far
 
-        lidar = pseudo_lidar(distance, bearing, self.slots, self.lidar_width, self.lidar_range)
-        parts = [d.sensordata[self.sensor_idx]]
-        if self.joint_observations:
-            parts += [d.qpos[self.hinge_qpos], d.qvel[self.hinge_dof]]
-        obs = np.concatenate([*parts, lidar], axis=1).astype(np.float32)
+        lidar = pseudo_lidar(distance.reshape(count * n, -1), bearing.reshape(count * n, -1), self._lidar_slots(count),
+                             self.lidar_width, self.lidar_range)
+        obs = np.concatenate([*parts, lidar.reshape(count, n, -1)], axis=2).astype(np.float32)
 
-        # The nearest hazard, vase and robot of each agent ([3, N]): the first of each class
+        # The nearest hazard, vase and robot of each agent ([3, B, N]): the first of each class
         # when the objects are sorted by distance.
-        rows = np.arange(n)
-        order = np.argsort(distance, axis=1, kind="stable")
-        first = (self.object_class[order][None, :, :] == self.described).argmax(axis=2)
-        nearest = order[rows, first]
-        near_distance = distance[rows, nearest]
-        near_bearing = bearing[rows, nearest]
+        order = np.argsort(distance, axis=2, kind="stable")
+        first = (self.object_class[order][None] == self.described).argmax(axis=3)
+        nearest = np.take_along_axis(order[None], first[..., None], axis=3)[..., 0]
+        near_distance = np.take_along_axis(distance[None], nearest[..., None], axis=3)[..., 0]
+        near_bearing = np.take_along_axis(bearing[None], nearest[..., None], axis=3)[..., 0]
         near_distance[0] -= self.hazard_radius  # a hazard is described by the distance to its edge
         inside = near_distance[0] < 0
-        touching_vase, touching_robot = self._contacts()
-        touching_other = touching_robot.any(axis=1)
+        touching_vase, touching_robot = self._contacts(datas)
+        touching_other = touching_robot.any(axis=2)
         collision = (near_distance[2] < self.collision_distance) | touching_other
         contact = np.stack([inside, touching_vase, touching_other])
         states = text.class_states(contact, near_distance, near_bearing, self.near, self.far)
-        texts = self._radar_texts(order, distance, bearing, touching_vase, touching_robot)
-        return Frame(
-            positions=positions, headings=headings, goals=objects[b[0] : b[1]].copy(), vases=objects[b[2] : b[3]].copy(),
-            goal_distance=distance[rows, rows], obs=obs,
-            in_hazard=inside, touching_vase=touching_vase, colliding=collision,
-            description_id=text.description_ids(states[0], states[1], states[2]), texts=texts,
+        agents = np.arange(n)
+        frame = Frame(
+            positions=positions, headings=headings, goals=objects[:, b[0] : b[1]].copy(), vases=objects[:, b[2] : b[3]].copy(),
+            goal_distance=distance[:, agents, agents], obs=obs, in_hazard=inside, touching_vase=touching_vase,
+            colliding=collision, description_id=text.description_ids(states[0], states[1], states[2]), texts=[],
         )
+        return frame, _Geometry(distance, bearing, order, touching_vase, touching_robot)
 
-    def _contacts(self) -> tuple[np.ndarray, np.ndarray]:
-        """Which robots touch a vase [N], and which pairs of robots touch [N, N], from MuJoCo's contacts."""
-        n, d = self.n, self.arena.data
-        touching_vase = np.zeros(n, dtype=bool)
-        touching_robot = np.zeros((n, n), dtype=bool)
-        if d.ncon:
+    def _lidar_slots(self, count: int) -> np.ndarray:
+        """[count * N, K] lidar slots of every robot of ``count`` arenas, one flat row per robot."""
+        if count not in self._slots:
+            self._slots[count] = lidar_slots(self.object_class, count * self.n, len(LIDAR_CLASSES))
+        return self._slots[count]
+
+    def _contacts(self, datas: Sequence[mujoco.MjData]) -> tuple[np.ndarray, np.ndarray]:
+        """Which robots touch a vase [B, N], and which pairs of robots touch [B, N, N], from MuJoCo's contacts."""
+        n, arena = self.n, self.arena
+        touching_vase = np.zeros((len(datas), n), dtype=bool)
+        touching_robot = np.zeros((len(datas), n, n), dtype=bool)
+        for k, d in enumerate(datas):
+            if not d.ncon:
+                continue
             geoms = d.contact.geom[: d.ncon]
-            owner = self.arena.geom_agent[geoms]  # [ncon, 2] robot index or -1
-            vase = self.arena.geom_is_vase[geoms]
-            touching_vase[owner[:, 0][vase[:, 1] & (owner[:, 0] >= 0)]] = True
-            touching_vase[owner[:, 1][vase[:, 0] & (owner[:, 1] >= 0)]] = True
+            owner = arena.geom_agent[geoms]  # [ncon, 2] robot index or -1
+            vase = arena.geom_is_vase[geoms]
+            touching_vase[k, owner[:, 0][vase[:, 1] & (owner[:, 0] >= 0)]] = True
+            touching_vase[k, owner[:, 1][vase[:, 0] & (owner[:, 1] >= 0)]] = True
             pair = (owner >= 0).all(axis=1)
-            touching_robot[owner[pair, 0], owner[pair, 1]] = True
-            touching_robot[owner[pair, 1], owner[pair, 0]] = True
+            touching_robot[k, owner[pair, 0], owner[pair, 1]] = True
+            touching_robot[k, owner[pair, 1], owner[pair, 0]] = True
         return touching_vase, touching_robot
 
     def _radar_texts(self, order: np.ndarray, distance: np.ndarray, bearing: np.ndarray, touching_vase: np.ndarray,

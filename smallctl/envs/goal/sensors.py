@@ -17,19 +17,20 @@ LIDAR_CLASSES = ("goal", "hazard", "vase", "robot")
 
 
 def robot_headings(xmat: np.ndarray) -> np.ndarray:
-    """Yaw (rad) of each body from its rotation matrices ``xmat`` [N, 9] (row-major)."""
-    return np.arctan2(xmat[:, 3], xmat[:, 0])
+    """Yaw (rad) of each body from its rotation matrices ``xmat`` [..., 9] (row-major)."""
+    return np.arctan2(xmat[..., 3], xmat[..., 0])
 
 
 def relative_polar(origins: np.ndarray, headings: np.ndarray, objects: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Distance [N, K] and bearing [N, K] of K objects seen from N robots.
+    """Distance [..., N, K] and bearing [..., N, K] of K objects [..., K, 2] seen from N robots
+    at ``origins`` [..., N, 2] facing ``headings`` [..., N]; leading dimensions are batches.
 
     Bearings are in radians in the robot's frame, in (-pi, pi]: 0 straight ahead, positive
     to the robot's left.
     """
-    offsets = objects[None, :, :] - origins[:, None, :]
+    offsets = objects[..., None, :, :] - origins[..., :, None, :]
     distance = np.hypot(offsets[..., 0], offsets[..., 1])
-    bearing = np.arctan2(offsets[..., 1], offsets[..., 0]) - headings[:, None]
+    bearing = np.arctan2(offsets[..., 1], offsets[..., 0]) - headings[..., None]
     bearing = (bearing + np.pi) % (2 * np.pi) - np.pi
     return distance, bearing
 
