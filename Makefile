@@ -3,7 +3,7 @@ PYTHON ?= python3.11
 VENV := .venv
 BIN := $(VENV)/bin
 SMALLCTL := $(BIN)/smallctl
-REPRO := grid goal agents4 oracle ablation learners learners-goal
+REPRO := grid goal agents4 oracle ablation learners
 # uv installs the locked set (uv.lock) and checks the lock against pyproject.toml. It lives in
 # its own small venv, pinned here, so that `uv sync` never removes itself from .venv.
 UV_VERSION := 0.13.15
