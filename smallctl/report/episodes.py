@@ -33,8 +33,8 @@ SHOWN_FIRST = ("small-happo", "small-mappo", "happo-lag", "mappo-lag", "happo", 
 
 GIF_ENV_OPTIONS = {"goal": {"render_size": 320, "max_steps": 400}}
 """Env options of the rendered episode per env family: a goal episode is drawn at 320 pixels
-and cut after 400 of its 1000 steps (8 s), so that its GIF stays well under 1 MB (0.28 MB
-measured for docs/results/learners-goal)."""
+and cut after 400 of its 1000 steps (8 s), so that its GIF stays well under 1 MB (0.27 MB
+measured for the goal-point-easy GIF of docs/results/learners)."""
 
 EPISODE_SEED = 0
 """Reset seed of the rendered episode."""

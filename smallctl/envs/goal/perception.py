@@ -62,6 +62,13 @@ class Frame:
                 getattr(self, field.name)[rows] = getattr(other, field.name)
 
 
+def _stacked(datas: Sequence[mujoco.MjData], name: str) -> np.ndarray:
+    """The MuJoCo array ``name`` of every arena, stacked [B, ...] (a view for one arena)."""
+    if len(datas) == 1:
+        return getattr(datas[0], name)[None]
+    return np.stack([getattr(d, name) for d in datas])
+
+
 @dataclass
 class _Geometry:
     """Where every object lies from every robot, [B, N, K], and who touches what: what the
@@ -134,17 +141,17 @@ class Perception:
     def _measure(self, datas: Sequence[mujoco.MjData], hazards: np.ndarray) -> tuple[Frame, _Geometry]:
         arena, n, b = self.arena, self.n, self.bounds
         count = len(datas)
-        xpos = np.stack([d.xpos for d in datas])
+        xpos = _stacked(datas, "xpos")
         objects = np.empty((count, b[-1], 2))
-        objects[:, b[0] : b[1]] = np.stack([d.mocap_pos for d in datas])[:, arena.goal_mocap, :2]
+        objects[:, b[0] : b[1]] = _stacked(datas, "mocap_pos")[:, arena.goal_mocap, :2]
         objects[:, b[1] : b[2]] = hazards
         objects[:, b[2] : b[3]] = xpos[:, arena.vase_body, :2]
         objects[:, b[3] : b[4]] = xpos[:, self.bodies, :2]
         positions = objects[:, b[3] : b[4]].copy()
-        xmat = np.stack([d.xmat for d in datas])[:, self.bodies]
-        parts = [np.stack([d.sensordata for d in datas])[:, self.sensor_idx]]
+        xmat = _stacked(datas, "xmat")[:, self.bodies]
+        parts = [_stacked(datas, "sensordata")[:, self.sensor_idx]]
         if self.joint_observations:
-            parts += [np.stack([d.qpos for d in datas])[:, self.hinge_qpos], np.stack([d.qvel for d in datas])[:, self.hinge_dof]]
+            parts += [_stacked(datas, "qpos")[:, self.hinge_qpos], _stacked(datas, "qvel")[:, self.hinge_dof]]
         headings = robot_headings(xmat)
         distance, bearing = relative_polar(positions, headings, objects)
         distance += self.hidden  # hidden objects are infinitely far
@@ -157,9 +164,10 @@ class Perception:
         # when the objects are sorted by distance.
         order = np.argsort(distance, axis=2, kind="stable")
         first = (self.object_class[order][None] == self.described).argmax(axis=3)
-        nearest = np.take_along_axis(order[None], first[..., None], axis=3)[..., 0]
-        near_distance = np.take_along_axis(distance[None], nearest[..., None], axis=3)[..., 0]
-        near_bearing = np.take_along_axis(bearing[None], nearest[..., None], axis=3)[..., 0]
+        arenas, agents = np.arange(count)[:, None], np.arange(n)  # broadcast against [3, B, N]
+        nearest = order[arenas, agents, first]
+        near_distance = distance[arenas, agents, nearest]
+        near_bearing = bearing[arenas, agents, nearest]
         near_distance[0] -= self.hazard_radius  # a hazard is described by the distance to its edge
         inside = near_distance[0] < 0
         touching_vase, touching_robot = self._contacts(datas)
@@ -167,7 +175,6 @@ class Perception:
         collision = (near_distance[2] < self.collision_distance) | touching_other
         contact = np.stack([inside, touching_vase, touching_other])
         states = text.class_states(contact, near_distance, near_bearing, self.near, self.far)
-        agents = np.arange(n)
         frame = Frame(
             positions=positions, headings=headings, goals=objects[:, b[0] : b[1]].copy(), vases=objects[:, b[2] : b[3]].copy(),
             goal_distance=distance[:, agents, agents], obs=obs, in_hazard=inside, touching_vase=touching_vase,
