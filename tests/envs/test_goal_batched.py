@@ -94,5 +94,6 @@ def test_bad_arguments_give_one_line_errors() -> None:
 def test_training_steps_goal_envs_batched_unless_told_otherwise() -> None:
     native = make_batched_env(TrainConfig(env="goal-car-hard"), DEFAULT_CONSTRAINTS, 2, pass_constraint=True)
     assert type(native) is BatchedGoalEnv and native.config.robot == "car" and native.config.level == "hard"
+    assert native.max_steps == 1000
     looped = make_batched_env(TrainConfig(env="goal-car-hard", native_batch=False), DEFAULT_CONSTRAINTS, 2, pass_constraint=True)
     assert type(looped) is VectorEnv

@@ -39,6 +39,7 @@ class BatchedGoalEnv(VectorEnv):
         super().__init__(lambda: GoalEnv(**options), num_envs=num_envs, constraints=constraints, pass_constraint=True)
         first: GoalEnv = self.envs[0]
         self.config = first.config
+        self.max_steps = first.config.max_steps  # GoalEnv keeps it in its config, where VectorEnv does not look
         self.perception = first.perception  # every copy's arena is built like the first one
         self._actuators = np.stack([np.arange(a.actuators.start, a.actuators.stop) for a in first.arena.agents])
         b, n = num_envs, self.n_agents
@@ -60,15 +61,14 @@ class BatchedGoalEnv(VectorEnv):
     def _state(self, b: int) -> np.ndarray:
         return self._states[b]
 
-    def _step_copy(self, b: int, actions: np.ndarray) -> Any:
+    def _step_copy(self, b: int, actions: np.ndarray) -> None:
         """Replay one step of copy b alone (what :meth:`load_state_dict` does)."""
         self._advance(np.array([b]), np.array(actions, np.float32)[None])
 
     def _advance(self, rows: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """Step copies ``rows`` with ``actions`` float32 [len(rows), N, act_dim] (kept in their
-        histories, so not to be changed afterwards); keep their new
-        observations, descriptions and states, and return their rewards [len(rows), N] and
-        ground-truth costs."""
+        histories, so not to be changed afterwards); keep their new observations, descriptions
+        and states, and return their rewards [len(rows), N] and ground-truth costs."""
         first: GoalEnv = self.envs[0]
         frame_skip = first.robot.frame_skip
         ctrl = np.zeros((len(rows), first.arena.model.nu))
@@ -108,7 +108,7 @@ class BatchedGoalEnv(VectorEnv):
         constraint_index = self._constraint.copy()
         reward, costs = self._advance(rows, np.array(actions, np.float32))  # a copy: the history keeps its rows
         description = self._description.copy()
-        done = self._clock >= self.config.max_steps
+        done = self._clock >= self.max_steps
         final_state = self._states.copy()
         for b in np.flatnonzero(done).tolist():
             self._start_episode(b)
