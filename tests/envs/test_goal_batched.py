@@ -96,4 +96,4 @@ def test_training_steps_goal_envs_batched_unless_told_otherwise() -> None:
     assert type(native) is BatchedGoalEnv and native.config.robot == "car" and native.config.level == "hard"
     assert native.max_steps == 1000
     looped = make_batched_env(TrainConfig(env="goal-car-hard", native_batch=False), DEFAULT_CONSTRAINTS, 2, pass_constraint=True)
-    assert type(looped) is VectorEnv
+    assert type(looped) is VectorEnv and looped.max_steps == 1000

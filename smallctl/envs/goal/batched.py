@@ -39,7 +39,6 @@ class BatchedGoalEnv(VectorEnv):
         super().__init__(lambda: GoalEnv(**options), num_envs=num_envs, constraints=constraints, pass_constraint=True)
         first: GoalEnv = self.envs[0]
         self.config = first.config
-        self.max_steps = first.config.max_steps  # GoalEnv keeps it in its config, where VectorEnv does not look
         self.perception = first.perception  # every copy's arena is built like the first one
         self._actuators = np.stack([np.arange(a.actuators.start, a.actuators.stop) for a in first.arena.agents])
         b, n = num_envs, self.n_agents
@@ -95,7 +94,7 @@ class BatchedGoalEnv(VectorEnv):
         self._obs[rows] = frame.obs
         self._description[rows] = frame.description_id
         self._states[rows] = global_state(frame.obs, frame.positions, frame.headings, frame.goals, self._hazards[rows],
-                                          frame.vases, self.envs[0].level.half_size)
+                                          frame.vases, first.level.half_size)
         forbidden = self._forbidden[rows]
         costs = ground_truth_costs(frame.in_hazard, frame.touching_vase, frame.colliding, forbidden[:, :1], forbidden[:, 1:2],
                                    forbidden[:, 2:])

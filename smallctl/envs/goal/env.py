@@ -191,6 +191,11 @@ class GoalEnv(ParallelEnv):
         self.state_space = gymnasium.spaces.Box(-np.inf, np.inf, shape=(self.state_dim,), dtype=np.float32)
 
     @property
+    def max_steps(self) -> int:
+        """The episode length (``config.max_steps``), under the name every smallctl env uses."""
+        return self.config.max_steps
+
+    @property
     def frame(self) -> Frame:
         """What the robots perceive now: positions, headings, goals, vases, observations, events."""
         if self._frame is None:
