@@ -67,9 +67,11 @@ def plan_runs(spec: SweepSpec) -> list[PlannedRun]:
     runs: list[PlannedRun] = []
     for seed in axes.seeds:
         for env in axes.envs:
+            if seed not in spec.seeds_for(env):
+                continue
             for n_agents in axes.n_agents:
                 for variant in axes.variants:
-                    for algo in axes.algos:
+                    for algo in spec.algos_for(env):
                         values: dict[str, Any] = {**spec.train_for(env), "env": env, "algo": algo, "seed": seed, "cost_variant": variant,
                                                   "n_agents": n_agents, "steps": spec.steps_for(env)}
                         try:

@@ -25,6 +25,8 @@ An experiment file (one per paper figure or table, in ``experiments/``) looks li
     [quick.per_env."grid-random"]  # optional: this env's runs only, on top of the above
     steps = 1_000_000            # and/or num_envs, eval_interval, eval_episodes
     train = { gamma = 0.99 }
+    algos = ["mappo"]            # optional: narrow this env's algos and/or seeds
+    seeds = [0]                  # (each a subset of the grid's)
 
     [full]                       # the paper's scale, --budget full
     steps = 10_000_000
@@ -32,7 +34,8 @@ An experiment file (one per paper figure or table, in ``experiments/``) looks li
 A budget table may also replace any ``[grid]`` axis (e.g. ``envs``), which is how the quick
 Goal budget swaps Ant for Point. Its ``per_env`` tables give one env its own step budget and
 training options (each env's MAPPO plateaus at its own length), so one file can hold envs
-that need different ones. Every key is checked: an unknown key, env or algorithm is
+that need different ones; they may also narrow that env's algorithms and seeds (the quick
+Goal budget trains Ant with one MAPPO run per layout beside the full Point grid). Every key is checked: an unknown key, env or algorithm is
 a one-line :class:`~smallctl.errors.ConfigError` naming the file and the key.
 """
 
@@ -89,10 +92,14 @@ class EnvBudget:
     Attributes:
         steps: Env steps per run of this env, or None to keep the budget's.
         train: TrainConfig overrides for this env's runs, on top of the budget's.
+        algos: The algorithms this env is trained with (a subset of the grid's), or None for all.
+        seeds: The seeds this env is trained with (a subset of the grid's), or None for all.
     """
 
     steps: int | None
     train: Mapping[str, Any] = field(default_factory=dict)
+    algos: tuple[str, ...] | None = None
+    seeds: tuple[int, ...] | None = None
 
 
 @dataclass(frozen=True)
@@ -111,8 +118,8 @@ class SweepSpec:
         steps: Env steps per run.
         train: TrainConfig overrides applied to every run (``num_envs``, eval settings and
             any other training option); every other field keeps its default.
-        per_env: Per env id, its own steps and overrides (:class:`EnvBudget`); see
-            :meth:`steps_for` and :meth:`train_for`.
+        per_env: Per env id, its own steps, overrides and narrowed axes (:class:`EnvBudget`);
+            see :meth:`steps_for`, :meth:`train_for`, :meth:`algos_for` and :meth:`seeds_for`.
     """
 
     name: str
@@ -136,14 +143,33 @@ class SweepSpec:
         own = self.per_env.get(env)
         return {**self.train, **(own.train if own is not None else {})}
 
+    def algos_for(self, env: str) -> tuple[str, ...]:
+        """The algorithms ``env`` is trained with: its ``per_env`` entry's, else the grid's."""
+        own = self.per_env.get(env)
+        return own.algos if own is not None and own.algos is not None else self.axes.algos
+
+    def seeds_for(self, env: str) -> tuple[int, ...]:
+        """The seeds ``env`` is trained with: its ``per_env`` entry's, else the grid's."""
+        own = self.per_env.get(env)
+        return own.seeds if own is not None and own.seeds is not None else self.axes.seeds
+
     def as_dict(self) -> dict[str, Any]:
         """The spec as a JSON-ready dict (recorded in ``sweep.json``)."""
         return {
             "name": self.name, "source": self.source, "budget": self.budget, "title": self.title, "paper": self.paper,
             "note": self.note, "steps": self.steps, "train": dict(self.train),
-            "per_env": {env: {"steps": own.steps, "train": dict(own.train)} for env, own in self.per_env.items()},
+            "per_env": {env: _env_budget_dict(own) for env, own in self.per_env.items()},
             "axes": {axis: list(getattr(self.axes, axis)) for axis in AXIS_FIELDS},
         }
+
+
+def _env_budget_dict(own: EnvBudget) -> dict[str, Any]:
+    """An env's budget as JSON-ready data; the narrowed axes only when set."""
+    out: dict[str, Any] = {"steps": own.steps, "train": dict(own.train)}
+    for axis in ("algos", "seeds"):
+        if getattr(own, axis) is not None:
+            out[axis] = list(getattr(own, axis))
+    return out
 
 
 class _Checker:
@@ -272,7 +298,8 @@ def _typed(checker: _Checker, kind: Any, value: Any, key: str) -> Any:
 
 _TOP_KEYS = ("name", "title", "paper", "grid", "train", *BUDGETS)
 _BUDGET_KEYS = ("steps", "note", *BUDGET_FIELDS, *AXIS_FIELDS, "train", "per_env")
-_PER_ENV_KEYS = ("steps", *BUDGET_FIELDS, "train")
+_PER_ENV_AXES = ("algos", "seeds")
+_PER_ENV_KEYS = ("steps", *BUDGET_FIELDS, "train", *_PER_ENV_AXES)
 
 
 def _budget_train(checker: _Checker, table: Mapping[str, Any], where: str) -> dict[str, Any]:
@@ -287,9 +314,11 @@ def _budget_train(checker: _Checker, table: Mapping[str, Any], where: str) -> di
     return overrides
 
 
-def _per_env(checker: _Checker, table: Any, budget: str, envs: Sequence[str]) -> dict[str, EnvBudget]:
-    """A budget's validated ``per_env`` tables, each naming an env of the grid."""
+def _per_env(checker: _Checker, table: Any, budget: str, axes: Mapping[str, tuple[Any, ...]]) -> dict[str, EnvBudget]:
+    """A budget's validated ``per_env`` tables, each naming an env of the grid; the algos and
+    seeds they give are subsets of the grid's."""
     where = f"{budget}.per_env"
+    envs = axes["envs"]
     if not isinstance(table, dict):
         raise checker.fail(where, "must be a table", f'write [{where}."<env id>"] tables')
     out: dict[str, EnvBudget] = {}
@@ -301,7 +330,16 @@ def _per_env(checker: _Checker, table: Any, budget: str, envs: Sequence[str]) ->
             raise checker.fail(key, "must be a table", "e.g. steps = 1_000_000")
         checker.unknown_keys(own, _PER_ENV_KEYS, key)
         steps = checker.count(own["steps"], f"{key}.steps") if "steps" in own else None
-        out[env] = EnvBudget(steps=steps, train=_budget_train(checker, own, key))
+        narrowed: dict[str, tuple[Any, ...]] = {}
+        for axis in _PER_ENV_AXES:
+            if axis in own:
+                values = _axis(checker, axis, own[axis], key)
+                outside = [str(v) for v in values if v not in axes[axis]]
+                if outside:
+                    raise checker.fail(f"{key}.{axis}", f"lists {', '.join(outside)}, not in the grid's {axis}",
+                                       f"per_env may only narrow the grid: use some of {', '.join(map(str, axes[axis]))}")
+                narrowed[axis] = values
+        out[env] = EnvBudget(steps=steps, train=_budget_train(checker, own, key), **narrowed)
     return out
 
 
@@ -347,7 +385,7 @@ def load_spec(path: Path, budget: str, *, name: str | None = None) -> SweepSpec:
 
     train = _train_overrides(checker, data.get("train", {}), "train")
     train.update(_budget_train(checker, chosen, budget))
-    per_env = _per_env(checker, chosen.get("per_env", {}), budget, axes["envs"])
+    per_env = _per_env(checker, chosen.get("per_env", {}), budget, axes)
 
     stem = checker.string(data["name"], "name") if "name" in data else path.stem
     sweep_name = name or f"{stem}-{budget}"

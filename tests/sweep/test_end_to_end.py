@@ -117,4 +117,4 @@ def test_dry_run_lists_the_plan_and_writes_nothing(tmp_path, capsys, monkeypatch
     monkeypatch.chdir(Path(__file__).resolve().parents[2])
     code, out, err = run(["--workspace", str(tmp_path / "ws"), "sweep", "experiments/ablation.toml", "--dry-run"], capsys)
     assert code == 0, err
-    assert "9 runs, 9,000,000 env steps" in out and out.count("pending") == 9 and not (tmp_path / "ws").exists()
+    assert "15 runs, 15,000,000 env steps" in out and out.count("pending") == 15 and not (tmp_path / "ws").exists()

@@ -45,3 +45,11 @@ def test_a_per_env_budget_reaches_only_that_envs_runs():
             assert (after.config.steps, after.config.gamma) == (7000, 0.99) and after.key != before.key
         else:
             assert after.config == before.config and after.key == before.key
+
+
+def test_a_per_env_narrowing_drops_only_that_envs_other_runs():
+    shared = spec()
+    narrowed = replace(shared, per_env={"grid-random": EnvBudget(steps=None, algos=("small-happo",), seeds=(1,))})
+    kept = plan_runs(narrowed)
+    expected = [r for r in plan_runs(shared) if r.env == "grid-onepath" or (r.algo == "small-happo" and r.seed == 1)]
+    assert [r.key for r in kept] == [r.key for r in expected] and len(kept) == 8 + 2

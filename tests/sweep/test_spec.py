@@ -33,9 +33,13 @@ def test_every_shipped_experiment_parses_in_both_budgets(name, budget):
     assert len(spec.axes.seeds) == 3
 
 
-def test_goal_quick_trains_point_and_full_keeps_ant():
+def test_goal_quick_trains_point_and_one_ant_run_per_layout_and_full_keeps_ant():
     quick, full = (load_spec(EXPERIMENTS / "goal.toml", b) for b in BUDGETS)
-    assert all(env.startswith("goal-point-") for env in quick.axes.envs) and "Point" in quick.note
+    point = [env for env in quick.axes.envs if env.startswith("goal-point-")]
+    ant = [env for env in quick.axes.envs if env.startswith("goal-ant-")]
+    assert len(point) == 3 and len(ant) == 3 and len(quick.axes.envs) == 6 and "Point" in quick.note
+    assert all(quick.algos_for(env) == quick.axes.algos and quick.seeds_for(env) == (0, 1, 2) for env in point)
+    assert all(quick.algos_for(env) == ("mappo",) and quick.seeds_for(env) == (0,) for env in ant)
     assert {"goal-ant-easy", "goal-ant-medium", "goal-ant-hard"} <= set(full.axes.envs) and len(full.axes.envs) == 9
 
 
@@ -57,6 +61,15 @@ def test_per_env_tables_give_one_env_its_own_steps_and_options(tmp_path):
     assert spec.as_dict()["per_env"] == {"grid-random": {"steps": 3000, "train": {"gamma": 0.99, "num_envs": 8}}}
 
 
+def test_per_env_tables_may_narrow_one_envs_algos_and_seeds(tmp_path):
+    text = BASE.replace('envs = ["grid-onepath"]', 'envs = ["grid-onepath", "grid-random"]') + (
+        '[quick.per_env."grid-random"]\nalgos = ["mappo"]\nseeds = [1]\n')
+    spec = load_spec(write(tmp_path, text), "quick")
+    assert (spec.algos_for("grid-onepath"), spec.seeds_for("grid-onepath")) == (("mappo", "small-mappo"), (0, 1))
+    assert (spec.algos_for("grid-random"), spec.seeds_for("grid-random")) == (("mappo",), (1,))
+    assert spec.as_dict()["per_env"] == {"grid-random": {"steps": None, "train": {}, "algos": ["mappo"], "seeds": [1]}}
+
+
 @pytest.mark.parametrize(
     ("per_env", "expected"),
     [
@@ -66,6 +79,9 @@ def test_per_env_tables_give_one_env_its_own_steps_and_options(tmp_path):
         ('[quick.per_env."grid-onepath"]\ntrain = { seed = 1 }', "exp.toml: quick.per_env.grid-onepath.train.seed: is set by the grid axis seeds"),
         ('[quick.per_env."grid-onepath"]\nnum_envs = 2\ntrain = { num_envs = 4 }', "is also set in quick.per_env.grid-onepath.train"),
         ('[quick]\nper_env = 3', "exp.toml: quick.per_env: must be a table"),
+        ('[quick.per_env."grid-onepath"]\nalgos = ["happo"]', "exp.toml: quick.per_env.grid-onepath.algos: lists happo, not in the grid's algos"),
+        ('[quick.per_env."grid-onepath"]\nseeds = [0, 5]', "exp.toml: quick.per_env.grid-onepath.seeds: lists 5, not in the grid's seeds"),
+        ('[quick.per_env."grid-onepath"]\nalgos = ["mapo"]', "exp.toml: quick.per_env.grid-onepath.algos: unknown algorithm 'mapo'"),
     ],
 )
 def test_bad_per_env_tables_are_one_line_errors(tmp_path, per_env, expected):
