@@ -6,7 +6,8 @@ constraints of its ``train_split``, and is evaluated on its ``eval_split``. For 
 the precompute stage's ``cost_table``: ĉ > 0 predicts a violation, ``gt_violation`` is the
 truth (with ``--no-descriptor``, only the description ids seen in its rollouts count, as in
 ``smallctl precompute``). Pairs are unweighted: every described situation counts once,
-however often agents meet it.
+however often agents meet it. A table that is missing is listed as missing only when some of
+its runs read ĉ: runs of MAPPO, HAPPO and the ground-truth oracles never build one.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from dataclasses import dataclass
 
 import pyarrow.compute as pc
 
+from smallctl.algos.config import algo_spec
 from smallctl.artifacts import read_artifact
 from smallctl.cost_model import COST_TABLE_SPEC, DESCRIPTIONS_SPEC, DetectionScores, artifact_path, scores_by
 from smallctl.errors import ArtifactError
@@ -63,7 +65,8 @@ def cost_model_scores(runs: Sequence[RunData], workspace: Workspace) -> list[Cos
             table = read_artifact(artifact_path(workspace, env, variant, COST_TABLE_SPEC), COST_TABLE_SPEC).table
             descriptions = read_artifact(artifact_path(workspace, env, variant, DESCRIPTIONS_SPEC), DESCRIPTIONS_SPEC).table
         except ArtifactError as error:
-            out.append(CostModelScore(env, variant, split, role, tuple(algos), None, str(error)))
+            if any(algo_spec(algo).cost == "predicted" for algo in algos):
+                out.append(CostModelScore(env, variant, split, role, tuple(algos), None, str(error)))
             continue
         observed = [d for d, seen in zip(descriptions.column("description_id").to_pylist(), descriptions.column("observed").to_pylist()) if seen]
         rows = table.filter(pc.equal(table.column("split"), split))

@@ -86,6 +86,9 @@ def test_cost_model_f1_per_split_the_runs_use(make_run, tmp_path):
     assert test.role == "eval" and test.scores.f1 == pytest.approx(1.0) and test.scores.pairs == 3
     missing = scores[("no-verify", "train")]
     assert missing.scores is None and "smallctl precompute" in missing.note
+    # a missing table that no run reads (MAPPO's, the oracles') is left out, not listed as missing
+    unread = collect([make_run("o", algo="mappo-lag", variant="no-verify"), make_run("h", algo="happo", variant="no-verify")])[0]
+    assert cost_model_scores(unread, workspace) == []
 
     write_tables(workspace, "grid-onepath", "full", rows, observed={0})  # --no-descriptor: only observed ids count
     observed = {(s.variant, s.split): s for s in cost_model_scores(runs, workspace)}[("full", "train")]
