@@ -22,7 +22,9 @@ rules as fixed: the **cost model** when SMALL-X's own ground-truth-cost oracle X
 learner on the env's cost) passes the same rule, or for claim 3 always (SMALL-X and X-L differ
 in nothing else), with SMALL-X's ĉ against its ground-truth cost; the **learner** when X-L
 fails the same rule too; and the **budget** when a compared run's training curve of the
-measure is still moving at the end (:data:`STILL_MOVING`).
+measure is still moving at the end (:data:`STILL_MOVING`). Where the report has no X-L runs,
+the cause stays open between cost model and learner, and SMALL-X's ĉ against its
+ground-truth cost is still given.
 """
 
 from __future__ import annotations
@@ -174,7 +176,7 @@ def limits(subject: str, reference: str, a: Sequence[RunData], b: Sequence[RunDa
         oracle = ORACLE_OF.get(subject)
         runs = by_line.get(Line(oracle, "full")) if oracle else None
         if not runs or not final_stat(runs, metric).n:
-            found = [f"no {oracle or 'oracle'} runs here to tell the cost model from the learner"]
+            found = [f"no {oracle or 'oracle'} runs here to tell the cost model from the learner{_predicted(a)}"]
         else:
             stat, other = final_stat(runs, metric), final_stat(b, metric)
             if rule(stat, other):

@@ -113,5 +113,6 @@ def test_a_comparison_that_fails_says_whether_the_cost_model_or_the_learner_limi
 def test_without_an_oracle_the_cause_stays_open_and_a_curve_still_moving_blames_the_budget(make_run):
     runs = flat_runs_of(make_run, {("mappo", "full"): (10.0, 10.0), ("small-mappo", "full"): (2.0, 2.0)}, slope=0.5)
     (reward,) = reward_claim(runs).comparisons  # small-mappo: 2 + 0.5 per iteration, a tenth is 2 iterations, every third has no episode
-    assert not reward.held and reward.limits.startswith("no mappo-lag runs here to tell the cost model from the learner; ")
+    assert not reward.held and reward.limits.startswith("no mappo-lag runs here to tell the cost model from the learner; "
+                                                        "its ĉ per test episode 0.00 against ground truth 2.00; ")
     assert "budget: small-mappo's training reward still rising (10.25 → 11.50 from the second-last to the last tenth" in reward.limits
