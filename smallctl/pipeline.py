@@ -229,7 +229,8 @@ def load_cost_model(
     output = _BY_NAME[target].output(Request(config, env_spec(env_id).family, env_id, workspace))
     if not output.is_file():
         console = console or Console(stderr=True)
-        console.print(f"[yellow]note[/]: the {env_id}/{variant} {target.replace('_', ' ')} is missing; building it first")
+        missing = "cost table is missing; building it" if with_costs else "embeddings are missing; building them"
+        console.print(f"[yellow]note[/]: the {env_id}/{variant} {missing} first")
         build(target, config, workspace, env_id=env_id, console=console)
     return read_cost_model(workspace, env_id, variant, with_costs=with_costs)
 

@@ -151,6 +151,9 @@ def test_load_cost_model_reads_the_arrays(built: Built) -> None:
 def test_load_cost_model_builds_a_missing_variant_with_a_note(built: Built) -> None:
     variant = "no-finetune+no-condense+no-verify"
     console, buffer = _console()
+    load_cost_model(built.workspace, ENV, variant, with_costs=False, console=console)
+    assert f"the {ENV}/{variant} embeddings are missing; building them first" in buffer.getvalue()
+    console, buffer = _console()
     model = load_cost_model(built.workspace, ENV, variant, console=console)
     assert f"the {ENV}/{variant} cost table is missing; building it first" in buffer.getvalue()
     shipped = [r.id for r in constraint_set("grid") if r.split in ("train", "test")]
