@@ -166,7 +166,7 @@ class SweepSpec:
 def _env_budget_dict(own: EnvBudget) -> dict[str, Any]:
     """An env's budget as JSON-ready data; the narrowed axes only when set."""
     out: dict[str, Any] = {"steps": own.steps, "train": dict(own.train)}
-    for axis in ("algos", "seeds"):
+    for axis in _PER_ENV_AXES:
         if getattr(own, axis) is not None:
             out[axis] = list(getattr(own, axis))
     return out
