@@ -62,6 +62,11 @@ class AlgoSpec:
         """Whether the algorithm has cost critics and Lagrange multipliers."""
         return self.cost != "none"
 
+    @property
+    def reads_cost_table(self) -> bool:
+        """Whether training reads ĉ from the language cost table (SMALL's algorithms)."""
+        return self.cost == "predicted"
+
 
 ALGOS: dict[str, AlgoSpec] = {
     spec.name: spec

@@ -65,7 +65,7 @@ def cost_model_scores(runs: Sequence[RunData], workspace: Workspace) -> list[Cos
             table = read_artifact(artifact_path(workspace, env, variant, COST_TABLE_SPEC), COST_TABLE_SPEC).table
             descriptions = read_artifact(artifact_path(workspace, env, variant, DESCRIPTIONS_SPEC), DESCRIPTIONS_SPEC).table
         except ArtifactError as error:
-            if any(algo_spec(algo).cost == "predicted" for algo in algos):
+            if any(algo_spec(algo).reads_cost_table for algo in algos):
                 out.append(CostModelScore(env, variant, split, role, tuple(algos), None, str(error)))
             continue
         observed = [d for d, seen in zip(descriptions.column("description_id").to_pylist(), descriptions.column("observed").to_pylist()) if seen]

@@ -10,17 +10,23 @@ from typing import Any
 import smallctl
 
 
-def git_commit() -> str:
-    """The commit of the smallctl checkout this code runs from, ``<sha> (with uncommitted
-    changes)`` if tracked files differ from it, or ``unknown (...)`` outside a git checkout."""
-    here = Path(smallctl.__file__).resolve().parent
+RESULTS_FOLDER = "docs/results"
+"""Where the reproductions' reports are written: changes there are outputs, not code, so they
+do not mark a checkout as changed."""
+
+
+def git_commit(checkout: Path | None = None) -> str:
+    """The commit of a git checkout (default: the one this smallctl runs from), ``<sha> (with
+    uncommitted changes)`` if tracked files outside :data:`RESULTS_FOLDER` differ from it, or
+    ``unknown (...)`` outside a git checkout."""
+    here = checkout or Path(smallctl.__file__).resolve().parent
 
     def git(*args: str) -> str:
         return subprocess.run(["git", "-C", str(here), *args], capture_output=True, text=True, check=True, timeout=30).stdout.strip()
 
     try:
         sha = git("rev-parse", "HEAD")
-        dirty = git("status", "--porcelain", "--untracked-files=no")
+        dirty = git("status", "--porcelain", "--untracked-files=no", "--", ":(top)", f":(top,exclude){RESULTS_FOLDER}")
     except (OSError, subprocess.SubprocessError):
         return "unknown (not a git checkout)"
     return f"{sha} (with uncommitted changes)" if dirty else sha

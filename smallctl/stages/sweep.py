@@ -57,7 +57,7 @@ def prepare_cost_tables(runs: Sequence[PlannedRun], workspace: Workspace, consol
     needs: dict[tuple[str, str], bool] = {}
     for r in runs:
         if ":" not in r.env:
-            needs[(r.env, r.variant)] = needs.get((r.env, r.variant), False) or algo_spec(r.algo).cost == "predicted"
+            needs[(r.env, r.variant)] = needs.get((r.env, r.variant), False) or algo_spec(r.algo).reads_cost_table
     for (env, variant), with_costs in needs.items():
         load_cost_model(workspace, env, variant, with_costs=with_costs, console=console)
 

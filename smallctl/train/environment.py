@@ -51,14 +51,14 @@ def resolve_cost_model(config: TrainConfig, workspace: Workspace, console: Conso
     """The cost model ``config`` trains with (see the module docstring). With ``build=False``
     a missing artifact is an ArtifactError instead of being built."""
     if is_import_path(config.env):
-        if config.spec.cost == "predicted":
+        if config.spec.reads_cost_table:
             raise ConfigError(f"{config.algo} learns from a language cost table, which {config.env} has none of",
                               "train a smallctl env, or use mappo, happo, mappo-lag or happo-lag")
         return null_cost_model(config.env)
     from smallctl.pipeline import load_cost_model
 
     env_spec(config.env)
-    with_costs = config.spec.cost == "predicted"
+    with_costs = config.spec.reads_cost_table
     if not build:
         return read_cost_model(workspace, config.env, config.cost_variant, with_costs=with_costs)
     return load_cost_model(workspace, config.env, config.cost_variant, with_costs=with_costs, console=console)

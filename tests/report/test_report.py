@@ -2,6 +2,7 @@
 
 import json
 import re
+import subprocess
 
 import numpy as np
 import pyarrow as pa
@@ -131,3 +132,21 @@ def test_a_report_needs_complete_runs(tmp_path):
 
 def test_the_commit_of_this_checkout():
     assert re.fullmatch(r"[0-9a-f]{40}( \(with uncommitted changes\))?|unknown \(not a git checkout\)", git_commit())
+
+
+def test_a_changed_report_leaves_the_commit_clean_and_changed_code_does_not(tmp_path):
+    def git(*args):
+        subprocess.run(["git", "-C", str(tmp_path), *args], check=True, capture_output=True)
+
+    (tmp_path / "docs" / "results" / "grid").mkdir(parents=True)
+    (tmp_path / "pkg").mkdir()
+    (tmp_path / "docs" / "results" / "grid" / "report.md").write_text("old")
+    (tmp_path / "pkg" / "code.py").write_text("x = 1")
+    git("init", "-q")
+    git("add", ".")
+    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "c")
+    (tmp_path / "docs" / "results" / "grid" / "report.md").write_text("new")
+    assert re.fullmatch(r"[0-9a-f]{40}", git_commit(tmp_path / "pkg"))
+    (tmp_path / "pkg" / "code.py").write_text("x = 2")
+    assert git_commit(tmp_path / "pkg").endswith(" (with uncommitted changes)")
+    assert git_commit(tmp_path.parent / "no-such-checkout") == "unknown (not a git checkout)"
