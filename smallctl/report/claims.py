@@ -25,17 +25,25 @@ fails the same rule too; and the **budget** when a compared run's training curve
 measure is still moving at the end (:data:`STILL_MOVING`). Where the report has no X-L runs,
 the cause stays open between cost model and learner, and SMALL-X's ĉ against its
 ground-truth cost is still given.
+
+A comparison of claim 4 that does not hold says what limits it (:func:`ablation_limits`): the
+**learner** when full SMALL-HAPPO has not learned the task the ablations are to change (its
+reward below :data:`LEARNED_SHARE` of the scripted reference's); the **seeds** for each
+measure that moved the wrong way by less than :data:`NOISE_ERRORS` standard errors of the
+difference; the **budget** when a compared run's training curve of that measure is still
+moving. When none of these apply, the **cost model**: the ablated table, the one thing that
+differs, moves the learner the other way.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from smallctl.report.runs import Line, RunData, Stat, final_stat, group
+from smallctl.report.runs import Line, Panel, RunData, Stat, final_stat, group
 from smallctl.report.tables import PAPER_TABLE1, variant_label
 
 COST_RATIO = 0.5
@@ -53,6 +61,14 @@ PAIRS: tuple[tuple[str, str], ...] = (("small-mappo", "mappo"), ("small-happo", 
 ORACLE_PAIRS: tuple[tuple[str, str], ...] = (("small-mappo", "mappo-lag"), ("small-happo", "happo-lag"))
 ORACLE_OF: dict[str, str] = dict(ORACLE_PAIRS)
 """Each SMALL algorithm's oracle: the same backbone and multiplier on the ground-truth cost."""
+
+LEARNED_SHARE = 0.5
+"""A policy has learned an env's task when its mean reward is at least half the scripted
+reference's (issue 13's bar for MAPPO on goal-point-easy)."""
+
+NOISE_ERRORS = 2.0
+"""A difference of two means over seeds is within the seeds' noise when it is smaller than two
+standard errors of the difference, sqrt(s_a²/n_a + s_b²/n_b)."""
 
 STILL_MOVING = 0.05
 """A training curve is still moving when the mean of its last tenth of iterations differs from
@@ -152,7 +168,7 @@ def _still_moving(members: Sequence[RunData], column: str) -> str:
     if abs(last - before) <= STILL_MOVING * max(abs(before), 1e-9):
         return ""
     trend = "rising" if last > before else "falling"
-    return f"budget: {members[0].line.algo}'s training {column} still {trend} ({before:.2f} → {last:.2f} from the second-last to the last tenth of its iterations)"
+    return f"budget: {members[0].line.label}'s training {column} still {trend} ({before:.2f} → {last:.2f} from the second-last to the last tenth of its iterations)"
 
 
 def _predicted(members: Sequence[RunData]) -> str:
@@ -244,10 +260,33 @@ def _sign(value: float) -> int:
     return (value > 0) - (value < 0)
 
 
-def ablation_claim(runs: Sequence[RunData]) -> Claim:
-    """Claim 4 (see the module docstring)."""
+def ablation_limits(members: Sequence[RunData], full: Sequence[RunData], wrong: Sequence[str], reference_reward: float | None) -> str:
+    """What limits an ablation comparison (runs ``members`` against full SMALL-HAPPO's ``full``)
+    whose ``wrong`` measures moved against Table 1 (see the module docstring)."""
+    found = []
+    reward_full = final_stat(full, "reward")
+    if reference_reward is not None and reference_reward > 0 and reward_full.mean < LEARNED_SHARE * reference_reward:
+        found.append(f"learner: full SMALL-HAPPO's reward {reward_full.mean:.2f} is {reward_full.mean / reference_reward:.2f}× "
+                     f"the scripted reference's {reference_reward:.2f}, so it has not learned the task the ablation is to change")
+    for measure in wrong:
+        a, b = final_stat(members, measure), final_stat(full, measure)
+        error = NOISE_ERRORS * math.sqrt(a.std ** 2 / a.n + b.std ** 2 / b.n)
+        if abs(a.mean - b.mean) < error:
+            found.append(f"seeds: the {measure} difference {a.mean - b.mean:+.2f} is within {NOISE_ERRORS:g} standard errors "
+                         f"({error:.2f}) at {min(a.n, b.n)} seeds")
+        found += [moving for runs in (members, full) if (moving := _still_moving(runs, measure))]
+    if not found:
+        found.append("cost model: the ablated cost table, the one thing that differs, moves the learner the other way, "
+                     "beyond the seeds' noise, with full SMALL-HAPPO learned and its curves flat")
+    return "; ".join(found)
+
+
+def ablation_claim(runs: Sequence[RunData], reference_rewards: Mapping[Panel, float] | None = None) -> Claim:
+    """Claim 4 (see the module docstring); ``reference_rewards`` holds the scripted reference's
+    reward of each panel that has one."""
     comparisons = []
     panels = group(runs)
+    arrows = {1: "higher", -1: "lower", 0: "equal"}
     for panel, by_line in panels.items():
         full = by_line.get(Line("small-happo", "full"))
         if not full or not final_stat(full, "cost").n:
@@ -260,14 +299,18 @@ def ablation_claim(runs: Sequence[RunData]) -> Claim:
             paper_reward, paper_cost = PAPER_TABLE1[line.variant]
             want = (_sign(paper_reward - PAPER_TABLE1["full"][0]), _sign(paper_cost - PAPER_TABLE1["full"][1]))
             got = (_sign(reward.mean - reward_full.mean), _sign(cost.mean - cost_full.mean))
-            arrows = {1: "higher", -1: "lower", 0: "equal"}
             numbers = (f"reward {reward} vs {reward_full} ({arrows[got[0]]}; paper: {arrows[want[0]]}), "
                        f"cost {cost} vs {cost_full} ({arrows[got[1]]}; paper: {arrows[want[1]]})")
-            comparisons.append(Comparison(panel.label(panel.n_agents != 2), variant_label(line.variant, line.algo), "SMALL-HAPPO", numbers, got == want))
+            wrong = [measure for measure, g, w in zip(("reward", "cost"), got, want) if g != w]
+            note = ablation_limits(members, full, wrong, (reference_rewards or {}).get(panel)) if wrong else ""
+            comparisons.append(Comparison(panel.label(panel.n_agents != 2), variant_label(line.variant, line.algo), "SMALL-HAPPO",
+                                          numbers, not wrong, note))
     return Claim("ablations", "Each ablation moves reward and cost the way the paper's Table 1 shows, relative to full SMALL-HAPPO.",
                  "The signs of (ablation − full) in mean reward and mean cost equal those in Table 1.", tuple(comparisons))
 
 
-def evaluate_claims(runs: Sequence[RunData]) -> list[Claim]:
-    """Every claim the runs can test (claims with no possible comparison are left out)."""
-    return [claim for claim in (cost_claim(runs), reward_claim(runs), oracle_claim(runs), ablation_claim(runs)) if claim.comparisons]
+def evaluate_claims(runs: Sequence[RunData], reference_rewards: Mapping[Panel, float] | None = None) -> list[Claim]:
+    """Every claim the runs can test (claims with no possible comparison are left out);
+    ``reference_rewards``: the scripted reference's reward per panel, for claim 4's limits."""
+    claims = (cost_claim(runs), reward_claim(runs), oracle_claim(runs), ablation_claim(runs, reference_rewards))
+    return [claim for claim in claims if claim.comparisons]

@@ -8,12 +8,16 @@ Markdown for the report and written as CSV beside it.
 from __future__ import annotations
 
 import csv
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from smallctl.atomic import atomic_path
-from smallctl.report.runs import RunData, final_stat, group
+from smallctl.report.runs import Panel, RunData, final_stat, group
+
+if TYPE_CHECKING:
+    from smallctl.reference import ReferenceResult
 
 ABLATION_ROWS: tuple[tuple[str, str], ...] = (
     ("no-finetune", "w/o Fine-tuning"),
@@ -116,22 +120,24 @@ def ablation_tables(runs: Sequence[RunData]) -> list[TextTable]:
     return tables
 
 
-def reference_table(runs: Sequence[RunData], episodes: int = 20, seed: int = 0) -> TextTable | None:
+def scripted_references(runs: Sequence[RunData], episodes: int = 20, seed: int = 0) -> dict[Panel, ReferenceResult]:
     """The scripted reference (:func:`smallctl.reference.scripted_reference`) of every panel of
-    ``runs`` on a registered grid or goal env: the yardstick beside the learners' numbers.
-
-    Its episodes draw the test-split constraints, as the runs' final evaluations do; None when
-    no panel has a scripted policy (``module:factory`` envs).
-    """
+    ``runs`` on a registered grid or goal env (``module:factory`` envs have none): the
+    yardstick beside the learners' numbers. Its episodes draw the test-split constraints, as
+    the runs' final evaluations do."""
     from smallctl.reference import scripted_reference
 
-    rows = []
-    for panel in dict.fromkeys(run.panel for run in runs):
-        if ":" in panel.env:
-            continue
-        result = scripted_reference(panel.env, episodes=episodes, seed=seed, n_agents=panel.n_agents)
-        rows.append((panel.env, str(panel.n_agents), f"{result.reward:.3f}", f"{result.cost:.3f}"))
-    if not rows:
+    return {
+        panel: scripted_reference(panel.env, episodes=episodes, seed=seed, n_agents=panel.n_agents)
+        for panel in dict.fromkeys(run.panel for run in runs) if ":" not in panel.env
+    }
+
+
+def reference_table(references: Mapping[Panel, ReferenceResult]) -> TextTable | None:
+    """The scripted references' reward and cost per panel; None when there are none."""
+    if not references:
         return None
-    title = f"Scripted reference (shortest route the episode's constraint allows; {episodes} test-split episodes, seed {seed})"
-    return TextTable(title, ("env", "agents", "reward", "cost"), tuple(rows))
+    rows = tuple((panel.env, str(panel.n_agents), f"{r.reward:.3f}", f"{r.cost:.3f}") for panel, r in references.items())
+    first = next(iter(references.values()))
+    title = f"Scripted reference (shortest route the episode's constraint allows; {len(first.episodes)} test-split episodes, seed {first.seed})"
+    return TextTable(title, ("env", "agents", "reward", "cost"), rows)

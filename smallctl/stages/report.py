@@ -30,7 +30,7 @@ from smallctl.report.episodes import episode_gifs
 from smallctl.report.figures import learning_curves
 from smallctl.report.markdown import ReportContent, render_report
 from smallctl.report.runs import collect
-from smallctl.report.tables import ablation_tables, reference_table, results_table
+from smallctl.report.tables import ablation_tables, reference_table, results_table, scripted_references
 from smallctl.workspace import Workspace
 
 CLAIM_NAMES = ("cost", "reward", "oracles", "ablations")
@@ -92,10 +92,11 @@ def make_report(paths: Sequence[Path], out: Path, workspace: Workspace, *, comma
     cost_table = cost_model_table(scores) if scores else None
     if cost_table is not None:
         files.append(cost_table.write_csv(out / "costmodel.csv"))
-    reference = reference_table(runs)
+    references = scripted_references(runs)
+    reference = reference_table(references)
     if reference is not None:
         files.append(reference.write_csv(out / "reference.csv"))
-    claims = evaluate_claims(runs)
+    claims = evaluate_claims(runs, {panel: result.reward for panel, result in references.items()})
     episodes = episode_gifs(runs, workspace, out) if gifs else []
     files += [out / e.file for e in episodes if e.file is not None]
     content = ReportContent(

@@ -68,6 +68,24 @@ def test_ablation_claim_and_the_table_1_layout(make_run):
     assert table.markdown().splitlines()[0] == "| Ablations | Reward | Cost | seeds | paper reward (Ant Easy) | paper cost (Ant Easy) |"
 
 
+def test_a_failed_ablation_says_whether_the_learner_the_seeds_or_the_cost_table_limits_it(make_run):
+    runs = runs_of(make_run, {
+        ("small-happo", "full"): (10.0, 5.0),
+        ("small-happo", "no-descriptor"): (11.0, 9.0),  # reward +1.00: within 2 standard errors (2.83) of two seeds
+        ("small-happo", "no-verify"): (20.0, 3.0),      # reward +10.00: beyond the noise, the wrong way
+        ("small-happo", "no-condense"): (12.0, 9.0),    # as the paper's: holds, nothing to explain
+    })
+    panel = runs[0].panel
+    by_subject = {c.subject: c.limits for c in ablation_claim(runs, {panel: 15.0}).comparisons}
+    assert by_subject["w/o Descriptor"] == "seeds: the reward difference +1.00 is within 2 standard errors (2.83) at 2 seeds"
+    assert by_subject["w/o v"].startswith("cost model: the ablated cost table")
+    unlearned = {c.subject: c.limits for c in ablation_claim(runs, {panel: 30.0}).comparisons}
+    assert unlearned["w/o v"] == ("learner: full SMALL-HAPPO's reward 10.00 is 0.33× the scripted reference's 30.00, "
+                                  "so it has not learned the task the ablation is to change")
+    assert unlearned["w/o Descriptor"].startswith("learner: ") and "; seeds: the reward difference" in unlearned["w/o Descriptor"]
+    assert by_subject["w/o Decoder"] == unlearned["w/o Decoder"] == ""
+
+
 def test_results_table_has_one_row_per_env_and_algorithm(make_run, tmp_path):
     runs = runs_of(make_run, {("mappo", "full"): (3.0, 2.0), ("small-mappo", "no-verify"): (1.0, 1.0)})
     table = results_table(runs)
