@@ -18,14 +18,17 @@ def evaluate(
     ctx: typer.Context,
     run: Annotated[Path, typer.Argument(help="The run folder (under <workspace>/runs).")],
     checkpoint: Annotated[Path | None, typer.Option(help="Checkpoint file to evaluate (default: the run's newest).")] = None,
-    episodes: Annotated[int, typer.Option(help="Deterministic episodes to play on the run's eval split.")] = 10,
+    episodes: Annotated[int, typer.Option(help="Episodes to play on the run's eval split.")] = 10,
     seed: Annotated[int | None, typer.Option(help="Seed of the episodes (default: the episodes training evaluated on).")] = None,
     gif: Annotated[Path | None, typer.Option(help="Render one more episode to this GIF.")] = None,
+    sample: Annotated[bool, typer.Option(help="Sample each action from the policy, as in training, instead of taking its mode.")] = False,
 ) -> None:
     """Evaluate a run: reward, ground-truth and predicted cost, violation rate, episode length."""
     state = ctx.obj
-    result = evaluate_run(run, state.workspace, checkpoint=checkpoint, episodes=episodes, seed=seed, gif=gif, console=state.console)
-    table = Table(title=f"{result.run.name} @ {result.checkpoint.name} ({result.env_steps:,} env steps)")
+    result = evaluate_run(run, state.workspace, checkpoint=checkpoint, episodes=episodes, seed=seed, gif=gif, sample=sample,
+                         console=state.console)
+    kind = "sampled actions" if sample else "deterministic"
+    table = Table(title=f"{result.run.name} @ {result.checkpoint.name} ({result.env_steps:,} env steps, {kind})")
     table.add_column("episode", justify="right")
     table.add_column("constraint")
     for header in _HEADERS:

@@ -1,8 +1,9 @@
 """The ``eval`` stage: play a trained run's checkpoint on the eval split and record the episodes.
 
 Deterministic episodes (argmax / mean actions) on the run's ``eval_split`` (``test`` by
-default); the rows are added to the run's ``eval.parquet`` with ``origin = "eval"`` and the
-checkpoint's name, replacing an earlier evaluation of the same checkpoint. :func:`restore_run`
+default), or episodes whose actions are sampled from the policy as in training; the rows are
+added to the run's ``eval.parquet`` with ``origin = "eval"`` (``"eval-sampled"``) and the
+checkpoint's name, replacing an earlier evaluation of the same checkpoint and kind. :func:`restore_run`
 (a checkpoint in its learner, with the cost model it was trained with) is also what reports
 use to render an episode of a run.
 """
@@ -27,6 +28,12 @@ from smallctl.train.evaluate import EpisodeResult, play_episodes, render_episode
 from smallctl.train.run import EVAL_FILE, RunFolder
 from smallctl.train.trainer import EVAL_SEED_OFFSET, build_learner, cost_model_digest
 from smallctl.workspace import Workspace
+
+
+DETERMINISTIC_ORIGIN = "eval"
+"""``eval.parquet``'s ``origin`` of the rows of ``smallctl eval``."""
+SAMPLED_ORIGIN = "eval-sampled"
+"""Likewise, of ``smallctl eval --sample``."""
 
 
 @dataclass(frozen=True)
@@ -119,10 +126,12 @@ def evaluate_run(
     episodes: int = 10,
     seed: int | None = None,
     gif: Path | None = None,
+    sample: bool = False,
     cost_model: CostModel | None = None,
     console: Console | None = None,
 ) -> EvalResult:
-    """Evaluate ``checkpoint`` (default: the run's newest) on ``episodes`` deterministic episodes.
+    """Evaluate ``checkpoint`` (default: the run's newest) on ``episodes`` deterministic episodes,
+    or, if ``sample``, on episodes whose actions are drawn from the policy (seeded by ``seed``).
 
     ``seed`` seeds the episodes (default: the run's seed + the training-time evaluation
     offset, i.e. the same episodes training evaluated on). ``gif`` renders one more episode,
@@ -134,9 +143,10 @@ def evaluate_run(
     run, cost_model, state, path = loaded.run, loaded.cost_model, loaded.state, loaded.checkpoint
     seed = loaded.config.seed + EVAL_SEED_OFFSET if seed is None else seed
     results = play_episodes(loaded.learner.actor, loaded.env, seed=seed, pool_rows=loaded.rows, constraint_ids=cost_model.constraint_ids,
-                            predicted=PredictedCost(cost_model.predicted_cost, loaded.rows))
-    existing = [r for r in run.read_rows(EVAL_FILE) if not (r["origin"] == "eval" and r["checkpoint"] == path.name)]
-    new_rows = [{"origin": "eval", "checkpoint": path.name, "iteration": state["iteration"], "env_steps": state["env_steps"],
+                            predicted=PredictedCost(cost_model.predicted_cost, loaded.rows), sample=sample)
+    origin = SAMPLED_ORIGIN if sample else DETERMINISTIC_ORIGIN
+    existing = [r for r in run.read_rows(EVAL_FILE) if not (r["origin"] == origin and r["checkpoint"] == path.name)]
+    new_rows = [{"origin": origin, "checkpoint": path.name, "iteration": state["iteration"], "env_steps": state["env_steps"],
                  "episode": k, **r.as_row()} for k, r in enumerate(results)]
     run.write_rows(EVAL_FILE, existing + new_rows)
     if gif is not None:

@@ -1,4 +1,5 @@
-"""Deterministic evaluation episodes, their summary, and rendering one episode to a GIF."""
+"""Evaluation episodes (deterministic, or sampled from the policy), their summary, and rendering one
+episode to a GIF."""
 
 from __future__ import annotations
 
@@ -63,8 +64,10 @@ def summarize(results: Sequence[EpisodeResult]) -> dict[str, float]:
 
 
 def play_episodes(actor: Actor, env: BatchedEnv, *, seed: int, pool_rows: np.ndarray, constraint_ids: Sequence[str],
-                  predicted: PredictedCost) -> list[EpisodeResult]:
-    """The first episode of each of ``env``'s B copies, acting deterministically (argmax / mean).
+                  predicted: PredictedCost, sample: bool = False) -> list[EpisodeResult]:
+    """The first episode of each of ``env``'s B copies, acting deterministically (argmax / mean),
+    or, if ``sample``, drawing actions from the policy as in training (torch's generator seeded
+    with ``seed`` inside a forked RNG state, so the same seed plays the same episodes).
 
     ``pool_rows`` maps the env's pool indices to cost-table rows; ``constraint_ids`` names the
     table's rows. Results come in env order.
@@ -75,10 +78,12 @@ def play_episodes(actor: Actor, env: BatchedEnv, *, seed: int, pool_rows: np.nda
     first_constraint = constraint_index.copy()
     sums = {name: np.zeros(b) for name in EPISODE_SUMS}
     finished = np.zeros(b, bool)
-    with actor.net.fixed():  # the actor does not change during evaluation
+    # The actor does not change during evaluation, and sampling leaves training's generator as it was.
+    with actor.net.fixed(), torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)
         while not finished.all():
             with torch.inference_mode():
-                actions, _ = actor.act(torch.from_numpy(obs), torch.from_numpy(pool_rows[constraint_index]), deterministic=True)
+                actions, _ = actor.act(torch.from_numpy(obs), torch.from_numpy(pool_rows[constraint_index]), deterministic=not sample)
             step = env.step(actor.to_env(actions).numpy())
             live = ~finished
             for name, value in step_increments(step, predicted).items():

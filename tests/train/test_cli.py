@@ -45,6 +45,16 @@ def test_train_resume_and_eval_on_a_pettingzoo_env(tmp_path, capsys):
     evaluated = [r for r in folder.read_rows(EVAL_FILE) if r["origin"] == "eval"]
     assert len(evaluated) == 3 and evaluated[0]["checkpoint"] == "ckpt-00000003.pt" and evaluated[0]["length"] == 10
 
+    sampled_runs = []
+    for _ in range(2):
+        code, out, err = run([*ws, "eval", str(run_dir), "--episodes", "3", "--sample"], capsys)
+        assert code == 0, err
+        assert "sampled actions" in out
+        sampled_runs.append([r["reward"] for r in folder.read_rows(EVAL_FILE) if r["origin"] == "eval-sampled"])
+    assert len(sampled_runs[1]) == 3 and sampled_runs[0] == sampled_runs[1]  # seeded: the same episodes, replaced
+    assert sampled_runs[0] != [r["reward"] for r in evaluated]
+    assert [r["reward"] for r in folder.read_rows(EVAL_FILE) if r["origin"] == "eval"] == [r["reward"] for r in evaluated]
+
 
 @pytest.mark.parametrize(
     ("argv", "expected"),
