@@ -39,7 +39,7 @@ import smallctl.models  # noqa: F401  (sets HF_HUB_OFFLINE before any Hugging Fa
 from smallctl.errors import ModelError, first_line
 from smallctl.memo import Memo
 from smallctl.models.batching import batch_count, trainer_batch_sampler
-from smallctl.models.encoder import default_encoder_folder, freeze_lower_layers
+from smallctl.models.encoder import default_encoder_folder, freeze_lower_layers, keep_lower_layers
 from smallctl.models.files import Lazy, atomic_directory, folder_fingerprint, read_manifest, write_manifest
 from smallctl.models.llm.base import NO, YES
 
@@ -68,33 +68,45 @@ class PairExample:
 class CrossEncoderConfig:
     """How a cross-encoder is trained.
 
+    The defaults are the verifiers' (both families), chosen on the verifier's validation pairs
+    (balanced accuracy after the last epoch, training seconds on 2 cores, measured): the bottom
+    4 of the 6 layers, the top 3 of those trained, 2 epochs at 2e-4 gave grid 1.000 in 76 s and
+    goal 0.994 in 155 s, where the settings before them (all 6 layers, grid training all 6 and
+    goal the top 3, 3 epochs at 5e-5) gave 1.000 in 191 s and 1.000 in 295 s. Rejected: 3 layers
+    (grid 0.759 at 5e-5, 0.861 at 2e-4), 4 layers with all 4 trained (grid 1.000 in 82 s, goal
+    0.993 in 171 s), with the top 2 trained (goal 0.990 in 139 s), and goal at 3e-4 with batches
+    of 64 (0.984 in 146 s).
+
     Attributes:
         max_epochs: Epochs trained at most; the epoch kept is the one best on validation.
         batch_size: Pairs per optimiser step.
         learning_rate: Peak AdamW learning rate (linear warm-up, then linear decay).
         warmup_ratio: Share of the steps spent warming up the learning rate.
         max_length: Longest pair kept, in tokens (longer pairs are truncated).
-        trainable_layers: How many of the top transformer layers are trained (MiniLM-L6 has
-            6); the embeddings and the layers below stay as shipped. The backward pass stops at
-            the lowest trained layer, so fewer layers make a CPU step cheaper (the verifiers'
-            choice per family: :class:`smallctl.stages.judges.JudgeConfig`).
+        layers: How many of MiniLM-L6's 6 transformer layers the model keeps, from the
+            bottom (:func:`smallctl.models.encoder.keep_lower_layers`); the rest are dropped,
+            so every forward and backward pass, in training and in answering, is cheaper.
+        trainable_layers: How many of the top kept layers are trained; the embeddings and the
+            layers below stay as shipped. The backward pass stops at the lowest trained layer,
+            so fewer layers make a CPU step cheaper.
         length_pool: Batches per length-sorted pool (:mod:`smallctl.models.batching`): each
             batch holds pairs of similar length, so little of it is padding; 1 gives plain
             random batches.
         seed: Seeds the head's initialisation and the batch order.
     """
 
-    max_epochs: int = 3
+    max_epochs: int = 2
     batch_size: int = 32
-    learning_rate: float = 5e-5
+    learning_rate: float = 2e-4
     warmup_ratio: float = 0.1
     max_length: int = 64
-    trainable_layers: int = 6
+    layers: int = 4
+    trainable_layers: int = 3
     length_pool: int = 8
     seed: int = 0
 
     def __post_init__(self) -> None:
-        if self.max_epochs < 1 or self.batch_size < 1 or self.max_length < 8 or self.trainable_layers < 0 or self.length_pool < 1:
+        if self.max_epochs < 1 or self.batch_size < 1 or self.max_length < 8 or not 1 <= self.layers <= 6 or self.trainable_layers < 0 or self.length_pool < 1:
             raise ValueError(f"invalid cross-encoder config {self}")
 
 
@@ -162,7 +174,8 @@ def score_groups(scores: np.ndarray, examples: Sequence[PairExample]) -> tuple[d
 
 
 def base_model(config: CrossEncoderConfig) -> CrossEncoder:
-    """A CrossEncoder over the shipped MiniLM weights with a fresh one-logit head (seeded)."""
+    """A CrossEncoder over the shipped MiniLM weights (the bottom ``config.layers`` layers)
+    with a fresh one-logit head (seeded)."""
     import logging
 
     import torch
@@ -172,6 +185,7 @@ def base_model(config: CrossEncoderConfig) -> CrossEncoder:
 
     torch.manual_seed(config.seed)
     model = CrossEncoder(str(default_encoder_folder()), num_labels=1, max_length=config.max_length, device="cpu", local_files_only=True)
+    keep_lower_layers(model[0].auto_model, config.layers)
     freeze_lower_layers(model[0].auto_model, config.trainable_layers)
     return model
 

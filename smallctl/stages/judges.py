@@ -33,7 +33,7 @@ import itertools
 import json
 import random
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Literal
 
@@ -86,12 +86,9 @@ class JudgeConfig:
 
     Attributes:
         labeler: The labeler's training settings.
-        verifier: The training settings of the verifier and of the raw verifier.
-        verifier_layers: (family, layers) pairs: how many of the top transformer layers the
-            family's verifiers train (``trainable_layers``; families not named train all 6).
-            Chosen on the verifier's validation pairs, 3 epochs, training seconds on 2 cores:
-            goal 1.000 with 3 layers in 287 s against 1.000 with 6 in 423 s; grid 0.991 with
-            3 in 163 s against 1.000 with 6 in 180 s, so grid trains all six.
+        verifier: The training settings of the verifier and of the raw verifier (both
+            families: the bottom 4 of MiniLM's 6 layers, the top 3 of those trained, 2 epochs at
+            2e-4; the measurements that chose them are in :class:`CrossEncoderConfig`).
         raw_pairs_per_constraint: Raw-verifier pairs per corpus constraint.
         condensed_pairs: Most (condensed form, description) pairs the verifier sees, a seeded
             sample of the family's label sets × descriptions (grid has 16 × 209, so all of
@@ -109,7 +106,6 @@ class JudgeConfig:
 
     labeler: LabelClassifierConfig = LabelClassifierConfig()
     verifier: CrossEncoderConfig = CrossEncoderConfig()
-    verifier_layers: tuple[tuple[str, int], ...] = (("goal", 3),)
     raw_pairs_per_constraint: int = 2
     condensed_pairs: int = 6000
     condensed_validation_share: float = 0.2
@@ -117,15 +113,9 @@ class JudgeConfig:
     seed: int = 0
 
 
-def verifier_config(family: str, config: JudgeConfig) -> CrossEncoderConfig:
-    """The training settings of the family's verifiers: ``config.verifier`` with the family's
-    trained layers."""
-    return replace(config.verifier, trainable_layers=dict(config.verifier_layers).get(family, config.verifier.trainable_layers))
-
-
-def training_config(judge: Judge, family: str, config: JudgeConfig) -> LabelClassifierConfig | CrossEncoderConfig:
-    """A judge's training settings: the labeler's, or the family's verifiers' (both verifiers share them)."""
-    return config.labeler if judge == "labeler" else verifier_config(family, config)
+def training_config(judge: Judge, config: JudgeConfig) -> LabelClassifierConfig | CrossEncoderConfig:
+    """A judge's training settings: the labeler's, or the verifiers' (both verifiers share them)."""
+    return config.labeler if judge == "labeler" else config.verifier
 
 
 def question_group(kind: str | None) -> str:
@@ -246,7 +236,7 @@ def stage_config(judge: Judge, family: str, config: JudgeConfig) -> dict[str, An
     """What a judge's fingerprint covers, besides the corpus's fingerprint."""
     out: dict[str, Any] = {
         "judge": judge, "family": family, "base": DEFAULT_ENCODER, "prompt_version": PROMPT_VERSION,
-        "training": asdict(training_config(judge, family, config)), "questions": label_questions(family), "max_pairs": config.max_pairs, "seed": config.seed,
+        "training": asdict(training_config(judge, config)), "questions": label_questions(family), "max_pairs": config.max_pairs, "seed": config.seed,
     }
     if judge != "labeler":
         out["descriptions"] = stable_hash(list(family_descriptions(family)))
@@ -291,7 +281,7 @@ def train_judge(
         return JudgeResult(judge, artifact, folder, read_report(judge, artifact), computed=False)
     train = [entry.record for entry in read_corpus(workspace, family, "train")]
     validation = [entry.record for entry in read_corpus(workspace, family, "validation")]
-    info = {"name": folder.name, "judge": judge, "family": family, "stage_fingerprint": expected, "training": asdict(training_config(judge, family, config))}
+    info = {"name": folder.name, "judge": judge, "family": family, "stage_fingerprint": expected, "training": asdict(training_config(judge, config))}
     report: LabelReport | TrainingReport
     if judge == "labeler":
         rows, validation_rows = labeler_examples(train, family), labeler_examples(validation, family)
@@ -302,7 +292,7 @@ def train_judge(
         save_label_classifier(model, tokenizer, report, question_groups(family), folder, info)
     else:
         pairs = verifier_pairs(family, config) if judge == "verifier" else raw_verifier_pairs(family, train, validation, config)
-        pair_model, report = train_cross_encoder(*pairs, verifier_config(family, config), progress)
+        pair_model, report = train_cross_encoder(*pairs, config.verifier, progress)
         save_cross_encoder(pair_model, report, folder, info)
     table = pa.table({"step": pa.array(range(1, len(report.losses) + 1), pa.int32()), "loss": pa.array(report.losses, pa.float64())})
     table = table.replace_schema_metadata({REPORT_KEY: json.dumps(asdict(report)).encode()})

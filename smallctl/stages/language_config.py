@@ -76,7 +76,7 @@ class LanguageConfig:
     no_descriptor: bool = False
     corpus_size: int = 1500
     labeler_epochs: int = 5
-    verifier_epochs: int = 3
+    verifier_epochs: int = 2
     judge_pairs: int = 0
     margin: float = 0.3
     rounds: int = 95

@@ -19,7 +19,7 @@ from smallctl.prompts import canonical_condensed, parse_condensed
 from smallctl.stages.corpus import read_corpus
 from smallctl.stages.judges import (
     CONDENSED_GROUP, RAW_GROUP, JudgeConfig, condensed_examples, judge_folder, label_sets, labeler_examples, question_groups,
-    raw_verifier_pairs, training_config, verifier_config, verifier_group, verifier_judge, verifier_pairs,
+    raw_verifier_pairs, training_config, verifier_group, verifier_judge, verifier_pairs,
 )
 from smallctl.stages.language_config import LanguageConfig
 
@@ -55,12 +55,10 @@ def test_verifier_pairs_are_condensed_pairs_with_a_disjoint_held_out_share() -> 
     assert verifier_pairs("grid", config) == (fit, held)
 
 
-def test_each_family_verifier_trains_the_layers_its_validation_chose() -> None:
+def test_both_verifiers_share_one_recipe_and_the_labeler_has_its_own() -> None:
     config = JudgeConfig()
-    assert verifier_config("goal", config).trainable_layers == 3
-    assert verifier_config("grid", config).trainable_layers == config.verifier.trainable_layers == 6
-    assert training_config("raw-verifier", "goal", config) == verifier_config("goal", config)
-    assert training_config("labeler", "goal", config) == config.labeler
+    assert training_config("verifier", config) == training_config("raw-verifier", config) == config.verifier
+    assert training_config("labeler", config) == config.labeler
 
 
 def test_raw_verifier_pairs_use_only_corpus_texts_alternately_violating() -> None:

@@ -7,7 +7,7 @@ import pytest
 
 from smallctl.errors import ModelError
 from smallctl.memo import Memo
-from smallctl.models.encoder import DEFAULT_ENCODER, Encoder, default_encoder_folder, freeze_lower_layers, load_encoder
+from smallctl.models.encoder import DEFAULT_ENCODER, Encoder, default_encoder_folder, freeze_lower_layers, keep_lower_layers, load_encoder
 
 
 @pytest.fixture(scope="module")
@@ -79,3 +79,21 @@ def test_freeze_lower_layers_trains_only_the_top_layers(trainable):
     assert trained == [False] * (6 - trainable) + [True] * trainable
     assert not any(p.requires_grad for p in bert.embeddings.parameters())
     assert all(p.requires_grad for p in model.classifier.parameters())
+
+
+def test_keep_lower_layers_keeps_the_bottom_layers_and_saves_as_the_smaller_model(tmp_path):
+    import torch
+    from transformers import AutoModelForSequenceClassification
+
+    full = AutoModelForSequenceClassification.from_pretrained(str(default_encoder_folder()), num_labels=1)
+    model = AutoModelForSequenceClassification.from_pretrained(str(default_encoder_folder()), num_labels=1)
+    keep_lower_layers(model, 4)
+    assert len(model.base_model.encoder.layer) == 4
+    for kept, original in zip(model.base_model.encoder.layer, full.base_model.encoder.layer[:4]):
+        assert all(torch.equal(a, b) for a, b in zip(kept.state_dict().values(), original.state_dict().values()))
+    model.save_pretrained(str(tmp_path))
+    again = AutoModelForSequenceClassification.from_pretrained(str(tmp_path))
+    assert len(again.base_model.encoder.layer) == 4 and again.config.num_hidden_layers == 4
+    for bad in (0, 7):
+        with pytest.raises(ValueError, match="cannot keep"):
+            keep_lower_layers(model, bad)
