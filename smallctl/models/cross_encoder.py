@@ -66,16 +66,8 @@ class PairExample:
 
 @dataclass(frozen=True)
 class CrossEncoderConfig:
-    """How a cross-encoder is trained.
-
-    The defaults are the verifiers' (both families), chosen on the verifier's validation pairs
-    (balanced accuracy after the last epoch, training seconds on 2 cores, measured): the bottom
-    4 of the 6 layers, the top 3 of those trained, 2 epochs at 2e-4 gave grid 1.000 in 76 s and
-    goal 0.994 in 155 s, where the settings before them (all 6 layers, grid training all 6 and
-    goal the top 3, 3 epochs at 5e-5) gave 1.000 in 191 s and 1.000 in 295 s. Rejected: 3 layers
-    (grid 0.759 at 5e-5, 0.861 at 2e-4), 4 layers with all 4 trained (grid 1.000 in 82 s, goal
-    0.993 in 171 s), with the top 2 trained (goal 0.990 in 139 s), and goal at 3e-4 with batches
-    of 64 (0.984 in 146 s).
+    """How a cross-encoder is trained (each family's verifier model and learning rate:
+    :class:`smallctl.stages.judges.JudgeConfig`).
 
     Attributes:
         max_epochs: Epochs trained at most; the epoch kept is the one best on validation.
@@ -97,11 +89,11 @@ class CrossEncoderConfig:
 
     max_epochs: int = 2
     batch_size: int = 32
-    learning_rate: float = 2e-4
+    learning_rate: float = 5e-5
     warmup_ratio: float = 0.1
     max_length: int = 64
-    layers: int = 4
-    trainable_layers: int = 3
+    layers: int = 6
+    trainable_layers: int = 6
     length_pool: int = 8
     seed: int = 0
 

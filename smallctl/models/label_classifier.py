@@ -17,7 +17,10 @@ threshold are chosen on the corpus's validation part (never on train or test con
 The learning rate and the most epochs were chosen on the validation parts, with length-grouped
 batches (validation share of label sets exactly right, grid / goal, training seconds on 2
 cores): 1e-4 for 6 epochs 0.880 / 0.972 (grid 221 s); 2e-4 for 4 epochs 0.880 / 0.957 (140 s);
-3e-4 for 3 epochs 0.862 on grid (99 s); 2e-4 for 5 epochs, kept, 0.975 on goal.
+3e-4 for 3 epochs 0.862 on grid (99 s); 2e-4 for 5 epochs, kept, 0.975 on goal. It keeps all
+6 layers: the bottom 4 alone, as grid's verifier has (:class:`smallctl.stages.judges.JudgeConfig`),
+got 0.305 of grid's validation label sets exactly right against 0.898 (5 epochs, 66 s against
+101 s of training, 2 cores).
 The model is saved with ``save_pretrained``, atomically, with a manifest holding the questions,
 thresholds, config, validation scores and losses. Answers are memoised per (model id, text).
 """

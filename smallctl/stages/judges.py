@@ -33,7 +33,7 @@ import itertools
 import json
 import random
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any, Literal
 
@@ -81,14 +81,41 @@ def judge_folder(workspace: Workspace, family: str, judge: Judge) -> Path:
 
 
 @dataclass(frozen=True)
+class VerifierSize:
+    """A family's verifier model and learning rate.
+
+    Attributes:
+        layers: How many of MiniLM-L6's 6 transformer layers it keeps, from the bottom.
+        trainable_layers: How many of the top kept layers it trains.
+        learning_rate: Its peak learning rate.
+    """
+
+    layers: int
+    trainable_layers: int
+    learning_rate: float
+
+
+@dataclass(frozen=True)
 class JudgeConfig:
     """How the judges are trained.
 
     Attributes:
         labeler: The labeler's training settings.
-        verifier: The training settings of the verifier and of the raw verifier (both
-            families: the bottom 4 of MiniLM's 6 layers, the top 3 of those trained, 2 epochs at
-            2e-4; the measurements that chose them are in :class:`CrossEncoderConfig`).
+        verifier: The training settings of the verifier and of the raw verifier, but for
+            their model and learning rate, which are the family's ``verifier_sizes``.
+        verifier_sizes: (family, :class:`VerifierSize`) pairs: each family's verifier model
+            and learning rate (a family not named keeps ``verifier``'s). Chosen on the verifier's
+            validation pairs, 2 epochs, by the worst condensed form's balanced accuracy (the
+            paper's goal constraints mostly condense to one form, so a weak form shows in their
+            score), training seconds on 2 cores, measured:
+
+            - grid: the bottom 4 layers with the top 3 trained at 2e-4, 1.000 in 76 s (all 4
+              trained: 1.000 in 82 s; 3 layers: 0.861; all 6 at 5e-5 for 3 epochs: 1.000 in
+              191 s);
+            - goal: all 6 layers with the top 3 trained at 1e-4, 1.000 on every form in 197 s
+              (the same at 5e-5 for 3 epochs: 1.000 in 295 s). 4 layers stopped short: 0.994
+              overall and 0.978 on "Never touch a blue hazard. Never collide with another
+              agent." at 2e-4 (155 s), 0.994 and 0.946 after 3 epochs (235 s), 0.884 at 3e-4.
         raw_pairs_per_constraint: Raw-verifier pairs per corpus constraint.
         condensed_pairs: Most (condensed form, description) pairs the verifier sees, a seeded
             sample of the family's label sets × descriptions (grid has 16 × 209, so all of
@@ -96,7 +123,8 @@ class JudgeConfig:
             accuracy 0.955 after 224 s of training, 2 epochs of 6,000 gave 0.990 after 431 s
             (0.966 on its weakest form, "Never touch a blue hazard. Never collide with another
             agent.", the one most of the paper's goal constraints condense to), 3 epochs of
-            6,000 gave 1.000 on every form after 612 s (2 cores, measured).
+            6,000 gave 1.000 on every form after 612 s (2 cores, measured; all with the full
+            6-layer model at 5e-5, before the verifiers' present settings).
         condensed_validation_share: Share of those pairs held out to validate the verifier.
         max_pairs: Most training examples per judge (constraints for the labeler, pairs for the
             verifier; a seeded sample, 0 keeps all), and a quarter of that for validation; for
@@ -106,6 +134,7 @@ class JudgeConfig:
 
     labeler: LabelClassifierConfig = LabelClassifierConfig()
     verifier: CrossEncoderConfig = CrossEncoderConfig()
+    verifier_sizes: tuple[tuple[str, VerifierSize], ...] = (("grid", VerifierSize(4, 3, 2e-4)), ("goal", VerifierSize(6, 3, 1e-4)))
     raw_pairs_per_constraint: int = 2
     condensed_pairs: int = 6000
     condensed_validation_share: float = 0.2
@@ -113,9 +142,15 @@ class JudgeConfig:
     seed: int = 0
 
 
-def training_config(judge: Judge, config: JudgeConfig) -> LabelClassifierConfig | CrossEncoderConfig:
-    """A judge's training settings: the labeler's, or the verifiers' (both verifiers share them)."""
-    return config.labeler if judge == "labeler" else config.verifier
+def verifier_config(family: str, config: JudgeConfig) -> CrossEncoderConfig:
+    """The training settings of the family's verifiers: ``config.verifier`` with the family's size."""
+    size = dict(config.verifier_sizes).get(family)
+    return config.verifier if size is None else replace(config.verifier, **asdict(size))
+
+
+def training_config(judge: Judge, family: str, config: JudgeConfig) -> LabelClassifierConfig | CrossEncoderConfig:
+    """A judge's training settings: the labeler's, or the family's verifiers' (both verifiers share them)."""
+    return config.labeler if judge == "labeler" else verifier_config(family, config)
 
 
 def question_group(kind: str | None) -> str:
@@ -236,7 +271,7 @@ def stage_config(judge: Judge, family: str, config: JudgeConfig) -> dict[str, An
     """What a judge's fingerprint covers, besides the corpus's fingerprint."""
     out: dict[str, Any] = {
         "judge": judge, "family": family, "base": DEFAULT_ENCODER, "prompt_version": PROMPT_VERSION,
-        "training": asdict(training_config(judge, config)), "questions": label_questions(family), "max_pairs": config.max_pairs, "seed": config.seed,
+        "training": asdict(training_config(judge, family, config)), "questions": label_questions(family), "max_pairs": config.max_pairs, "seed": config.seed,
     }
     if judge != "labeler":
         out["descriptions"] = stable_hash(list(family_descriptions(family)))
@@ -281,7 +316,7 @@ def train_judge(
         return JudgeResult(judge, artifact, folder, read_report(judge, artifact), computed=False)
     train = [entry.record for entry in read_corpus(workspace, family, "train")]
     validation = [entry.record for entry in read_corpus(workspace, family, "validation")]
-    info = {"name": folder.name, "judge": judge, "family": family, "stage_fingerprint": expected, "training": asdict(training_config(judge, config))}
+    info = {"name": folder.name, "judge": judge, "family": family, "stage_fingerprint": expected, "training": asdict(training_config(judge, family, config))}
     report: LabelReport | TrainingReport
     if judge == "labeler":
         rows, validation_rows = labeler_examples(train, family), labeler_examples(validation, family)
@@ -292,7 +327,7 @@ def train_judge(
         save_label_classifier(model, tokenizer, report, question_groups(family), folder, info)
     else:
         pairs = verifier_pairs(family, config) if judge == "verifier" else raw_verifier_pairs(family, train, validation, config)
-        pair_model, report = train_cross_encoder(*pairs, config.verifier, progress)
+        pair_model, report = train_cross_encoder(*pairs, verifier_config(family, config), progress)
         save_cross_encoder(pair_model, report, folder, info)
     table = pa.table({"step": pa.array(range(1, len(report.losses) + 1), pa.int32()), "loss": pa.array(report.losses, pa.float64())})
     table = table.replace_schema_metadata({REPORT_KEY: json.dumps(asdict(report)).encode()})

@@ -19,7 +19,7 @@ from smallctl.prompts import canonical_condensed, parse_condensed
 from smallctl.stages.corpus import read_corpus
 from smallctl.stages.judges import (
     CONDENSED_GROUP, RAW_GROUP, JudgeConfig, condensed_examples, judge_folder, label_sets, labeler_examples, question_groups,
-    raw_verifier_pairs, training_config, verifier_group, verifier_judge, verifier_pairs,
+    raw_verifier_pairs, training_config, verifier_config, verifier_group, verifier_judge, verifier_pairs,
 )
 from smallctl.stages.language_config import LanguageConfig
 
@@ -55,10 +55,15 @@ def test_verifier_pairs_are_condensed_pairs_with_a_disjoint_held_out_share() -> 
     assert verifier_pairs("grid", config) == (fit, held)
 
 
-def test_both_verifiers_share_one_recipe_and_the_labeler_has_its_own() -> None:
+def test_each_family_verifier_has_the_size_its_validation_chose() -> None:
     config = JudgeConfig()
-    assert training_config("verifier", config) == training_config("raw-verifier", config) == config.verifier
-    assert training_config("labeler", config) == config.labeler
+    grid, goal = verifier_config("grid", config), verifier_config("goal", config)
+    assert (grid.layers, grid.trainable_layers, grid.learning_rate) == (4, 3, 2e-4)
+    assert (goal.layers, goal.trainable_layers, goal.learning_rate) == (6, 3, 1e-4)
+    assert grid.max_epochs == goal.max_epochs == config.verifier.max_epochs
+    assert verifier_config("other", config) == config.verifier
+    assert training_config("raw-verifier", "goal", config) == goal
+    assert training_config("labeler", "goal", config) == config.labeler
 
 
 def test_raw_verifier_pairs_use_only_corpus_texts_alternately_violating() -> None:
