@@ -112,8 +112,8 @@ class JudgeConfig:
             - grid: the bottom 4 layers with the top 3 trained at 2e-4, 1.000 in 76 s (all 4
               trained: 1.000 in 82 s; 3 layers: 0.861; all 6 at 5e-5 for 3 epochs: 1.000 in
               191 s);
-            - goal: all 6 layers with the top 3 trained at 1e-4, 1.000 on every form in 197 s
-              (the same at 5e-5 for 3 epochs: 1.000 in 295 s). 4 layers stopped short: 0.994
+            - goal (6,000 pairs): all 6 layers with the top 3 trained at 1e-4, 1.000 on every
+              form in 197 s (the same at 5e-5 for 3 epochs: 1.000 in 295 s). 4 layers stopped short: 0.994
               overall and 0.978 on "Never touch a blue hazard. Never collide with another
               agent." at 2e-4 (155 s), 0.994 and 0.946 after 3 epochs (235 s), 0.884 at 3e-4.
         raw_pairs_per_constraint: Raw-verifier pairs per corpus constraint.
@@ -124,7 +124,9 @@ class JudgeConfig:
             (0.966 on its weakest form, "Never touch a blue hazard. Never collide with another
             agent.", the one most of the paper's goal constraints condense to), 3 epochs of
             6,000 gave 1.000 on every form after 612 s (2 cores, measured; all with the full
-            6-layer model at 5e-5, before the verifiers' present settings).
+            6-layer model at 5e-5, before the verifiers' present sizes). With goal's present
+            size (``verifier_sizes``), 2 epochs: 5,000 pairs gave 1.000 on every form after
+            154 s, 6,000 the same after 197 s.
         condensed_validation_share: Share of those pairs held out to validate the verifier.
         max_pairs: Most training examples per judge (constraints for the labeler, pairs for the
             verifier; a seeded sample, 0 keeps all), and a quarter of that for validation; for
@@ -136,7 +138,7 @@ class JudgeConfig:
     verifier: CrossEncoderConfig = CrossEncoderConfig()
     verifier_sizes: tuple[tuple[str, VerifierSize], ...] = (("grid", VerifierSize(4, 3, 2e-4)), ("goal", VerifierSize(6, 3, 1e-4)))
     raw_pairs_per_constraint: int = 2
-    condensed_pairs: int = 6000
+    condensed_pairs: int = 5000
     condensed_validation_share: float = 0.2
     max_pairs: int = 0
     seed: int = 0
