@@ -105,17 +105,22 @@ def pair_cost(config: LanguageConfig, family: str, constraint: str, description:
 
 
 JUDGE_MODELS = {
-    "labeler": "MiniLM-L6 multi-label classifier, one Yes/No output per label question (smallctl.models.label_classifier)",
-    "verifier": "MiniLM-L6 cross-encoder over (condensed constraint, description), trained with CrossEncoderTrainer (smallctl.models.cross_encoder)",
-    "raw-verifier": "MiniLM-L6 cross-encoder over (raw constraint, description), trained with CrossEncoderTrainer (smallctl.models.cross_encoder)",
+    "labeler": "multi-label classifier, one Yes/No output per label question (smallctl.models.label_classifier)",
+    "verifier": "cross-encoder over (condensed constraint, description), trained with CrossEncoderTrainer (smallctl.models.cross_encoder)",
+    "raw-verifier": "cross-encoder over (raw constraint, description), trained with CrossEncoderTrainer (smallctl.models.cross_encoder)",
 }
-"""What each offline judge is, in one line (for ``smallctl cost --json``)."""
+"""What each offline judge is, in one line (for ``smallctl cost --json``), after its size."""
 
 
 def judge_summaries(family: str, workspace: Workspace, judges: list[str]) -> dict[str, dict[str, object]]:
-    """Per offline judge: what it is, the epoch kept and its validation scores at that epoch."""
+    """Per offline judge: what it is (with how many of MiniLM-L6's layers it keeps and trains),
+    the epoch kept and its validation scores at that epoch."""
     out: dict[str, dict[str, object]] = {}
     for judge in judges:
-        report = read_report(judge, read_artifact(judge_path(workspace, family, judge), judge_spec(judge)))  # type: ignore[arg-type]
-        out[judge] = {"model": JUDGE_MODELS[judge], "epoch": report.epoch, "validation": report.validation.get(str(report.epoch), {})}
+        artifact = read_artifact(judge_path(workspace, family, judge), judge_spec(judge))  # type: ignore[arg-type]
+        report = read_report(judge, artifact)  # type: ignore[arg-type]
+        training = artifact.config.get("training", {})
+        layers, trained = training.get("layers", 6), training.get("trainable_layers", 6)
+        size = f"MiniLM-L6 ({layers} of its 6 layers, the top {trained} trained)"
+        out[judge] = {"model": f"{size} {JUDGE_MODELS[judge]}", "epoch": report.epoch, "validation": report.validation.get(str(report.epoch), {})}
     return out

@@ -37,6 +37,8 @@ def test_cost_json_is_one_object_with_the_cost_of_its_parts(workspace: Workspace
         report = read_manifest(judge_folder(workspace, "grid", judge))["report"]
         assert result["judges"][judge]["epoch"] == report["epoch"] and "MiniLM" in result["judges"][judge]["model"]
         assert result["judges"][judge]["validation"] == report["validation"][str(report["epoch"])] and result["judges"][judge]["validation"]
+    assert "(6 of its 6 layers, the top 6 trained)" in result["judges"]["labeler"]["model"]
+    assert "(4 of its 6 layers, the top 3 trained)" in result["judges"]["verifier"]["model"]  # grid's verifier size
 
 
 def test_cost_without_verify_is_the_similarity(workspace: Workspace) -> None:
