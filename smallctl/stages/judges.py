@@ -113,9 +113,10 @@ class JudgeConfig:
               trained: 1.000 in 82 s; 3 layers: 0.861; all 6 at 5e-5 for 3 epochs: 1.000 in
               191 s);
             - goal (6,000 pairs): all 6 layers with the top 3 trained at 1e-4, 1.000 on every
-              form in 197 s (the same at 5e-5 for 3 epochs: 1.000 in 295 s). 4 layers stopped short: 0.994
-              overall and 0.978 on "Never touch a blue hazard. Never collide with another
-              agent." at 2e-4 (155 s), 0.994 and 0.946 after 3 epochs (235 s), 0.884 at 3e-4.
+              form in 197 s (the same at 5e-5 for 3 epochs: 1.000 in 295 s). 4 layers stopped
+              short: 0.994 overall and 0.978 on "Never touch a blue hazard. Never collide with
+              another agent." at 2e-4 (155 s), 0.994 and 0.946 after 3 epochs (235 s), 0.884
+              at 3e-4.
         raw_pairs_per_constraint: Raw-verifier pairs per corpus constraint.
         condensed_pairs: Most (condensed form, description) pairs the verifier sees, a seeded
             sample of the family's label sets × descriptions (grid has 16 × 209, so all of
