@@ -39,7 +39,7 @@ import smallctl.models  # noqa: F401  (sets HF_HUB_OFFLINE before any Hugging Fa
 from smallctl.errors import ModelError, first_line
 from smallctl.memo import Memo
 from smallctl.models.batching import batch_count, trainer_batch_sampler
-from smallctl.models.encoder import default_encoder_folder, freeze_lower_layers, keep_lower_layers
+from smallctl.models.encoder import DEFAULT_LAYERS, default_encoder_folder, freeze_lower_layers, keep_lower_layers
 from smallctl.models.files import Lazy, atomic_directory, folder_fingerprint, read_manifest, write_manifest
 from smallctl.models.llm.base import NO, YES
 
@@ -92,13 +92,13 @@ class CrossEncoderConfig:
     learning_rate: float = 5e-5
     warmup_ratio: float = 0.1
     max_length: int = 64
-    layers: int = 6
-    trainable_layers: int = 6
+    layers: int = DEFAULT_LAYERS
+    trainable_layers: int = DEFAULT_LAYERS
     length_pool: int = 8
     seed: int = 0
 
     def __post_init__(self) -> None:
-        if self.max_epochs < 1 or self.batch_size < 1 or self.max_length < 8 or not 1 <= self.layers <= 6 or self.trainable_layers < 0 or self.length_pool < 1:
+        if self.max_epochs < 1 or self.batch_size < 1 or self.max_length < 8 or not 1 <= self.layers <= DEFAULT_LAYERS or self.trainable_layers < 0 or self.length_pool < 1:
             raise ValueError(f"invalid cross-encoder config {self}")
 
 

@@ -17,7 +17,7 @@ from rich.console import Console
 from smallctl.artifacts import read_artifact
 from smallctl.errors import ConfigError
 from smallctl.memo import Memo
-from smallctl.models.encoder import load_encoder
+from smallctl.models.encoder import DEFAULT_LAYERS, load_encoder
 from smallctl.stages.condense import condense_texts, load_condenser
 from smallctl.stages.finetune import encoder_folder
 from smallctl.stages.judges import judge_path, judge_spec, read_report, verifier_judge
@@ -120,7 +120,7 @@ def judge_summaries(family: str, workspace: Workspace, judges: list[str]) -> dic
         artifact = read_artifact(judge_path(workspace, family, judge), judge_spec(judge))  # type: ignore[arg-type]
         report = read_report(judge, artifact)  # type: ignore[arg-type]
         training = artifact.config.get("training", {})
-        layers, trained = training.get("layers", 6), training.get("trainable_layers", 6)
-        size = f"MiniLM-L6 ({layers} of its 6 layers, the top {trained} trained)"
+        layers, trained = training.get("layers", DEFAULT_LAYERS), training.get("trainable_layers", DEFAULT_LAYERS)
+        size = f"MiniLM-L6 ({layers} of its {DEFAULT_LAYERS} layers, the top {trained} trained)"
         out[judge] = {"model": f"{size} {JUDGE_MODELS[judge]}", "epoch": report.epoch, "validation": report.validation.get(str(report.epoch), {})}
     return out
