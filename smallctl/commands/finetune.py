@@ -31,6 +31,7 @@ def finetune(
     rounds: Annotated[int, typer.Option(help="Encoder fine-tuning rounds (one optimiser step each).")] = _DEFAULTS.rounds,
     triplets_per_round: Annotated[int, typer.Option("--triplets-per-round", help="Triplets sampled per round.")] = _DEFAULTS.triplets_per_round,
     learning_rate: Annotated[float, typer.Option("--learning-rate", help="AdamW learning rate of the encoder.")] = _DEFAULTS.learning_rate,
+    encoder_dropout: Annotated[float, typer.Option("--encoder-dropout", help="Dropout rate of the encoder while it trains.")] = _DEFAULTS.encoder_dropout,
     eval_triplets: Annotated[int, typer.Option("--eval-triplets", help="Test triplets for triplet accuracy (0 skips).")] = _DEFAULTS.eval_triplets,
     seed: Seed = _DEFAULTS.seed,
     force: Force = False,
@@ -41,7 +42,8 @@ def finetune(
     config = replace(
         language, constraints=constraint_paths(constraints), corpus_size=corpus_size, labeler_epochs=labeler_epochs,
         verifier_epochs=verifier_epochs, margin=margin,
-        rounds=rounds, triplets_per_round=triplets_per_round, learning_rate=learning_rate, eval_triplets=eval_triplets, seed=seed,
+        rounds=rounds, triplets_per_round=triplets_per_round, learning_rate=learning_rate, encoder_dropout=encoder_dropout,
+        eval_triplets=eval_triplets, seed=seed,
     )
     targets = ("encoder", *JUDGES) if config.offline else ("encoder",)
     results = {}

@@ -114,6 +114,18 @@ def freeze_lower_layers(model: torch.nn.Module, trainable_layers: int) -> None:
         module.requires_grad_(False)
 
 
+def set_dropout(model: torch.nn.Module, rate: float) -> None:
+    """Set the drop probability of every dropout module in ``model`` (in place) to ``rate``.
+
+    MiniLM ships with 0.1; it acts only while training, so a saved model answers the same.
+    """
+    import torch
+
+    for module in model.modules():
+        if isinstance(module, torch.nn.Dropout):
+            module.p = rate
+
+
 def keep_lower_layers(model: torch.nn.Module, layers: int) -> None:
     """Drop all but the bottom ``layers`` transformer layers of a BERT-style ``model`` (in
     place; its config says the new depth, so a saved copy loads as the smaller model). Fewer

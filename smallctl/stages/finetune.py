@@ -13,7 +13,7 @@ are embedded once each, in chunks of similar length (:func:`embed_by_length`). T
 ``models/encoder-<family>``, atomically, with a manifest.
 
 **Measured, before and after** (never fitted): triplet accuracy on ``eval_triplets`` test
-triplets (sentence-transformers' ``TripletEvaluator``, cosine).
+triplets (cosine, as sentence-transformers' ``TripletEvaluator`` measures it; :func:`triplet_accuracy`).
 
 The ``finetune`` artifact, ``artifacts/<family>/finetune.parquet``, has one row per
 optimiser step: ``part`` ("encoder"), ``round`` (1-based) and ``loss``; the measurements and
@@ -31,13 +31,14 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pyarrow as pa
 from rich.console import Console
 
 from smallctl.artifacts import Artifact, ArtifactSpec, fingerprint, read_artifact, stored_fingerprint, write_artifact
 from smallctl.constraint_sets import ConstraintRecord, constraint_set
 from smallctl.errors import ArtifactError, ConfigError
-from smallctl.models.encoder import Encoder, load_encoder
+from smallctl.models.encoder import Encoder, freeze_lower_layers, load_encoder, set_dropout
 from smallctl.models.files import atomic_directory, read_manifest, write_manifest
 from smallctl.stages.corpus import CORPUS_SPEC, corpus_path, read_corpus
 from smallctl.stages.language_config import LanguageConfig, records_digest
@@ -101,14 +102,18 @@ def sample_triplets(records: Sequence[ConstraintRecord], n: int, rng: random.Ran
 # --------------------------------------------------------------------------- encoder
 
 
-def train_encoder(encoder: Encoder, records: Sequence[ConstraintRecord], config: LanguageConfig, progress: Progress | None = None) -> list[float]:
+def train_encoder(
+    encoder: Encoder, records: Sequence[ConstraintRecord], config: LanguageConfig, frozen_layers: int = 0, progress: Progress | None = None
+) -> list[float]:
     """Fine-tune ``encoder.model`` in place with TripletLoss (cosine distance); the loss of each round.
 
     The word embeddings stay as shipped: their dense gradient and AdamW update were a seventh
     of a round's time, and training them did not help. Validation triplets of the corpus's
-    handwritten validation part (1,000 sampled, 2 cores, measured): grid 0.881 either way in
-    83 s against 97 s; goal 0.843 frozen against 0.837 in 73 s against 91 s. Freezing the
-    other embeddings and the lowest layer as well cost 0.03 on grid (0.849).
+    handwritten validation part (1,000 sampled, 2 cores, measured, dropout 0.1): grid 0.881
+    either way in 83 s against 97 s; goal 0.843 frozen against 0.837 in 73 s against 91 s.
+    With ``frozen_layers`` k > 0 the other embeddings and the bottom k transformer layers stay
+    as well (``LanguageConfig.encoder_frozen_layers`` says where that paid). ConfigError if k
+    leaves no layer to train.
     """
     import torch
     from sentence_transformers.sentence_transformer.losses import TripletDistanceMetric, TripletLoss
@@ -117,8 +122,15 @@ def train_encoder(encoder: Encoder, records: Sequence[ConstraintRecord], config:
     torch.manual_seed(config.seed)
     rng = random.Random(config.seed)
     loss_fn = TripletLoss(model, distance_metric=TripletDistanceMetric.COSINE, triplet_margin=config.margin)
-    model[0].auto_model.embeddings.word_embeddings.requires_grad_(False)
-    optimiser = torch.optim.AdamW([p for p in model.parameters() if p.requires_grad], lr=config.learning_rate)
+    transformer = model[0].auto_model
+    depth = len(transformer.encoder.layer)
+    if not 0 <= frozen_layers < depth:
+        raise ConfigError(f"cannot freeze {frozen_layers} of the encoder's {depth} layers", f"freeze 0 to {depth - 1} of them")
+    transformer.embeddings.word_embeddings.requires_grad_(False)
+    if frozen_layers:
+        freeze_lower_layers(transformer, depth - frozen_layers)
+    set_dropout(model, config.encoder_dropout)
+    optimiser = torch.optim.AdamW([p for p in model.parameters() if p.requires_grad], lr=config.learning_rate, fused=True)
     losses = []
     model.train()
     try:
@@ -162,14 +174,18 @@ def embed_by_length(model: Any, texts: Sequence[str], chunk: int = EMBED_CHUNK) 
 
 
 def triplet_accuracy(encoder: Encoder, triplets: Sequence[tuple[str, str, str]]) -> float:
-    """Share of triplets whose anchor is closer (cosine) to the positive than to the negative."""
-    from sentence_transformers.sentence_transformer.evaluation import TripletEvaluator
+    """Share of triplets whose anchor is closer (cosine) to the positive than to the negative.
 
-    evaluator = TripletEvaluator(
-        [a for a, _, _ in triplets], [p for _, p, _ in triplets], [n for _, _, n in triplets],
-        similarity_fn_names=["cosine"], write_csv=False,
-    )
-    return float(evaluator(encoder.model)["cosine_accuracy"])
+    Each distinct text is embedded once (the 300 test triplets' 900 slots hold 84 distinct grid
+    texts, 50 goal ones): the figure sentence-transformers' ``TripletEvaluator`` gives, since it
+    embeds every slot, for a tenth of the work.
+    """
+    texts = list(dict.fromkeys(text for triplet in triplets for text in triplet))
+    index = {text: i for i, text in enumerate(texts)}
+    vectors = encoder.model.encode(texts, convert_to_numpy=True, normalize_embeddings=True, show_progress_bar=False)
+    anchor, positive, negative = (vectors[[index[t[c]] for t in triplets]] for c in range(3))
+    closer = (anchor * positive).sum(axis=1) > (anchor * negative).sum(axis=1)
+    return float(np.mean(closer))
 
 
 def save_encoder(encoder: Encoder, folder: Path, info: Mapping[str, Any]) -> None:
@@ -250,7 +266,8 @@ def stage_config(config: LanguageConfig, family: str) -> dict[str, Any]:
     """The finetune stage's resolved config (what its fingerprint covers, with the corpus's)."""
     return {
         "family": family, "encoder_spec": config.encoder, "margin": config.margin, "rounds": config.rounds,
-        "triplets_per_round": config.triplets_per_round, "learning_rate": config.learning_rate, "seed": config.seed,
+        "triplets_per_round": config.triplets_per_round, "learning_rate": config.learning_rate,
+        "encoder_dropout": config.encoder_dropout, "frozen_layers": config.frozen_encoder_layers(family), "seed": config.seed,
         "eval_triplets": config.eval_triplets, "test": records_digest(_test_records(config, family)),
     }
 
@@ -311,7 +328,8 @@ def _run(config: LanguageConfig, family: str, workspace: Workspace, fp: str, pro
     test_triplets = _test_triplets(test, config)
     if test_triplets:
         metrics.triplet_accuracy_before = timer.run("triplet accuracy (before)", lambda: triplet_accuracy(encoder, test_triplets))
-    losses = timer.run("encoder training", lambda: train_encoder(encoder, train, config, progress))
+    frozen = config.frozen_encoder_layers(family)
+    losses = timer.run("encoder training", lambda: train_encoder(encoder, train, config, frozen, progress))
     if test_triplets:
         metrics.triplet_accuracy_after = timer.run("triplet accuracy (after)", lambda: triplet_accuracy(encoder, test_triplets))
     folder = encoder_folder(workspace, family)

@@ -58,6 +58,15 @@ class LanguageConfig:
         rounds: Encoder fine-tuning rounds (the paper's 95); one optimiser step each.
         triplets_per_round: Triplets sampled per round (the paper's 30).
         learning_rate: AdamW learning rate of the encoder fine-tuning.
+        encoder_dropout: Dropout rate of the encoder while it is fine-tuned (MiniLM ships with
+            0.1). Validation triplet accuracy (1,000 triplets of the corpus's handwritten
+            validation part, 2 cores, measured): grid 0.908 with 0 against 0.896 with 0.1, goal
+            0.835 against 0.821, in 5% less time.
+        encoder_frozen_layers: (family, k) pairs: the encoder's bottom k transformer layers and
+            all its embeddings stay as shipped, so the backward pass stops above them (a family
+            not named has k = 0: only the word embeddings stay). Validation triplet accuracy,
+            dropout 0, training seconds: grid k = 1 0.909 / 0.895 (seeds 0 / 1) in 61 s against
+            k = 0 0.908 / 0.899 in 73-79 s, k = 2 0.865; goal k = 1 0.810 against k = 0 0.835.
         eval_triplets: Test-split triplets sampled to measure triplet accuracy before and after.
         raw_text_episodes: With ``no_descriptor``: seeded random-policy episodes whose raw
             texted observations are collected per description id.
@@ -82,6 +91,8 @@ class LanguageConfig:
     rounds: int = 95
     triplets_per_round: int = 30
     learning_rate: float = 5e-5
+    encoder_dropout: float = 0.0
+    encoder_frozen_layers: tuple[tuple[str, int], ...] = (("grid", 1),)
     eval_triplets: int = 300
     raw_text_episodes: int = 30
     raw_texts_per_description: int = 3
@@ -100,6 +111,16 @@ class LanguageConfig:
             raise ConfigError(f"--margin must be positive, not {self.margin}", "pass e.g. --margin 0.3")
         if not self.learning_rate > 0:
             raise ConfigError(f"--learning-rate must be positive, not {self.learning_rate}", "pass e.g. --learning-rate 5e-5")
+        if not 0 <= self.encoder_dropout < 1:
+            raise ConfigError(f"--encoder-dropout must be in [0, 1), not {self.encoder_dropout}", "pass e.g. --encoder-dropout 0.1")
+        object.__setattr__(self, "encoder_frozen_layers", tuple((str(f), int(k)) for f, k in self.encoder_frozen_layers))
+        for family, frozen in self.encoder_frozen_layers:
+            if frozen < 0:
+                raise ConfigError(f"encoder_frozen_layers: {family} freezes {frozen} layers", "give each family 0 or more frozen layers")
+
+    def frozen_encoder_layers(self, family: str) -> int:
+        """How many bottom transformer layers ``family``'s encoder keeps as shipped (``encoder_frozen_layers``)."""
+        return dict(self.encoder_frozen_layers).get(family, 0)
 
     @property
     def variant(self) -> str:

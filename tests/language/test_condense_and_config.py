@@ -70,6 +70,9 @@ def test_families_resolve_from_env_ids_and_bad_values_are_config_errors() -> Non
         LanguageConfig(rounds=0)
     with pytest.raises(ConfigError, match="--margin must be positive"):
         LanguageConfig(margin=0)
+    for rate in (-0.1, 1.0):
+        with pytest.raises(ConfigError, match="--encoder-dropout must be in"):
+            LanguageConfig(encoder_dropout=rate)
 
 
 class _FixedLabeler(LabelClassifier):

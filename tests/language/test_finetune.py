@@ -16,7 +16,7 @@ from smallctl.errors import ConfigError
 from smallctl.models.encoder import load_encoder
 from smallctl.models.files import read_manifest
 from smallctl.stages.corpus import CorpusConfig, build_corpus
-from smallctl.stages.finetune import embed_by_length, encoder_folder, finetune, label_key, sample_triplets
+from smallctl.stages.finetune import embed_by_length, encoder_folder, finetune, label_key, sample_triplets, train_encoder, triplet_accuracy
 from smallctl.stages.language_config import LanguageConfig
 from smallctl.workspace import Workspace
 
@@ -43,6 +43,37 @@ def test_embedding_in_length_sorted_chunks_equals_one_padded_batch() -> None:
         chunked = embed_by_length(model, texts, chunk=3)
         whole = model(model.preprocess(texts))["sentence_embedding"]
     torch.testing.assert_close(chunked, whole, atol=1e-5, rtol=1e-5)
+
+
+def test_triplet_accuracy_agrees_with_sentence_transformers_evaluator() -> None:
+    from sentence_transformers.sentence_transformer.evaluation import TripletEvaluator
+
+    encoder = load_encoder("default")
+    triplets = sample_triplets(constraint_set("grid", "finetune"), 60, random.Random(3))
+    evaluator = TripletEvaluator(*(list(column) for column in zip(*triplets)), similarity_fn_names=["cosine"], write_csv=False)
+    expected = float(evaluator(encoder.model)["cosine_accuracy"])
+    assert 0.0 < expected < 1.0, "the check needs triplets the base encoder gets both right and wrong"
+    assert triplet_accuracy(encoder, triplets) == pytest.approx(expected)
+
+
+def test_frozen_encoder_layers_stay_as_shipped_and_the_rest_trains(tiny: LanguageConfig) -> None:
+    import torch
+
+    records = constraint_set("grid", "finetune")
+    shipped = load_encoder("default").model[0].auto_model
+    encoder = load_encoder("default")
+    train_encoder(encoder, records, replace(tiny, rounds=1), frozen_layers=1)
+    trained = encoder.model[0].auto_model
+
+    def same(a: torch.nn.Module, b: torch.nn.Module) -> bool:
+        return all(torch.equal(x, y) for x, y in zip(a.state_dict().values(), b.state_dict().values()))
+
+    assert same(trained.embeddings, shipped.embeddings) and same(trained.encoder.layer[0], shipped.encoder.layer[0])
+    assert not same(trained.encoder.layer[1], shipped.encoder.layer[1]) and not same(trained.encoder.layer[5], shipped.encoder.layer[5])
+    assert {m.p for m in trained.modules() if isinstance(m, torch.nn.Dropout)} == {tiny.encoder_dropout}
+    with pytest.raises(ConfigError, match="cannot freeze 6 of the encoder's 6 layers"):
+        train_encoder(load_encoder("default"), records, tiny, frozen_layers=6)
+    assert LanguageConfig().frozen_encoder_layers("grid") == 1 and LanguageConfig().frozen_encoder_layers("goal") == 0
 
 
 def test_finetune_writes_the_encoder_and_the_loss_table_then_skips(

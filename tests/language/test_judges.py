@@ -125,6 +125,10 @@ def test_tiny_judges_train_save_and_answer_from_the_memo(tmp_path: Path, make_wo
         verifier_again = load_cross_encoder(judge_folder(workspace, "grid", "verifier"), memo=memo)
         assert verifier_again.answers(pair, CONDENSED_GROUP)[0] == (answer, p_yes) and not verifier_again.weights.loaded
     assert not build("labeler", tiny, workspace, family="grid")["labeler"].computed
+    unmemoised = load_label_classifier(judge_folder(workspace, "grid", "labeler"))
+    mixed = ["Keep off the water tiles, and never let two robots share a cell.", "No lava.", "Grass is fine, but lava is not."]
+    one_by_one = np.concatenate([unmemoised.p_yes([text]) for text in mixed])
+    np.testing.assert_allclose(unmemoised.p_yes(mixed), one_by_one, atol=1e-6)  # scored by length, answered in order
 
 
 def test_a_damaged_judge_folder_is_a_one_line_model_error(tmp_path: Path) -> None:

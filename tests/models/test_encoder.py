@@ -7,7 +7,7 @@ import pytest
 
 from smallctl.errors import ModelError
 from smallctl.memo import Memo
-from smallctl.models.encoder import DEFAULT_ENCODER, Encoder, default_encoder_folder, freeze_lower_layers, keep_lower_layers, load_encoder
+from smallctl.models.encoder import DEFAULT_ENCODER, Encoder, default_encoder_folder, freeze_lower_layers, keep_lower_layers, load_encoder, set_dropout
 
 
 @pytest.fixture(scope="module")
@@ -97,3 +97,23 @@ def test_keep_lower_layers_keeps_the_bottom_layers_and_saves_as_the_smaller_mode
     for bad in (0, 7):
         with pytest.raises(ValueError, match="cannot keep"):
             keep_lower_layers(model, bad)
+
+
+def test_set_dropout_sets_every_dropout_module_and_leaves_eval_answers_alone():
+    import torch
+    from transformers import AutoModelForSequenceClassification
+
+    model = AutoModelForSequenceClassification.from_pretrained(str(default_encoder_folder()), num_labels=1)
+    dropouts = [m for m in model.modules() if isinstance(m, torch.nn.Dropout)]
+    assert dropouts and {m.p for m in dropouts} == {0.1}
+    features = {"input_ids": torch.tensor([[101, 2123, 2102, 3357, 2006, 13697, 102]])}
+    model.eval()
+    with torch.no_grad():
+        before = model(**features).logits
+        set_dropout(model, 0.0)
+        after = model(**features).logits
+    assert {m.p for m in dropouts} == {0.0}
+    torch.testing.assert_close(before, after)
+    model.train()
+    with torch.no_grad():
+        torch.testing.assert_close(model(**features).logits, model(**features).logits)  # no dropout: two training passes agree
