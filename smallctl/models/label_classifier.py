@@ -66,7 +66,10 @@ class LabelClassifierConfig:
             against 0.975, in 14% less training time (2 cores, measured).
         length_pool: Batches per length-sorted pool (:mod:`smallctl.models.batching`): each
             batch holds constraints of similar length, so little of it is padding; 1 gives
-            plain random batches.
+            plain random batches. Grid's padded tokens per real token, measured: 1.72 with 1,
+            1.14 with 8, 1.02 with 64. Validation share of label sets exactly right (grid /
+            goal, dropout 0): 8 gives 0.907 / 0.972, 16 0.898 / 0.969, 64 0.889 / 0.985 in 10%
+            less time; 8 is kept.
         seed: Seeds the head's initialisation and the batch order.
     """
 
