@@ -125,7 +125,7 @@ def train_encoder(
     transformer = model[0].auto_model
     depth = len(transformer.encoder.layer)
     if not 0 <= frozen_layers < depth:
-        raise ConfigError(f"cannot freeze {frozen_layers} of the encoder's {depth} layers", f"freeze 0 to {depth - 1} of them")
+        raise ConfigError(f"cannot freeze {frozen_layers} of the encoder's {depth} layers", f"give this family 0 to {depth - 1} in LanguageConfig.encoder_frozen_layers")
     transformer.embeddings.word_embeddings.requires_grad_(False)
     if frozen_layers:
         freeze_lower_layers(transformer, depth - frozen_layers)
