@@ -11,7 +11,7 @@ import pytest
 from rich.console import Console
 
 from smallctl.errors import ConfigError
-from smallctl.models.label_classifier import LabelClassifier
+from smallctl.models.label_classifier import LabelClassifier, LabelClassifierConfig
 from smallctl.pipeline import build
 from smallctl.prompts import label_questions, parse_condensed
 from smallctl.stages.condense import CONDENSED_SPEC, accept, condense, condense_texts, condensed_path
@@ -73,6 +73,8 @@ def test_families_resolve_from_env_ids_and_bad_values_are_config_errors() -> Non
     for rate in (-0.1, 1.0):
         with pytest.raises(ConfigError, match="--encoder-dropout must be in"):
             LanguageConfig(encoder_dropout=rate)
+        with pytest.raises(ConfigError, match="the labeler's dropout must be in"):
+            LabelClassifierConfig(dropout=rate)
 
 
 class _FixedLabeler(LabelClassifier):
