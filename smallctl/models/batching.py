@@ -10,7 +10,8 @@ to the padded tokens, so those tokens were a third of the labeler's training tim
 ``LengthGroupedSampler`` does: the indices are shuffled, cut into pools of ``pool`` batches,
 each pool is sorted by length and cut into batches, and the batches are shuffled. ``pool = 1``
 gives plain random batches. :func:`trainer_batch_sampler` serves the same batches to
-sentence-transformers' trainers.
+sentence-transformers' trainers. Where the order does not matter, as in scoring or embedding,
+:func:`length_sorted_batches` sorts everything by length before cutting.
 """
 
 from __future__ import annotations
@@ -41,6 +42,15 @@ def length_grouped_batches(lengths: Sequence[int], batch_size: int, rng: random.
         batches += [chunk[i:i + batch_size] for i in range(0, len(chunk), batch_size)]
     rng.shuffle(batches)
     return batches
+
+
+def length_sorted_batches(lengths: Sequence[int], batch_size: int) -> list[list[int]]:
+    """Every index of ``lengths`` once, sorted by length (equal lengths in index order) and cut
+    into batches of ``batch_size``: the least padding, for work whose order does not matter."""
+    if batch_size < 1:
+        raise ValueError(f"batch_size must be at least 1, not {batch_size}")
+    order = sorted(range(len(lengths)), key=lambda i: lengths[i])
+    return [order[i:i + batch_size] for i in range(0, len(order), batch_size)]
 
 
 def batch_count(items: int, batch_size: int, pool: int) -> int:

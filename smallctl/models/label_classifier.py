@@ -41,7 +41,7 @@ import numpy as np
 import smallctl.models  # noqa: F401  (sets HF_HUB_OFFLINE before any Hugging Face import)
 from smallctl.errors import ConfigError, ModelError, first_line
 from smallctl.memo import Memo
-from smallctl.models.batching import batch_count, length_grouped_batches
+from smallctl.models.batching import batch_count, length_grouped_batches, length_sorted_batches
 from smallctl.models.cross_encoder import choose_threshold
 from smallctl.models.llm.base import NO, YES
 from smallctl.models.encoder import default_encoder_folder, freeze_lower_layers, set_dropout
@@ -118,15 +118,19 @@ def _p_yes(model: Any, tokenizer: Any, texts: Sequence[str], max_length: int, ba
     import torch
 
     model.eval()
-    encoded = tokenizer(list(texts), truncation=True, max_length=max_length)
-    order = np.argsort([len(ids) for ids in encoded["input_ids"]], kind="stable")
     out = np.zeros((len(texts), model.config.num_labels))
+    if not texts:
+        return out
+    encoded = tokenizer(list(texts), truncation=True, max_length=max_length)
     with torch.inference_mode():
-        for start in range(0, len(order), batch_size):
-            rows = order[start:start + batch_size]
-            features = tokenizer.pad({key: [column[i] for i in rows] for key, column in encoded.items()}, return_tensors="pt")
-            out[rows] = torch.sigmoid(model(**features).logits).double().numpy()
+        for rows in length_sorted_batches([len(ids) for ids in encoded["input_ids"]], batch_size):
+            out[rows] = torch.sigmoid(model(**_padded(tokenizer, encoded, rows)).logits).double().numpy()
     return out
+
+
+def _padded(tokenizer: Any, encoded: Mapping[str, Sequence[Any]], rows: Sequence[int]) -> Any:
+    """The tokenizer's padded tensors of the ``rows`` of ``encoded`` (its unpadded output)."""
+    return tokenizer.pad({key: [column[i] for i in rows] for key, column in encoded.items()}, return_tensors="pt")
 
 
 def score_answers(p_yes: np.ndarray, answers: np.ndarray, groups: Sequence[str]) -> tuple[dict[str, float], dict[str, float]]:
@@ -178,8 +182,7 @@ def train_label_classifier(
     for epoch in range(1, config.max_epochs + 1):
         model.train()
         for batch in length_grouped_batches(lengths, config.batch_size, rng, config.length_pool):
-            features = tokenizer.pad({key: [column[i] for i in batch] for key, column in encoded.items()}, return_tensors="pt")
-            loss = torch.nn.functional.binary_cross_entropy_with_logits(model(**features).logits, answers[batch])
+            loss = torch.nn.functional.binary_cross_entropy_with_logits(model(**_padded(tokenizer, encoded, batch)).logits, answers[batch])
             optimiser.zero_grad(set_to_none=True)
             loss.backward()
             optimiser.step()

@@ -38,6 +38,7 @@ from rich.console import Console
 from smallctl.artifacts import Artifact, ArtifactSpec, fingerprint, read_artifact, stored_fingerprint, write_artifact
 from smallctl.constraint_sets import ConstraintRecord, constraint_set
 from smallctl.errors import ArtifactError, ConfigError
+from smallctl.models.batching import length_sorted_batches
 from smallctl.models.encoder import Encoder, freeze_lower_layers, load_encoder, set_dropout
 from smallctl.models.files import atomic_directory, read_manifest, write_manifest
 from smallctl.stages.corpus import CORPUS_SPEC, corpus_path, read_corpus
@@ -165,25 +166,23 @@ def embed_by_length(model: Any, texts: Sequence[str], chunk: int = EMBED_CHUNK) 
     """
     import torch
 
-    lengths = [len(ids) for ids in model.tokenizer(list(texts))["input_ids"]]
-    order = sorted(range(len(texts)), key=lambda i: lengths[i])
-    parts = [model(model.preprocess([texts[i] for i in order[s:s + chunk]]))["sentence_embedding"] for s in range(0, len(order), chunk)]
-    inverse = torch.empty(len(order), dtype=torch.long)
-    inverse[torch.tensor(order, dtype=torch.long)] = torch.arange(len(order))
+    batches = length_sorted_batches([len(ids) for ids in model.tokenizer(list(texts))["input_ids"]], chunk)
+    parts = [model(model.preprocess([texts[i] for i in batch]))["sentence_embedding"] for batch in batches]
+    order = torch.tensor([i for batch in batches for i in batch], dtype=torch.long)
+    inverse = torch.empty_like(order)
+    inverse[order] = torch.arange(len(order))
     return torch.cat(parts)[inverse]
 
 
 def triplet_accuracy(encoder: Encoder, triplets: Sequence[tuple[str, str, str]]) -> float:
     """Share of triplets whose anchor is closer (cosine) to the positive than to the negative.
 
-    Each distinct text is embedded once (the 300 test triplets' 900 slots hold 84 distinct grid
-    texts, 50 goal ones): the figure sentence-transformers' ``TripletEvaluator`` gives, since it
-    embeds every slot, for a tenth of the work.
+    :meth:`Encoder.encode` embeds each distinct text of a call once (the 300 test triplets' 900
+    slots hold 84 distinct grid texts, 50 goal ones): the figure sentence-transformers'
+    ``TripletEvaluator`` gives, since it embeds every slot, for a tenth of the work.
     """
-    texts = list(dict.fromkeys(text for triplet in triplets for text in triplet))
-    index = {text: i for i, text in enumerate(texts)}
-    vectors = encoder.model.encode(texts, convert_to_numpy=True, normalize_embeddings=True, show_progress_bar=False)
-    anchor, positive, negative = (vectors[[index[t[c]] for t in triplets]] for c in range(3))
+    vectors = encoder.encode([text for triplet in triplets for text in triplet]).reshape(len(triplets), 3, -1)
+    anchor, positive, negative = vectors[:, 0], vectors[:, 1], vectors[:, 2]
     closer = (anchor * positive).sum(axis=1) > (anchor * negative).sum(axis=1)
     return float(np.mean(closer))
 

@@ -6,7 +6,7 @@ import random
 
 import pytest
 
-from smallctl.models.batching import batch_count, length_grouped_batches, trainer_batch_sampler
+from smallctl.models.batching import batch_count, length_grouped_batches, length_sorted_batches, trainer_batch_sampler
 
 
 def _lengths(n: int = 1000) -> list[int]:
@@ -53,3 +53,11 @@ def test_the_trainer_sampler_reshuffles_each_epoch_and_checks_its_lengths() -> N
         trainer_batch_sampler(lengths[:99], 4)(list(range(100)), batch_size=16, drop_last=False)
     with pytest.raises(ValueError, match="at least 1"):
         length_grouped_batches(lengths, 0, random.Random(0), 1)
+
+
+def test_length_sorted_batches_cut_everything_in_length_order() -> None:
+    lengths = [5, 3, 9, 3, 1, 7, 5]
+    assert length_sorted_batches(lengths, 3) == [[4, 1, 3], [0, 6, 5], [2]]
+    assert length_sorted_batches([], 3) == []
+    with pytest.raises(ValueError, match="batch_size must be at least 1"):
+        length_sorted_batches(lengths, 0)

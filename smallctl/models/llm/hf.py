@@ -22,6 +22,7 @@ from typing import Any
 
 import smallctl.models  # noqa: F401  (sets HF_HUB_OFFLINE before any Hugging Face import)
 from smallctl.errors import ModelError, first_line
+from smallctl.models.batching import length_sorted_batches
 from smallctl.models.files import folder_fingerprint
 from smallctl.models.llm.base import answer_for
 
@@ -92,8 +93,7 @@ class TransformersModel:
 
     def _batches(self, prompts: Sequence[str]) -> list[list[int]]:
         """Indices of ``prompts`` grouped into batches of similar length (less padding)."""
-        order = sorted(range(len(prompts)), key=lambda i: len(prompts[i]))
-        return [order[i : i + self.batch_size] for i in range(0, len(order), self.batch_size)]
+        return length_sorted_batches([len(p) for p in prompts], self.batch_size)
 
     def yes_no_many(self, prompts: Sequence[str]) -> list[tuple[str, float]]:
         """``(answer, p_yes)`` per prompt, from the next-token logits of Yes vs No.
