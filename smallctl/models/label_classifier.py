@@ -17,8 +17,13 @@ cross-entropy. The epoch kept and each question's Yes threshold are chosen on th
 validation part (never on train or test constraints).
 The learning rate and the most epochs were chosen on the validation parts, with length-grouped
 batches (validation share of label sets exactly right, grid / goal, training seconds on 2
-cores): 1e-4 for 6 epochs 0.880 / 0.972 (grid 221 s); 2e-4 for 4 epochs 0.880 / 0.957 (140 s);
-3e-4 for 3 epochs 0.862 on grid (99 s); 2e-4 for 5 epochs, kept, 0.975 on goal. It keeps all
+cores): with dropout 0.1, 1e-4 for 6 epochs 0.880 / 0.972 (grid 221 s), 2e-4 for 4 epochs
+0.880 / 0.957 (140 s), 3e-4 for 3 epochs 0.862 on grid (99 s), 2e-4 for 5 epochs 0.898 / 0.975.
+Without dropout, on seeds 0 / 1: 2e-4 for 5 epochs grid 0.907 / 0.883, goal 0.972 / 0.985
+(84-90 s of training on grid); 3e-4 for 4 epochs, kept, grid 0.892 / 0.886, goal 0.982 / 0.972
+(70-72 s). The means (grid 0.895 against 0.889, goal 0.978 against 0.977) differ by less than
+one figure's noise (about 0.017 on grid's 334 validation constraints, 0.009 on goal's 325),
+and 4 epochs take a fifth less time, on the path of every training start. It keeps all
 6 layers: the bottom 4 alone, as grid's verifier has (:class:`smallctl.stages.judges.JudgeConfig`),
 got 0.305 of grid's validation label sets exactly right against 0.898 (5 epochs, 66 s against
 101 s of training, 2 cores).
@@ -53,7 +58,8 @@ class LabelClassifierConfig:
     """How the labeler is trained.
 
     Attributes:
-        max_epochs: Epochs trained at most; the epoch kept is the one best on validation.
+        max_epochs: Epochs trained at most; the epoch kept is the one best on validation
+            (4 at 3e-4 chosen against 5 at 2e-4, above).
         batch_size: Constraints per optimiser step.
         learning_rate: Peak AdamW learning rate (linear warm-up over 10% of the steps, then
             linear decay to zero).
@@ -62,20 +68,20 @@ class LabelClassifierConfig:
             6); the embeddings and the layers below stay as shipped. Grid validation share of
             label sets exactly right after 5 epochs: 0.898 with 6 (111 s), 0.751 with 3 (74 s).
         dropout: Dropout rate while training (MiniLM ships with 0.1). Validation share of
-            label sets exactly right with 0 against 0.1: grid 0.907 against 0.898, goal 0.972
+            label sets exactly right with 0 against 0.1 (5 epochs at 2e-4): grid 0.907 against 0.898, goal 0.972
             against 0.975, in 14% less training time (2 cores, measured).
         length_pool: Batches per length-sorted pool (:mod:`smallctl.models.batching`): each
             batch holds constraints of similar length, so little of it is padding; 1 gives
             plain random batches. Grid's padded tokens per real token, measured: 1.72 with 1,
             1.14 with 8, 1.02 with 64. Validation share of label sets exactly right (grid /
-            goal, dropout 0): 8 gives 0.907 / 0.972, 16 0.898 / 0.969, 64 0.889 / 0.985 in 10%
+            goal, dropout 0, 5 epochs at 2e-4): 8 gives 0.907 / 0.972, 16 0.898 / 0.969, 64 0.889 / 0.985 in 10%
             less time; 8 is kept.
         seed: Seeds the head's initialisation and the batch order.
     """
 
-    max_epochs: int = 5
+    max_epochs: int = 4
     batch_size: int = 32
-    learning_rate: float = 2e-4
+    learning_rate: float = 3e-4
     max_length: int = 64
     trainable_layers: int = 6
     dropout: float = 0.0

@@ -84,7 +84,7 @@ class LanguageConfig:
     no_verify: bool = False
     no_descriptor: bool = False
     corpus_size: int = 1500
-    labeler_epochs: int = 5
+    labeler_epochs: int = 4
     verifier_epochs: int = 2
     judge_pairs: int = 0
     margin: float = 0.3
