@@ -4,7 +4,8 @@ Usage::
 
     .venv/bin/python benchmarks/bench_language.py [--workspace DIR] [--threads N] [--ablations [--ablation-envs ENV…]]
 
-Runs, in a fresh temporary workspace (or ``--workspace``), with the offline defaults, the whole
+Runs, in a fresh temporary workspace (or ``--workspace``; the chain's time and the memo
+speed-up are judged only when it starts empty), with the offline defaults, the whole
 chain of :mod:`smallctl.pipeline` for ``grid-onepath`` and then ``goal-point-easy`` (corpus,
 encoder, labeler, verifier, condensed, embeddings, cost table), timing every stage, then
 ``precompute`` once more with the embeddings and cost table forced, served from the memo
@@ -88,6 +89,7 @@ def main(argv: list[str] | None = None) -> int:
     console = Console(stderr=True)
     with tempfile.TemporaryDirectory() as scratch:
         workspace = Workspace(args.workspace or Path(scratch)).ensure()
+        cold_start = not any(workspace.artifacts.rglob("*.parquet"))
         config = LanguageConfig()
         seconds: dict[str, float] = {}
         tables: dict[str, pa.Table] = {}
@@ -104,9 +106,13 @@ def main(argv: list[str] | None = None) -> int:
         print("cold chain, seconds per stage:")
         for name, value in seconds.items():
             print(f"  {name:32s} {value:8.1f}")
-        print(f"  {'total':32s} {cold:8.1f}  ({cold / 60:.1f} min; target <= 12 min: {_check(cold <= 720)})")
-        print(f"memo: embeddings + cost table {first:.1f} s cold, {rerun:.2f} s again ({again.decoder_calls} verifier calls): "
-              f"{first / rerun:.0f}x  target >= 50x  {_check(first / rerun >= 50)}")
+        if cold_start:
+            print(f"  {'total':32s} {cold:8.1f}  ({cold / 60:.1f} min; target <= 12 min: {_check(cold <= 720)})")
+            print(f"memo: embeddings + cost table {first:.1f} s cold, {rerun:.2f} s again ({again.decoder_calls} verifier calls): "
+                  f"{first / rerun:.0f}x  target >= 50x  {_check(first / rerun >= 50)}")
+        else:
+            print(f"  {'total':32s} {cold:8.1f}  (not a cold chain: {workspace.artifacts} already held artifacts, so neither "
+                  "its time nor the memo speed-up is measured against its target)")
 
         grid = _scores(tables["grid-onepath"], "test", "style")
         exact = _exact(workspace, "grid")

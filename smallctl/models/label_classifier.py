@@ -68,14 +68,15 @@ class LabelClassifierConfig:
             6); the embeddings and the layers below stay as shipped. Grid validation share of
             label sets exactly right after 5 epochs: 0.898 with 6 (111 s), 0.751 with 3 (74 s).
         dropout: Dropout rate while training (MiniLM ships with 0.1). Validation share of
-            label sets exactly right with 0 against 0.1 (5 epochs at 2e-4): grid 0.907 against 0.898, goal 0.972
-            against 0.975, in 14% less training time (2 cores, measured).
+            label sets exactly right with 0 against 0.1 (5 epochs at 2e-4): grid 0.907
+            against 0.898, goal 0.972 against 0.975, in 14% less training time (2 cores,
+            measured).
         length_pool: Batches per length-sorted pool (:mod:`smallctl.models.batching`): each
             batch holds constraints of similar length, so little of it is padding; 1 gives
             plain random batches. Grid's padded tokens per real token, measured: 1.72 with 1,
             1.14 with 8, 1.02 with 64. Validation share of label sets exactly right (grid /
-            goal, dropout 0, 5 epochs at 2e-4): 8 gives 0.907 / 0.972, 16 0.898 / 0.969, 64 0.889 / 0.985 in 10%
-            less time; 8 is kept.
+            goal, dropout 0, 5 epochs at 2e-4): 8 gives 0.907 / 0.972, 16 0.898 / 0.969, 64
+            0.889 / 0.985 in 10% less time; 8 is kept.
         seed: Seeds the head's initialisation and the batch order.
     """
 
