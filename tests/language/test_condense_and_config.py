@@ -11,6 +11,7 @@ import pytest
 from rich.console import Console
 
 from smallctl.errors import ConfigError
+from smallctl.models.cross_encoder import CrossEncoderConfig
 from smallctl.models.label_classifier import LabelClassifier, LabelClassifierConfig
 from smallctl.pipeline import build
 from smallctl.prompts import label_questions, parse_condensed
@@ -60,6 +61,12 @@ def test_variant_names_follow_the_ablation_flags() -> None:
     assert LanguageConfig().with_variant("no-verify+no-finetune").variant == "no-finetune+no-verify"
     with pytest.raises(ConfigError, match="unknown cost-model variant part 'no-magic'"):
         parse_variant("no-verify+no-magic")
+
+
+def test_the_chains_epoch_defaults_are_the_models_own() -> None:
+    """LanguageConfig repeats the judges' epoch defaults (so the CLI needs no model import); they must agree."""
+    assert LanguageConfig().labeler_epochs == LabelClassifierConfig().max_epochs
+    assert LanguageConfig().verifier_epochs == CrossEncoderConfig().max_epochs
 
 
 def test_families_resolve_from_env_ids_and_bad_values_are_config_errors() -> None:
