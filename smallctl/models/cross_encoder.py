@@ -39,7 +39,7 @@ import smallctl.models  # noqa: F401  (sets HF_HUB_OFFLINE before any Hugging Fa
 from smallctl.errors import ModelError, first_line
 from smallctl.memo import Memo
 from smallctl.models.batching import batch_count, trainer_batch_sampler
-from smallctl.models.encoder import DEFAULT_LAYERS, default_encoder_folder, freeze_lower_layers, keep_lower_layers
+from smallctl.models.encoder import DEFAULT_LAYERS, default_encoder_folder, freeze_lower_layers, keep_lower_layers, set_dropout
 from smallctl.models.files import Lazy, atomic_directory, folder_fingerprint, read_manifest, write_manifest
 from smallctl.models.llm.base import NO, YES
 
@@ -84,6 +84,10 @@ class CrossEncoderConfig:
         length_pool: Batches per length-sorted pool (:mod:`smallctl.models.batching`): each
             batch holds pairs of similar length, so little of it is padding; 1 gives plain
             random batches.
+        dropout: Dropout rate while training (MiniLM ships with 0.1). On the verifiers'
+            validation pairs (2 epochs, the families' sizes, 2 cores, measured in one hour),
+            0 gave 1.000 on every condensed form for both families, as 0.1 does, grid already
+            after one epoch; goal's training took 134 s against 190 s, grid's 70 s against 72 s.
         seed: Seeds the head's initialisation and the batch order.
     """
 
@@ -95,10 +99,12 @@ class CrossEncoderConfig:
     layers: int = DEFAULT_LAYERS
     trainable_layers: int = DEFAULT_LAYERS
     length_pool: int = 8
+    dropout: float = 0.0
     seed: int = 0
 
     def __post_init__(self) -> None:
-        if self.max_epochs < 1 or self.batch_size < 1 or self.max_length < 8 or not 1 <= self.layers <= DEFAULT_LAYERS or self.trainable_layers < 0 or self.length_pool < 1:
+        if (self.max_epochs < 1 or self.batch_size < 1 or self.max_length < 8 or not 1 <= self.layers <= DEFAULT_LAYERS or self.trainable_layers < 0
+                or self.length_pool < 1 or not 0 <= self.dropout < 1):
             raise ValueError(f"invalid cross-encoder config {self}")
 
 
@@ -167,7 +173,7 @@ def score_groups(scores: np.ndarray, examples: Sequence[PairExample]) -> tuple[d
 
 def base_model(config: CrossEncoderConfig) -> CrossEncoder:
     """A CrossEncoder over the shipped MiniLM weights (the bottom ``config.layers`` layers)
-    with a fresh one-logit head (seeded)."""
+    with a fresh one-logit head (seeded), its dropout at ``config.dropout``."""
     import logging
 
     import torch
@@ -179,6 +185,7 @@ def base_model(config: CrossEncoderConfig) -> CrossEncoder:
     model = CrossEncoder(str(default_encoder_folder()), num_labels=1, max_length=config.max_length, device="cpu", local_files_only=True)
     keep_lower_layers(model[0].auto_model, config.layers)
     freeze_lower_layers(model[0].auto_model, config.trainable_layers)
+    set_dropout(model, config.dropout)
     return model
 
 

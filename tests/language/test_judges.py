@@ -12,7 +12,7 @@ from smallctl.constraint_sets import ConstraintRecord, constraint_set, normalise
 from smallctl.envs.vocabulary import family_descriptions
 from smallctl.ground_truth import violates
 from smallctl.memo import Memo
-from smallctl.models.cross_encoder import choose_threshold, load_cross_encoder
+from smallctl.models.cross_encoder import CrossEncoderConfig, base_model, choose_threshold, load_cross_encoder
 from smallctl.models.label_classifier import load_label_classifier
 from smallctl.pipeline import build
 from smallctl.prompts import canonical_condensed, parse_condensed
@@ -64,6 +64,19 @@ def test_each_family_verifier_has_the_size_its_validation_chose() -> None:
     assert verifier_config("other", config) == config.verifier
     assert training_config("raw-verifier", "goal", config) == goal
     assert training_config("labeler", "goal", config) == config.labeler
+
+
+def test_the_verifier_trains_with_its_configured_dropout_and_refuses_a_bad_one() -> None:
+    import torch
+
+    for rate in (0.0, 0.1):
+        model = base_model(CrossEncoderConfig(layers=2, dropout=rate))
+        dropouts = [m for m in model.modules() if isinstance(m, torch.nn.Dropout)]
+        assert dropouts and {m.p for m in dropouts} == {rate}
+    assert CrossEncoderConfig().dropout == 0.0
+    for bad in (-0.1, 1.0):
+        with pytest.raises(ValueError, match="invalid cross-encoder config"):
+            CrossEncoderConfig(dropout=bad)
 
 
 def test_raw_verifier_pairs_use_only_corpus_texts_alternately_violating() -> None:
