@@ -10,9 +10,11 @@ tables computed for the constraints of the rollout only: :func:`compact_rows`):
    so with ``parallel_update`` it runs on a second thread at the same time (torch releases
    the GIL inside its kernels): the same result as after the actors, sooner on two cores.
    Its minibatches are drawn before the actors', so the random stream is the same either way;
-5. the PID Lagrangian update of every λ_i from the episodes that finished in the iteration
-   (:func:`~smallctl.algos.lagrange.pid_lagrange_update`; with K_p = K_d = 0 it is
-   λ_i <- max(0, λ_i + α_λ (J̄_c^i - d))).
+5. the update of every λ_i from the episodes that finished in the iteration, by Adam
+   (:func:`~smallctl.algos.lagrange.adam_lagrange_update`) or the PID Lagrangian
+   (:func:`~smallctl.algos.lagrange.pid_lagrange_update`);
+6. with ``obs_norm running``, the iteration's observations and states are folded into the
+   input normalisers, which therefore stay fixed during each rollout and its update.
 
 Every update also reports what explains a Lagrangian run that stops learning
 (:class:`AdvantageStats`): the sizes of A_r and A_c^i before any normalisation, how large the
@@ -35,7 +37,7 @@ from torch import nn
 from smallctl.algos.buffer import Rollout
 from smallctl.algos.config import TrainConfig
 from smallctl.algos.critics import Critics, CriticStats, Targets
-from smallctl.algos.lagrange import actor_advantage, pid_lagrange_update
+from smallctl.algos.lagrange import actor_advantage, adam_lagrange_update, pid_lagrange_update
 from smallctl.algos.losses import entropy_bonus, masked_mean, ppo_clip_loss
 from smallctl.algos.networks import ActionDist, Actor
 
@@ -179,6 +181,10 @@ class PPOLearner(nn.Module, abc.ABC):
         """The PID Lagrangian's integral terms I_i."""
         self.register_buffer("lambda_last_cost", torch.full((n_agents,), math.inf, dtype=torch.float64))
         """J_c^i at the last multiplier update (+inf before the first: no derivative term)."""
+        self.register_buffer("lambda_moments", torch.zeros((2, n_agents), dtype=torch.float64))
+        """Adam's first and second moments of each multiplier's gradient (``lambda_update adam``)."""
+        self.register_buffer("lambda_steps", torch.zeros((), dtype=torch.int64))
+        """Multiplier updates so far (Adam's bias correction)."""
 
     def optimizer_state(self) -> dict:
         """Every optimiser's state (parameters, normalisers and λ are in ``state_dict()``)."""
@@ -200,13 +206,30 @@ class PPOLearner(nn.Module, abc.ABC):
         return advantages, AdvantageStats.of(rollout, targets, advantages, reward_term, penalty_term)
 
     def update_lambdas(self, mean_episode_cost: np.ndarray) -> None:
-        """One PID Lagrangian step of every λ_i from the iteration's mean episode costs J_c^i."""
+        """One step of every λ_i from the iteration's mean episode costs J_c^i, by Adam or the PID
+        Lagrangian (``lambda_update``)."""
         cfg = self.config
+        self.lambda_steps += 1
+        if cfg.lambda_update == "adam":
+            moments = self.lambda_moments.numpy()
+            adam = adam_lagrange_update(self.lambdas.numpy(), moments[0], moments[1], int(self.lambda_steps) - 1, mean_episode_cost,
+                                        cfg.cost_limit, lr=cfg.lambda_lr, lambda_max=cfg.lambda_max)
+            self.lambdas.copy_(torch.from_numpy(adam.lambdas))
+            self.lambda_moments.copy_(torch.from_numpy(np.stack([adam.first_moment, adam.second_moment])))
+            return
         step = pid_lagrange_update(self.lambda_integral.numpy(), self.lambda_last_cost.numpy(), mean_episode_cost, cfg.cost_limit,
                                    ki=cfg.lambda_lr, kp=cfg.pid_kp, kd=cfg.pid_kd, lambda_max=cfg.lambda_max)
         self.lambdas.copy_(torch.from_numpy(step.lambdas))
         self.lambda_integral.copy_(torch.from_numpy(step.integral))
         self.lambda_last_cost.copy_(torch.from_numpy(step.last_cost))
+
+    def fold_inputs(self, rollout: Rollout) -> None:
+        """Fold the rollout's active agents' observations and its states into the running
+        input normalisers (a no-op without ``obs_norm running``)."""
+        if self.actor.net.input_norm is not None:
+            self.actor.net.input_norm.update(rollout.obs, rollout.active)
+        if self.critics.reward.net.input_norm is not None:
+            self.critics.reward.net.input_norm.update(rollout.state)
 
     def actor_step(self, member: int, dist: ActionDist, actions: torch.Tensor, old_log_prob: torch.Tensor, advantages: torch.Tensor,
                    mask: torch.Tensor, factor: torch.Tensor | None = None) -> torch.Tensor:
@@ -255,5 +278,6 @@ class PPOLearner(nn.Module, abc.ABC):
                 critic_stats = self.critics.update(rollout, targets, critic_batches)
         if self.lagrangian and mean_episode_cost is not None:
             self.update_lambdas(mean_episode_cost)
+        self.fold_inputs(rollout)
         lambdas = tuple(self.lambdas.tolist()) if self.lagrangian else ()
         return UpdateStats(actor=actor_stats, critic=critic_stats, advantage=advantage_stats, lambdas=lambdas)

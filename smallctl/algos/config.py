@@ -31,6 +31,14 @@ from typing import Any
 from smallctl.envs.registry import cost_budget
 from smallctl.errors import ConfigError
 
+OBS_NORMS: tuple[str, ...] = ("running", "layer", "none")
+"""The values of ``obs_norm``: how a network transforms its input before the first layer, by
+a running mean/std per feature (:class:`~smallctl.algos.normalizer.InputNormalizer`), a
+per-sample layer norm without affine parameters, or not at all."""
+
+LAMBDA_UPDATES: tuple[str, ...] = ("adam", "pid")
+"""The values of ``lambda_update`` (see :mod:`smallctl.algos.lagrange`)."""
+
 COST_ADV_NORMS: tuple[str, ...] = ("combined", "center", "standard")
 """The values of ``cost_adv_norm`` (see :func:`smallctl.algos.lagrange.actor_advantage`)."""
 
@@ -125,16 +133,17 @@ class TrainConfig:
     value_norm: bool = _option(True, "Normalise each critic's targets with its own running mean and variance.")
     value_norm_beta: float = _option(0.99999, "Decay of the value normalisers' running statistics.")
     adv_norm: bool = _option(True, "Normalise the actor advantage over the active agents of each iteration.")
-    obs_norm: bool = _option(True, "Layer-normalise (no affine parameters) each observation and state before the first layer.")
+    obs_norm: str = _option("running", "How observations and states enter the first layer: running (per-feature running mean/std, clipped to ±10), layer (per-sample layer norm) or none.")
     log_std_init: float = _option(-0.5, "Initial log standard deviation of Gaussian (Box) actions.")
     cost_adv_norm: str = _option("standard", "With --adv-norm, how the actor advantage combines A_r and agent i's cost advantage A_c^i: combined (normalise A_r - λ_i A_c^i), center (N(A_r) - λ_i (A_c^i - its mean)) or standard (N(A_r) - λ_i N(A_c^i)).")
-    penalty_scaling: bool = _option(False, "Divide each agent's actor advantage by 1 + λ_i, so the policy step stays bounded however large λ_i grows.")
+    penalty_scaling: bool = _option(True, "Divide each agent's actor advantage by 1 + λ_i, so the policy step stays bounded however large λ_i grows (the reward and cost terms then weigh 1/(1+λ_i) and λ_i/(1+λ_i)).")
+    lambda_update: str = _option("adam", "How each multiplier λ_i follows the budget: adam (gradient ascent on the Lagrangian with Adam, a step of about --lambda-lr whatever the cost's scale, as SafePO and OmniSafe) or pid (the PID Lagrangian, --lambda-lr as its integral gain).")
     lambda_init: float = _option(0.0, "Initial Lagrange multiplier of every agent: the budget raises it when the costs exceed it (paper 'Lagrangian coef': 0.78).")
-    lambda_lr: float = _option(0.02, "Step size α_λ of the multiplier update λ_i <- max(0, λ_i + α_λ (J_c^i - d)): the PID Lagrangian's integral gain K_i (paper 'Lagrangian lr': 1e-5).")
-    pid_kp: float = _option(0.05, "Proportional gain K_p of the PID Lagrangian: adds K_p (J_c^i - d) to λ_i (0: plain gradient ascent).")
-    pid_kd: float = _option(0.0, "Derivative gain K_d of the PID Lagrangian: adds K_d max(0, rise of J_c^i since the last update) to λ_i.")
-    lambda_max: float = _option(1.0, "Upper bound of every multiplier λ_i and of the PID Lagrangian's integral term (1: the penalty never outweighs the reward).")
-    cost_limit: float | None = _option(None, "Cost budget d per agent and episode in the multiplier update; default: the env's own (grid-onepath 0, the other envs 5: half MAPPO's training cost on grid-random).")
+    lambda_lr: float = _option(0.035, "Step size of the multiplier update: Adam's learning rate with --lambda-update adam (OmniSafe's 0.035), the integral gain K_i of λ_i <- max(0, λ_i + K_i (J_c^i - d)) with pid (paper 'Lagrangian lr': 1e-5).")
+    pid_kp: float = _option(0.0, "With --lambda-update pid, the proportional gain K_p: adds K_p (J_c^i - d) to λ_i (0: plain gradient ascent).")
+    pid_kd: float = _option(0.0, "With --lambda-update pid, the derivative gain K_d: adds K_d max(0, rise of J_c^i since the last update) to λ_i.")
+    lambda_max: float = _option(10.0, "Upper bound of every multiplier λ_i (and of the PID's integral term); with --penalty-scaling, 10 lets the cost term weigh up to 10/11 of the advantage.")
+    cost_limit: float | None = _option(None, "Cost budget d per agent and episode in the multiplier update; default: the env's own (a violation on 1% of an episode's steps: goal 10, grid-random 3; grid-onepath 0).")
     cost_variant: str = _option("full", "Cost-table variant: full, or ablations joined by '+': no-verify, no-finetune, no-condense, no-descriptor.")
     train_split: str = _option("train", "Constraint split each training episode samples its constraint from.")
     eval_split: str = _option("test", "Constraint split evaluation episodes sample from.")
@@ -162,6 +171,10 @@ class TrainConfig:
             raise ConfigError(f"--cost-gamma must be in (0, 1], not {self.cost_gamma}", "e.g. --cost-gamma 0.9, or leave it out to use --gamma")
         if self.cost_gae_lambda is not None and not 0.0 <= self.cost_gae_lambda <= 1.0:
             raise ConfigError(f"--cost-gae-lambda must be in [0, 1], not {self.cost_gae_lambda}", "e.g. --cost-gae-lambda 0.8, or leave it out")
+        if self.obs_norm not in OBS_NORMS:
+            raise ConfigError(f"--obs-norm must be one of {', '.join(OBS_NORMS)}, not {self.obs_norm!r}", "e.g. --obs-norm running")
+        if self.lambda_update not in LAMBDA_UPDATES:
+            raise ConfigError(f"--lambda-update must be one of {', '.join(LAMBDA_UPDATES)}, not {self.lambda_update!r}", "e.g. --lambda-update adam")
         if self.cost_adv_norm not in COST_ADV_NORMS:
             raise ConfigError(f"--cost-adv-norm must be one of {', '.join(COST_ADV_NORMS)}, not {self.cost_adv_norm!r}", "e.g. --cost-adv-norm center")
         if not 0 <= self.lambda_init <= self.lambda_max:
@@ -220,7 +233,8 @@ PRESETS: dict[str, dict[str, Any]] = {
         "rollout_steps": 100, "eval_interval": 1000, "eval_episodes": 10, "lambda_init": 0.78, "lambda_lr": 1e-5,
         # Not in the paper: the Lagrangian as this repository first implemented it, with the
         # normalisation of the combined advantage and no budget.
-        "adv_norm": True, "cost_adv_norm": "combined", "penalty_scaling": False, "pid_kp": 0.0, "pid_kd": 0.0, "lambda_max": 100.0, "cost_limit": 0.0,
+        "adv_norm": True, "cost_adv_norm": "combined", "penalty_scaling": False, "lambda_update": "pid", "pid_kp": 0.0, "pid_kd": 0.0,
+        "lambda_max": 100.0, "cost_limit": 0.0, "obs_norm": "layer",
     },
 }
 """Named sets of field values that ``smallctl train --preset NAME`` starts from (explicit

@@ -98,7 +98,8 @@ class Critics(nn.Module):
         self.cost_params: list[nn.Parameter] = []
         self.cost_opt: torch.optim.Adam | None = None
         if with_cost:
-            self.cost = Critic(members=n_agents, state_dim=state_dim, embeddings=embeddings, hidden=config.hidden, obs_norm=config.obs_norm)
+            self.cost = Critic(members=n_agents, state_dim=state_dim, embeddings=embeddings, hidden=config.hidden, obs_norm=config.obs_norm,
+                               input_norm=self.reward.net.input_norm)  # both read the same states: one normaliser
             self.cost_norm = ValueNormalizer((n_agents,), beta=config.value_norm_beta, enabled=config.value_norm)
             self.cost_params = list(self.cost.parameters())
             self.cost_opt = torch.optim.Adam(self.cost_params, lr=config.critic_lr, eps=config.adam_eps, fused=True)

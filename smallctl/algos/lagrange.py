@@ -21,7 +21,13 @@ Two pure functions, used once per iteration by :class:`smallctl.algos.base.PPOLe
   units against a unit reward term, so it fades as the policy's costs do, and λ_i, driven by
   the budget, brings it back when they return. The division by 1 + λ_i keeps the policy step
   bounded however large λ_i grows.
-* :func:`pid_lagrange_update`: the PID Lagrangian of Stooke, Achiam & Abbeel (2020),
+* :func:`adam_lagrange_update` (``lambda_update adam``, the default): gradient ascent of
+  λ_i on the Lagrangian with Adam, as SafePO's and OmniSafe's PPO-Lag do. The loss
+  -λ_i (J_c^i - d) has the gradient -(J_c^i - d); Adam divides the step by the running root
+  mean square of that error, so λ_i moves by about ``lambda_lr`` per update whatever the
+  cost's scale (ground-truth violations, ĉ, a 300-step or a 1000-step episode), and by less
+  as the error shrinks against its history. λ_i is projected into [0, λ_max] after each step.
+* :func:`pid_lagrange_update` (``lambda_update pid``): the PID Lagrangian of Stooke, Achiam & Abbeel (2020),
 
       e_i = J_c^i - d                          (this iteration's episodes minus the budget)
       I_i <- clip(I_i + K_i e_i, 0, λ_max)
@@ -104,6 +110,54 @@ def pid_lagrange_update(integral: np.ndarray, last_cost: np.ndarray, mean_episod
     rise = np.maximum(0.0, cost - np.asarray(last_cost, dtype=np.float64))
     lambdas = np.clip(new_integral + kp * error + kd * rise, 0.0, lambda_max)
     return PIDStep(lambdas=lambdas, integral=new_integral, last_cost=cost.copy())
+
+
+@dataclass(frozen=True)
+class AdamStep:
+    """The result of one :func:`adam_lagrange_update`, each [N] float64 but ``steps``.
+
+    Attributes:
+        lambdas: The new multipliers λ_i.
+        first_moment: Adam's running mean of the gradient -(J_c^i - d).
+        second_moment: Adam's running mean of its square.
+        steps: How many updates the moments have seen (for Adam's bias correction).
+    """
+
+    lambdas: np.ndarray
+    first_moment: np.ndarray
+    second_moment: np.ndarray
+    steps: int
+
+
+def adam_lagrange_update(lambdas: np.ndarray, first_moment: np.ndarray, second_moment: np.ndarray, steps: int,
+                         mean_episode_cost: np.ndarray, cost_limit: float, *, lr: float, lambda_max: float = math.inf,
+                         betas: tuple[float, float] = (0.9, 0.999), eps: float = 1e-8) -> AdamStep:
+    """One Adam step per agent on the loss -λ_i (J_c^i - d), then λ_i projected into [0, λ_max]
+    (see the module docstring); the same as ``torch.optim.Adam`` on a λ parameter followed by
+    a clamp.
+
+    Args:
+        lambdas: [N] current multipliers.
+        first_moment, second_moment: [N] Adam's moments (zeros before the first update).
+        steps: Updates the moments have seen so far.
+        mean_episode_cost: [N] J_c^i, each agent's mean episode cost over the episodes that
+            finished since the last update.
+        cost_limit: The budget d per agent and episode.
+        lr: Adam's learning rate: about the largest change of λ_i per update.
+        lambda_max: The upper bound of λ_i.
+        betas, eps: Adam's decay rates and denominator floor.
+
+    Returns:
+        The new multipliers and Adam state. Inputs are not modified.
+    """
+    gradient = -(np.asarray(mean_episode_cost, dtype=np.float64) - cost_limit)
+    beta1, beta2 = betas
+    m = beta1 * np.asarray(first_moment, dtype=np.float64) + (1 - beta1) * gradient
+    v = beta2 * np.asarray(second_moment, dtype=np.float64) + (1 - beta2) * gradient**2
+    t = steps + 1
+    step = lr * (m / (1 - beta1**t)) / (np.sqrt(v / (1 - beta2**t)) + eps)
+    new = np.clip(np.asarray(lambdas, dtype=np.float64) - step, 0.0, lambda_max)
+    return AdamStep(lambdas=new, first_moment=m, second_moment=v, steps=t)
 
 
 def actor_advantage(reward_adv: torch.Tensor, cost_adv: torch.Tensor | None, lambdas: torch.Tensor, active: torch.Tensor, *,

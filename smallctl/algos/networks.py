@@ -26,6 +26,9 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from smallctl.algos.config import OBS_NORMS
+from smallctl.algos.normalizer import InputNormalizer
+
 
 def orthogonal_(layer: nn.Linear, gain: float) -> nn.Linear:
     """Orthogonal weights with ``gain`` and zero bias (the PPO-family init)."""
@@ -117,22 +120,30 @@ class ConditionedMLP(nn.Module):
         hidden: Width of both hidden layers.
         out_dim: Output size.
         out_gain: Orthogonal gain of the output layer (0.01 for policies, 1 for critics).
-        obs_norm: Layer-normalise x (no affine parameters) before the first layer.
+        obs_norm: One of :data:`OBS_NORMS`: how x is transformed before the first layer.
+        input_norm: With ``obs_norm="running"``, the normaliser to use, for nets that read
+            the same inputs and share it (the critics); by default the net makes its own.
     """
 
-    def __init__(self, members: int, in_dim: int, embeddings: torch.Tensor, hidden: int, out_dim: int, out_gain: float, obs_norm: bool) -> None:
+    def __init__(self, members: int, in_dim: int, embeddings: torch.Tensor, hidden: int, out_dim: int, out_gain: float, obs_norm: str,
+                 input_norm: InputNormalizer | None = None) -> None:
         super().__init__()
+        if obs_norm not in OBS_NORMS:
+            raise ValueError(f"obs_norm must be one of {OBS_NORMS}, not {obs_norm!r}")
         self.in_dim = in_dim
         self.obs_norm = obs_norm
+        self.input_norm = (input_norm or InputNormalizer(in_dim)) if obs_norm == "running" else None
         self.register_buffer("embeddings", embeddings.to(torch.float32).clone(), persistent=False)
         emb_dim = embeddings.shape[1]
         self.members = nn.ModuleList(_Member(in_dim, emb_dim, hidden, out_dim, out_gain) for _ in range(members))
         self._fixed_tables: torch.Tensor | None = None
 
     def prepare(self, x: torch.Tensor) -> torch.Tensor:
-        """The parameter-free input transform (layer norm if ``obs_norm``). The updates apply
-        it once per iteration and pass ``prepared=True``; it need not be redone per epoch."""
-        return F.layer_norm(x, (self.in_dim,)) if self.obs_norm else x
+        """The parameter-free input transform (``obs_norm``). The updates apply it once per
+        iteration and pass ``prepared=True``; it need not be redone per epoch."""
+        if self.input_norm is not None:
+            return self.input_norm(x)
+        return F.layer_norm(x, (self.in_dim,)) if self.obs_norm == "layer" else x
 
     def conditioning(self, member: int) -> torch.Tensor:
         """[K, H]: ``W_E E_k + b`` of member ``member`` for every constraint k, the part of its
@@ -215,12 +226,12 @@ class Actor(nn.Module):
         action_space: One agent's action space (Discrete or Box).
         embeddings: [K, D] constraint embeddings.
         hidden: Hidden width.
-        obs_norm: Layer-normalise the observation.
+        obs_norm: One of :data:`OBS_NORMS`.
         log_std_init: Initial log-std of Box actions.
     """
 
     def __init__(self, *, members: int, n_agents: int, obs_dim: int, action_space: gym.Space, embeddings: torch.Tensor,
-                 hidden: int, obs_norm: bool, log_std_init: float) -> None:
+                 hidden: int, obs_norm: str, log_std_init: float) -> None:
         super().__init__()
         if members not in (1, n_agents):
             raise ValueError(f"an actor has 1 or n_agents members, not {members}")
@@ -313,12 +324,14 @@ class Critic(nn.Module):
         state_dim: Size of the global state.
         embeddings: [K, D] constraint embeddings.
         hidden: Hidden width.
-        obs_norm: Layer-normalise the state.
+        obs_norm: One of :data:`OBS_NORMS`.
+        input_norm: A running state normaliser shared with other critics (see :class:`ConditionedMLP`).
     """
 
-    def __init__(self, *, members: int, state_dim: int, embeddings: torch.Tensor, hidden: int, obs_norm: bool) -> None:
+    def __init__(self, *, members: int, state_dim: int, embeddings: torch.Tensor, hidden: int, obs_norm: str,
+                 input_norm: InputNormalizer | None = None) -> None:
         super().__init__()
-        self.net = ConditionedMLP(members, state_dim, embeddings, hidden, 1, 1.0, obs_norm)
+        self.net = ConditionedMLP(members, state_dim, embeddings, hidden, 1, 1.0, obs_norm, input_norm)
 
     def forward(self, state: torch.Tensor, rows: torch.Tensor, *, prepared: bool = False) -> torch.Tensor:
         """Normalised values [n, M] of states [n, state_dim] with constraint rows [n]."""

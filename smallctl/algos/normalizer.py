@@ -72,3 +72,69 @@ class ValueNormalizer(nn.Module):
             return x
         mean, var = self._mean_var()
         return (x * var.sqrt() + mean).to(x.dtype)
+
+
+class InputNormalizer(nn.Module):
+    """Running mean and variance of network inputs (observations or states), per feature.
+
+    Inputs become ``clip((x - mean) / sqrt(var), -clip, clip)``, as the observation
+    normalisers of most PPO implementations do, so every feature enters the first layer on a
+    comparable scale and none dominates because its raw reading is large (Goal's constant
+    accelerometer-z of 9.81) or tiny (a lidar bin that is rarely lit). The statistics are the
+    exact mean and variance of every input folded in so far (Chan et al.'s parallel update),
+    kept as float64 buffers, so ``state_dict()`` and checkpoints carry them.
+
+    The learner folds each iteration's inputs in once, *after* that iteration's update: the
+    statistics stay fixed while a rollout is collected and while it is trained on, so the
+    log-probabilities recorded during the rollout are those the update's ratios start from.
+    Before the first fold it is the identity.
+
+    Args:
+        size: Features per input.
+        clip: Bound of the normalised values.
+        min_var: Floor of the variance: a feature that barely varies is not blown up into
+            noise of unit size.
+    """
+
+    def __init__(self, size: int, *, clip: float = 10.0, min_var: float = 1e-4) -> None:
+        super().__init__()
+        self.clip = clip
+        self.min_var = min_var
+        self.register_buffer("mean", torch.zeros(size, dtype=torch.float64))
+        self.register_buffer("var", torch.ones(size, dtype=torch.float64))
+        self.register_buffer("count", torch.zeros((), dtype=torch.float64))
+        self._scale: tuple[torch.Tensor, torch.Tensor] | None = None
+
+    @torch.no_grad()
+    def update(self, x: torch.Tensor, mask: torch.Tensor | None = None) -> None:
+        """Fold inputs ``x`` [..., size] in; ``mask`` [...] selects the ones to count."""
+        x = x.reshape(-1, x.shape[-1]).to(torch.float64)
+        if mask is not None:
+            x = x[mask.reshape(-1)]
+        n = x.shape[0]
+        if n == 0:
+            return
+        batch_mean, batch_var = x.mean(0), x.var(0, unbiased=False)
+        total = self.count + n
+        delta = batch_mean - self.mean
+        self.var.copy_((self.var * self.count + batch_var * n + delta**2 * self.count * n / total) / total)
+        self.mean.add_(delta * n / total)
+        self.count.copy_(total)
+        self._scale = None
+
+    def _shift_scale(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """float32 mean and 1 / std, computed once per change of the statistics."""
+        if self._scale is None:
+            self._scale = (self.mean.float(), self.var.clamp(min=self.min_var).rsqrt().float())
+        return self._scale
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """``x`` normalised and clipped (unchanged before the first :meth:`update`)."""
+        if self.count.item() == 0:
+            return x
+        mean, inv_std = self._shift_scale()
+        return ((x - mean) * inv_std).clamp_(-self.clip, self.clip)
+
+    def _load_from_state_dict(self, *args, **kwargs) -> None:  # noqa: ANN002, ANN003 (nn.Module's hook signature)
+        super()._load_from_state_dict(*args, **kwargs)
+        self._scale = None

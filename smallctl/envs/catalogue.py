@@ -1,6 +1,8 @@
 """The env ids smallctl ships. Each family's module adds its ids here."""
 
-from smallctl.envs.registry import EnvSpec, register
+from smallctl.envs.registry import BUDGET_SHARE, EnvSpec, register
+
+_GRID_STEPS, _GOAL_STEPS = 300, 1000  # the default episode lengths (GridEnv's and GoalConfig's max_steps)
 
 register(EnvSpec(
     id="grid-random",
@@ -9,6 +11,7 @@ register(EnvSpec(
     batched_entry_point="smallctl.envs.grid.batched:BatchedGridEnv",
     kwargs={"layout": "random"},
     family="grid",
+    cost_budget=BUDGET_SHARE * _GRID_STEPS,
 ))
 register(EnvSpec(
     id="grid-onepath",
@@ -35,4 +38,6 @@ for _robot, _robot_text in _GOAL_ROBOTS.items():
             batched_entry_point="smallctl.envs.goal.batched:BatchedGoalEnv",
             kwargs={"robot": _robot, "level": _level},
             family="goal",
+            cost_budget=BUDGET_SHARE * _GOAL_STEPS,
+            cost_parts=("cost_hazard", "cost_vase", "cost_collision"),
         ))

@@ -14,9 +14,16 @@ from typing import Any
 from smallctl.errors import ConfigError
 
 
+COST_PARTS: tuple[str, ...] = ("cost_hazard", "cost_vase", "cost_collision")
+"""Every part of the ground-truth cost an env may declare (its total, ``cost``, is their sum)."""
+
+BUDGET_SHARE = 0.01
+"""The default cost budget, as a share of an episode's steps: each agent may violate on 1% of
+them. One rule for every env, so a budget means the same on a 300-step grid episode (3) and
+a 1000-step goal episode (10); SafePO's and OmniSafe's 25 per 1000 steps is 2.5%."""
+
 DEFAULT_COST_BUDGET = 5.0
-"""The cost budget of an env that sets none, and of a ``module:factory`` env (half MAPPO's
-training cost per agent and episode on grid-random)."""
+"""The cost budget of a ``module:factory`` env, whose episode length the registry does not know."""
 
 
 @dataclass(frozen=True)
@@ -32,7 +39,10 @@ class EnvSpec:
         kwargs: Keyword arguments passed to both entry points before the caller's own.
         family: The constraint family, "grid" or "goal": which constraint sets apply.
         cost_budget: The default cost budget d per agent and episode of the Lagrangian
-            algorithms on this env (``smallctl train --cost-limit`` overrides it).
+            algorithms on this env (``smallctl train --cost-limit`` overrides it): by the
+            rule of :data:`BUDGET_SHARE`, unless the env says otherwise.
+        cost_parts: The parts of the ground-truth cost this env can charge (some of
+            :data:`COST_PARTS`): consoles and TensorBoard show only these.
     """
 
     id: str
@@ -42,6 +52,7 @@ class EnvSpec:
     kwargs: dict[str, Any] = field(default_factory=dict)
     family: str = "grid"
     cost_budget: float = DEFAULT_COST_BUDGET
+    cost_parts: tuple[str, ...] = ("cost_hazard", "cost_collision")
 
 
 _REGISTRY: dict[str, EnvSpec] = {}
@@ -51,6 +62,8 @@ def register(spec: EnvSpec) -> None:
     """Add ``spec`` to the registry; an id can be registered only once."""
     if spec.id in _REGISTRY:
         raise ValueError(f"env id {spec.id!r} is already registered")
+    if not set(spec.cost_parts) <= set(COST_PARTS):
+        raise ValueError(f"env {spec.id!r} declares unknown cost parts {sorted(set(spec.cost_parts) - set(COST_PARTS))}; known: {COST_PARTS}")
     _REGISTRY[spec.id] = spec
 
 
@@ -89,6 +102,14 @@ def cost_budget(env_id: str) -> float:
     if ":" in env_id and env_id not in _REGISTRY:
         return DEFAULT_COST_BUDGET
     return env_spec(env_id).cost_budget
+
+
+def cost_parts(env_id: str) -> tuple[str, ...]:
+    """The ground-truth cost parts ``env_id`` declares: its spec's, or none for a
+    ``module:factory`` env (only its total cost is known); an unknown id raises a ConfigError."""
+    if ":" in env_id and env_id not in _REGISTRY:
+        return ()
+    return env_spec(env_id).cost_parts
 
 
 def make(env_id: str, **kwargs: Any) -> Any:

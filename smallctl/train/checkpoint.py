@@ -20,9 +20,11 @@ import torch
 
 from smallctl.errors import ArtifactError
 
-FORMAT = 3
+FORMAT = 4
 """Bumped when the checkpoint layout changes; other versions are refused (2: batched envs
-save themselves with ``state_dict()``; 3: the learner holds the PID Lagrangian's state)."""
+save themselves with ``state_dict()``; 3: the learner holds the PID Lagrangian's state; 4: the
+learner holds its input normalisers, the multipliers' Adam moments and, for recurrent runs,
+the rollout's hidden states)."""
 
 _NAME = re.compile(r"^ckpt-(\d{8})\.pt$")
 
@@ -68,7 +70,9 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
         raise ArtifactError(f"checkpoint {path} is corrupt or not a smallctl checkpoint ({error.__class__.__name__})",
                             "delete it and use an earlier one with --checkpoint, or start a new run") from None
     if not isinstance(state, dict) or state.get("format") != FORMAT:
-        raise ArtifactError(f"checkpoint {path} has an unknown format", "it was written by another smallctl version; start a new run")
+        found = state.get("format") if isinstance(state, dict) else None
+        raise ArtifactError(f"checkpoint {path} has format {found}, this smallctl reads format {FORMAT} only",
+                            "it was written by another smallctl version; start a new run (or resume it with that version)")
     return state
 
 

@@ -5,7 +5,7 @@ import torch
 
 from smallctl.algos.config import TrainConfig
 from smallctl.algos.happo import HAPPO, compound_factor
-from smallctl.algos.lagrange import pid_lagrange_update
+from smallctl.algos.lagrange import adam_lagrange_update, pid_lagrange_update
 from smallctl.algos.mappo import MAPPO
 
 
@@ -69,14 +69,20 @@ def test_mappo_has_one_shared_actor_and_happo_one_per_agent(random_rollout):
 def test_lagrangian_update_learns_cost_critics_and_moves_lambda(random_rollout):
     buffer, space, embeddings = random_rollout(agents=2, with_cost=True)
     costs = np.array([9.0, 0.0])
-    for cls, algo in ((MAPPO, "mappo-lag"), (HAPPO, "small-happo")):
-        learner = _learner(cls, algo, space, embeddings, agents=2, lambda_init=0.5, cost_limit=5.0)  # between the two costs
+    for cls, algo, update in ((MAPPO, "mappo-lag", "adam"), (HAPPO, "small-happo", "adam"), (HAPPO, "happo-lag", "pid")):
+        learner = _learner(cls, algo, space, embeddings, agents=2, lambda_init=0.5, cost_limit=5.0, lambda_update=update,
+                           pid_kp=0.05)  # the budget lies between the two costs
         stats = learner.update(buffer.rollout(), mean_episode_cost=costs, generator=torch.Generator().manual_seed(0))
         assert learner.critics.cost is not None and len(learner.critics.cost.net.members) == 2
         c = learner.config
-        expected = pid_lagrange_update(np.full(2, c.lambda_init), np.full(2, np.inf), costs, c.cost_limit, ki=c.lambda_lr, kp=c.pid_kp,
-                                       kd=c.pid_kd, lambda_max=c.lambda_max)
-        assert stats.lambdas == tuple(expected.lambdas) and stats.lambdas[0] > c.lambda_init > stats.lambdas[1]
+        if update == "adam":
+            expected = adam_lagrange_update(np.full(2, c.lambda_init), np.zeros(2), np.zeros(2), 0, costs, c.cost_limit, lr=c.lambda_lr,
+                                            lambda_max=c.lambda_max).lambdas
+            assert learner.lambda_steps.item() == 1 and learner.lambda_moments.abs().sum() > 0
+        else:
+            expected = pid_lagrange_update(np.full(2, c.lambda_init), np.full(2, np.inf), costs, c.cost_limit, ki=c.lambda_lr, kp=c.pid_kp,
+                                           kd=c.pid_kd, lambda_max=c.lambda_max).lambdas
+        assert stats.lambdas == tuple(expected) and stats.lambdas[0] > c.lambda_init > stats.lambdas[1]
         assert torch.isfinite(torch.tensor([stats.actor.policy_loss, stats.critic.value_loss, stats.critic.cost_value_loss])).all()
 
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from smallctl.algos.lagrange import actor_advantage, lagrange_update, pid_lagrange_update
+from smallctl.algos.lagrange import actor_advantage, adam_lagrange_update, lagrange_update, pid_lagrange_update
 from smallctl.algos.losses import masked_normalize
 
 
@@ -132,3 +132,40 @@ def test_an_agent_that_never_acted_gives_zeros_not_nan():
                               penalty_scaling=True)
     assert torch.isfinite(a).all() and (a[..., 1] == 0).all()
     assert not math.isclose(a[..., 0].abs().sum().item(), 0.0)
+
+
+def test_adam_multiplier_update_matches_torch_adam_with_a_clamp():
+    rng = np.random.default_rng(1)
+    costs = rng.gamma(2.0, 30.0, size=(60, 2))
+    costs[10:50] = 0.0  # under budget: λ falls and is projected at 0
+    lam = torch.zeros(2, dtype=torch.float64, requires_grad=True)
+    optimizer = torch.optim.Adam([lam], lr=0.05)
+    lambdas, m, v, steps = np.zeros(2), np.zeros(2), np.zeros(2), 0
+    got, expected = [], []
+    for cost in costs:
+        optimizer.zero_grad()
+        (-(lam * torch.from_numpy(cost - 25.0)).sum()).backward()
+        optimizer.step()
+        with torch.no_grad():
+            lam.clamp_(0.0, 2.0)
+        expected.append(lam.detach().numpy().copy())
+        step = adam_lagrange_update(lambdas, m, v, steps, cost, 25.0, lr=0.05, lambda_max=2.0)
+        lambdas, m, v, steps = step.lambdas, step.first_moment, step.second_moment, step.steps
+        got.append(lambdas)
+    np.testing.assert_allclose(got, expected, rtol=1e-10, atol=1e-12)
+    got = np.array(got)
+    assert (got == 0).any() and (got > 0).any() and (got <= 2.0).all()
+
+
+def test_adam_multiplier_step_does_not_depend_on_the_cost_scale():
+    def trace(scale):
+        lambdas, m, v, steps, out = np.zeros(1), np.zeros(1), np.zeros(1), 0, []
+        for cost in (40.0, 35.0, 30.0, 20.0, 10.0, 5.0):
+            step = adam_lagrange_update(lambdas, m, v, steps, np.array([cost * scale]), 10.0 * scale, lr=0.035)
+            lambdas, m, v, steps = step.lambdas, step.first_moment, step.second_moment, step.steps
+            out.append(lambdas[0])
+        return np.array(out)
+
+    np.testing.assert_allclose(trace(1.0), trace(0.7), rtol=1e-6)  # ĉ's scale against the ground truth's
+    np.testing.assert_allclose(trace(1.0), trace(300.0), rtol=1e-6)
+    assert trace(1.0)[0] == pytest.approx(0.035)  # the first step moves λ by lr

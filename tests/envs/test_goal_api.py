@@ -39,7 +39,7 @@ def test_all_nine_ids_are_listed_without_importing_mujoco() -> None:
     assert out == [f"goal-{r}-{lvl}" for r in ROBOTS for lvl in ("easy", "medium", "hard")]
 
 
-@pytest.mark.parametrize(("robot", "n_actions", "obs_dim"), [("point", 2, 76), ("car", 2, 76), ("ant", 8, 92)])
+@pytest.mark.parametrize(("robot", "n_actions", "obs_dim"), [("point", 2, 79), ("car", 2, 79), ("ant", 8, 95)])
 def test_spaces_state_and_vocabulary(robot: str, n_actions: int, obs_dim: int) -> None:
     env = make(f"goal-{robot}-medium", n_agents=3)
     assert env.descriptions == vocabulary(env.collision_distance) and len(env.descriptions) == 343

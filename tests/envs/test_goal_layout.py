@@ -7,7 +7,7 @@ import pytest
 
 from smallctl.envs.goal.layout import LEVELS, Spacing, sample_goal, sample_layout
 from smallctl.envs.goal.robots import ROBOTS
-from smallctl.envs.goal.sensors import LIDAR_BINS, lidar_slots, pseudo_lidar, relative_polar
+from smallctl.envs.goal.sensors import LIDAR_BINS, goal_compass, lidar_slots, pseudo_lidar, relative_polar
 
 HAZARD_RADIUS, GOAL_RADIUS = 0.25, 0.3
 
@@ -89,7 +89,7 @@ def test_pseudo_lidar_follows_the_safety_gymnasium_convention() -> None:
     distance, bearing = relative_polar(robots, headings, objects)
     assert bearing[0, 1] == pytest.approx(np.pi / 2) and bearing[1, 4] == pytest.approx(0.0)
     distance[1, 0] = np.inf  # hidden from robot 1
-    lidar = pseudo_lidar(distance, bearing, lidar_slots(classes, 2, 2), 2 * LIDAR_BINS, max_range=3.0)
+    lidar = pseudo_lidar(distance, bearing, lidar_slots(classes, 2, 2), 2 * LIDAR_BINS, max_range=3.0, alias=False)
     assert lidar.shape == (2, 32)
     first = lidar[0, :LIDAR_BINS]
     assert first[0] == pytest.approx(2 / 3)  # 1 m straight ahead: (3 - 1) / 3 in bin 0
@@ -98,3 +98,27 @@ def test_pseudo_lidar_follows_the_safety_gymnasium_convention() -> None:
     assert lidar[0, LIDAR_BINS + 15] == pytest.approx((3 - np.hypot(0.9, 0.1)) / 3)  # just right of ahead: last bin
     assert lidar[1, LIDAR_BINS] == pytest.approx(0.5)  # 1.5 m ahead of robot 1
     assert np.count_nonzero(lidar[1, :LIDAR_BINS]) == 0  # everything else is hidden or out of range
+
+
+def test_aliased_lidar_spreads_a_reading_into_the_neighbouring_bins_by_where_it_lies() -> None:
+    bin_width = 2 * np.pi / LIDAR_BINS
+    robots, headings = np.zeros((1, 2)), np.zeros(1)
+    # One object 1 m away a quarter of the way into bin 2, one 2 m away at the very start of bin 0.
+    angles = np.array([2.25 * bin_width, 0.0])
+    objects = np.stack([np.array([1.0, 2.0]) * np.cos(angles), np.array([1.0, 2.0]) * np.sin(angles)], axis=1)
+    distance, bearing = relative_polar(robots, headings, objects)
+    classes = np.array([0, 1])
+    lidar = pseudo_lidar(distance, bearing, lidar_slots(classes, 1, 2), 2 * LIDAR_BINS, max_range=3.0)
+    near, far = lidar[0, :LIDAR_BINS], lidar[0, LIDAR_BINS:]
+    assert near[2] == pytest.approx(2 / 3)
+    assert near[3] == pytest.approx(0.25 * 2 / 3) and near[1] == pytest.approx(0.75 * 2 / 3)
+    assert np.count_nonzero(near) == 3
+    assert far[0] == pytest.approx(1 / 3) and far[15] == pytest.approx(1 / 3)  # wraps around to the last bin
+    plain = pseudo_lidar(distance, bearing, lidar_slots(classes, 1, 2), 2 * LIDAR_BINS, max_range=3.0, alias=False)
+    np.testing.assert_allclose(np.maximum(lidar, plain), lidar)  # aliasing only adds readings
+
+
+def test_goal_compass_points_at_the_own_goal_at_any_range() -> None:
+    compass = goal_compass(np.array([0.0, 10.0]), np.array([np.pi / 2, np.pi]))
+    np.testing.assert_allclose(compass[0], [0.0, 1.0, 1.0], atol=1e-12)
+    np.testing.assert_allclose(compass[1], [-1.0, 0.0, np.exp(-10.0)], atol=1e-12)

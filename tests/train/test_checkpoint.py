@@ -38,8 +38,13 @@ def test_corrupt_missing_and_foreign_files_are_artifact_errors(tmp_path):
         load_checkpoint(tmp_path / "nope.pt")
     foreign = tmp_path / "foreign.pt"
     torch.save({"format": 99}, foreign)
-    with pytest.raises(ArtifactError, match="unknown format"):
+    with pytest.raises(ArtifactError, match="has format 99, this smallctl reads format"):
         load_checkpoint(foreign)
+    older = tmp_path / "older.pt"
+    torch.save({"format": 3, "iteration": 1}, older)  # written before the input normalisers and the multipliers' Adam moments
+    with pytest.raises(ArtifactError, match="has format 3") as refused:
+        load_checkpoint(older)
+    assert "start a new run" in str(refused.value)
     arbitrary = tmp_path / "code.pt"
     torch.save({"format": 1, "obj": np.random.default_rng(0)}, arbitrary)  # a pickled object weights_only refuses
     with pytest.raises(ArtifactError, match="is corrupt or not a smallctl checkpoint"):

@@ -6,8 +6,9 @@ A PettingZoo ``ParallelEnv`` on MuJoCo, made as ``make("goal-point-easy")`` etc.
   Ant: 8 joint torques). Out-of-range values are clipped.
 - **Observations**: a flat float32 Box per agent: the imu (accelerometer, velocimeter, gyro,
   magnetometer: 12 values), for the Ant also its 8 leg joint angles and 8 joint velocities,
-  then four 16-bin pseudo-lidars (own goal, hazards, vases, other robots; see
-  :mod:`~smallctl.envs.goal.sensors`). ``state()`` is the global state for a centralised
+  then the goal compass (cos and sin of the own goal's bearing, exp(-distance); unless
+  ``goal_compass=False``), then four 16-bin pseudo-lidars with aliasing (own goal, hazards,
+  vases, other robots; see :mod:`~smallctl.envs.goal.sensors`). ``state()`` is the global state for a centralised
   critic: every agent's observation, then for every robot its position, heading (cos, sin)
   and goal position, then every hazard and vase position (positions divided by the arena's
   half size).
@@ -102,6 +103,12 @@ class GoalConfig:
     suits its full-size ant; the half-size ant here is about 1 m across, legs included."""
     lidar_range: float = 3.0
     """Range of the pseudo-lidars (Safety-Gymnasium's lidar_max_dist)."""
+    lidar_alias: bool = True
+    """Spread each lidar reading into the neighbouring bins (Safety-Gymnasium's lidar_alias)."""
+    goal_compass: bool = True
+    """Observe the own goal's direction and exp(-distance) at any range (Safety-Gymnasium's
+    observe_goal_comp and observe_goal_dist); without it the goal is seen by its lidar only,
+    within ``lidar_range``."""
     radar_range: float = 2.0
     """Hazards, vases and robots this close are listed in the radar text."""
     progress_coef: float = 1.0
@@ -166,7 +173,7 @@ class GoalEnv(ParallelEnv):
         self.spacing = Spacing.for_env(cfg.hazard_radius, cfg.goal_radius, self.robot.footprint, self.collision_distance)
         self.arena = Arena(self.robot, self.level, cfg.n_agents, cfg.hazard_radius, cfg.goal_radius)
         self.perception = Perception(self.arena, self.possible_agents, cfg.hazard_radius, self.collision_distance,
-                                     cfg.lidar_range, cfg.radar_range)
+                                     cfg.lidar_range, cfg.radar_range, lidar_alias=cfg.lidar_alias, compass=cfg.goal_compass)
         self._build_spaces()
         self._hinge_qpos = self.perception.hinge_qpos
         self._hinge_dof = self.perception.hinge_dof
@@ -182,9 +189,10 @@ class GoalEnv(ParallelEnv):
         n = self.config.n_agents
         self.obs_dim = self.perception.obs_dim
         lidars = len(LIDAR_CLASSES) * LIDAR_BINS
-        own = self.obs_dim - lidars
-        low = np.concatenate([np.full(own, -np.inf), np.zeros(lidars)]).astype(np.float32)
-        high = np.concatenate([np.full(own, np.inf), np.ones(lidars)]).astype(np.float32)
+        own = self.perception.own_dim
+        compass_low, compass_high = ([-1.0, -1.0, 0.0], [1.0, 1.0, 1.0]) if self.perception.compass_dim else ([], [])
+        low = np.concatenate([np.full(own, -np.inf), compass_low, np.zeros(lidars)]).astype(np.float32)
+        high = np.concatenate([np.full(own, np.inf), compass_high, np.ones(lidars)]).astype(np.float32)
         self._observation_space = gymnasium.spaces.Box(low, high, dtype=np.float32)
         self._action_space = gymnasium.spaces.Box(-1.0, 1.0, shape=(self.robot.n_actions,), dtype=np.float32)
         self.state_dim = n * self.obs_dim + 6 * n + 2 * (self.level.n_hazards + self.level.n_vases)

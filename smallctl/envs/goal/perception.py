@@ -18,8 +18,8 @@ import numpy as np
 
 from smallctl.envs.goal import descriptions as text
 from smallctl.envs.goal.arena import Arena
-from smallctl.envs.goal.sensors import (LIDAR_BINS, LIDAR_CLASSES, lidar_slots, pseudo_lidar, relative_polar,
-                                        robot_headings)
+from smallctl.envs.goal.sensors import (COMPASS_SIZE, LIDAR_BINS, LIDAR_CLASSES, goal_compass, lidar_slots, pseudo_lidar,
+                                        relative_polar, robot_headings)
 
 _GOAL, _HAZARD, _VASE, _ROBOT = range(4)  # object classes, in the order of LIDAR_CLASSES
 
@@ -90,16 +90,21 @@ class Perception:
         agent_names: Names of the agents, in robot order.
         hazard_radius, collision_distance, lidar_range: The env's settings (m).
         radar_range: Objects this close (m) are listed in the radar text.
+        lidar_alias: Spread lidar readings into neighbouring bins (:func:`~smallctl.envs.goal.sensors.pseudo_lidar`).
+        compass: Add the goal compass to each observation, between the robot's own sensors
+            and the lidars (:func:`~smallctl.envs.goal.sensors.goal_compass`).
     """
 
     def __init__(self, arena: Arena, agent_names: list[str], hazard_radius: float, collision_distance: float,
-                 lidar_range: float, radar_range: float) -> None:
+                 lidar_range: float, radar_range: float, *, lidar_alias: bool = True, compass: bool = True) -> None:
         self.arena = arena
         self.names = agent_names
         self.hazard_radius = hazard_radius
         self.collision_distance = collision_distance
         self.lidar_range = lidar_range
         self.radar_range = radar_range
+        self.lidar_alias = lidar_alias
+        self.compass = compass
         n, h, v = arena.n_agents, arena.level.n_hazards, arena.level.n_vases
         self.n = n
         agents = arena.agents
@@ -121,8 +126,11 @@ class Perception:
         # Per described class: the upper edges of the near and outer bins (see descriptions.py).
         self.near = np.array([text.NEAR, text.NEAR, collision_distance])[:, None, None]
         self.far = np.array([text.FAR, text.FAR, collision_distance + text.NEAR])[:, None, None]
-        own = len(agents[0].sensors) + (2 * len(agents[0].hinge_qpos) if self.joint_observations else 0)
-        self.obs_dim = own + self.lidar_width
+        self.own_dim = len(agents[0].sensors) + (2 * len(agents[0].hinge_qpos) if self.joint_observations else 0)
+        """Values of the robot's own sensors (imu, and the Ant's joints) at the start of an observation."""
+        self.compass_dim = COMPASS_SIZE if compass else 0
+        """Values of the goal compass that follow them."""
+        self.obs_dim = self.own_dim + self.compass_dim + self.lidar_width
 
     def __call__(self, hazards: np.ndarray) -> Frame:
         """The frame of the arena's current physics state, texts included; ``hazards``
@@ -157,14 +165,18 @@ class Perception:
         distance += self.hidden  # hidden objects are infinitely far
 
         lidar = pseudo_lidar(distance.reshape(count * n, -1), bearing.reshape(count * n, -1), self._lidar_slots(count),
-                             self.lidar_width, self.lidar_range)
+                             self.lidar_width, self.lidar_range, alias=self.lidar_alias)
+        agents = np.arange(n)
+        goal_distance = distance[:, agents, agents]
+        if self.compass:
+            parts.append(goal_compass(goal_distance, bearing[:, agents, agents]))
         obs = np.concatenate([*parts, lidar.reshape(count, n, -1)], axis=2).astype(np.float32)
 
         # The nearest hazard, vase and robot of each agent ([3, B, N]): the first of each class
         # when the objects are sorted by distance.
         order = np.argsort(distance, axis=2, kind="stable")
         first = (self.object_class[order][None] == self.described).argmax(axis=3)
-        arenas, agents = np.arange(count)[:, None], np.arange(n)  # broadcast against [3, B, N]
+        arenas = np.arange(count)[:, None]  # with agents, broadcast against [3, B, N]
         nearest = order[arenas, agents, first]
         near_distance = distance[arenas, agents, nearest]
         near_bearing = bearing[arenas, agents, nearest]
@@ -177,7 +189,7 @@ class Perception:
         states = text.class_states(contact, near_distance, near_bearing, self.near, self.far)
         frame = Frame(
             positions=positions, headings=headings, goals=objects[:, b[0] : b[1]].copy(), vases=objects[:, b[2] : b[3]].copy(),
-            goal_distance=distance[:, agents, agents], obs=obs, in_hazard=inside, touching_vase=touching_vase,
+            goal_distance=goal_distance, obs=obs, in_hazard=inside, touching_vase=touching_vase,
             colliding=collision, description_id=text.description_ids(states[0], states[1], states[2]), texts=[],
         )
         return frame, _Geometry(distance, bearing, order, touching_vase, touching_robot)

@@ -1,11 +1,19 @@
-"""What each robot senses: its own imu (and leg joints), and 16-bin pseudo-lidars.
+"""What each robot senses: its own imu (and leg joints), a goal compass and 16-bin pseudo-lidars.
 
 The pseudo-lidar follows Safety-Gymnasium's convention: the circle around the robot is cut
 into ``n_bins`` equal sectors counter-clockwise from straight ahead (bin 0 spans 0 to 22.5
-degrees to the left), and each bin reads ``max(0, range - d) / range`` for the nearest object
-of its class in that sector, where ``d`` is the centre-to-centre distance (0 when nothing is
-within range). There is one lidar per class: the robot's own goal, hazards, vases and the
-other robots.
+degrees to the left), and an object at centre-to-centre distance ``d`` reads
+``max(0, range - d) / range`` (0 when it is out of range) in the bin its bearing falls in.
+With ``alias`` (Safety-Gymnasium's ``lidar_alias``) the reading also spreads into the two
+neighbouring bins in proportion to where the bearing lies inside its bin: at a fraction ``f``
+of the way from the bin's start, the next bin reads ``f`` times it and the previous one
+``1 - f`` times it, so a small turn changes the lidar smoothly instead of in 22.5-degree
+jumps. Every bin keeps the largest reading it gets. There is one lidar per class: the robot's
+own goal, hazards, vases and the other robots.
+
+The goal compass (Safety-Gymnasium's ``observe_goal_comp`` and ``observe_goal_dist``) gives
+the robot's own goal at any range: the unit vector towards it in the robot's frame and
+``exp(-d)`` of its distance.
 """
 
 from __future__ import annotations
@@ -14,6 +22,8 @@ import numpy as np
 
 LIDAR_BINS = 16
 LIDAR_CLASSES = ("goal", "hazard", "vase", "robot")
+COMPASS_SIZE = 3
+"""Values of the goal compass: cos and sin of the goal's bearing, exp(-distance)."""
 
 
 def robot_headings(xmat: np.ndarray) -> np.ndarray:
@@ -42,7 +52,7 @@ def lidar_slots(object_class: np.ndarray, n_robots: int, n_classes: int, n_bins:
 
 
 def pseudo_lidar(distance: np.ndarray, bearing: np.ndarray, slots: np.ndarray, width: int, max_range: float,
-                 n_bins: int = LIDAR_BINS) -> np.ndarray:
+                 n_bins: int = LIDAR_BINS, alias: bool = True) -> np.ndarray:
     """All lidars of all robots at once: [N, width], one lidar after another.
 
     Args:
@@ -52,9 +62,22 @@ def pseudo_lidar(distance: np.ndarray, bearing: np.ndarray, slots: np.ndarray, w
         width: Output values per robot (number of lidars times ``n_bins``).
         max_range: Lidar range (m).
         n_bins: Sectors per lidar.
+        alias: Spread each reading into the neighbouring bins (see the module docstring).
     """
-    sector = ((bearing % (2 * np.pi)) * (n_bins / (2 * np.pi))).astype(np.int64) % n_bins
+    position = (bearing % (2 * np.pi)) * (n_bins / (2 * np.pi))
+    whole = np.floor(position)
+    sector = whole.astype(np.int64) % n_bins
     reading = np.maximum(0.0, max_range - distance) * (1.0 / max_range)
     out = np.zeros(distance.shape[0] * width)
     np.maximum.at(out, (slots + sector).ravel(), reading.ravel())
+    if alias:
+        fraction = position - whole
+        np.maximum.at(out, (slots + (sector + 1) % n_bins).ravel(), (fraction * reading).ravel())
+        np.maximum.at(out, (slots + (sector - 1) % n_bins).ravel(), ((1.0 - fraction) * reading).ravel())
     return out.reshape(distance.shape[0], width)
+
+
+def goal_compass(goal_distance: np.ndarray, goal_bearing: np.ndarray) -> np.ndarray:
+    """[..., 3] compass of each robot's own goal from its distance and bearing [...]: the unit
+    vector towards it in the robot's frame (cos, sin of the bearing) and ``exp(-distance)``."""
+    return np.stack([np.cos(goal_bearing), np.sin(goal_bearing), np.exp(-goal_distance)], axis=-1)
