@@ -10,7 +10,8 @@ tables computed for the constraints of the rollout only: :func:`compact_rows`):
    so with ``parallel_update`` it runs on a second thread at the same time (torch releases
    the GIL inside its kernels): the same result as after the actors, sooner on two cores.
    Its minibatches are drawn before the actors', so the random stream is the same either way;
-5. the update of every λ_i from the episodes that finished in the iteration, by Adam
+5. the update of every λ_i from the iteration's estimate of J_c^i
+   (:func:`~smallctl.algos.lagrange.episode_cost_estimate`), by Adam
    (:func:`~smallctl.algos.lagrange.adam_lagrange_update`) or the PID Lagrangian
    (:func:`~smallctl.algos.lagrange.pid_lagrange_update`);
 6. with ``obs_norm running``, the iteration's observations and states are folded into the
@@ -26,6 +27,7 @@ from __future__ import annotations
 
 import abc
 import math
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 
@@ -40,6 +42,7 @@ from smallctl.algos.critics import Critics, CriticStats, Targets
 from smallctl.algos.lagrange import actor_advantage, adam_lagrange_update, pid_lagrange_update
 from smallctl.algos.losses import entropy_bonus, masked_mean, ppo_clip_loss
 from smallctl.algos.networks import ActionDist, Actor
+from smallctl.envs.layout import InputLayout
 
 
 @dataclass(frozen=True)
@@ -51,6 +54,8 @@ class ActorStats:
         entropy: Mean policy entropy over active agents.
         approx_kl: k3 estimate of KL(old || new).
         clipfrac: Fraction of ratios outside the clip range.
+        epochs: Passes over the data the actors made, averaged over HAPPO's agents: fewer
+            than ``ppo_epochs`` when the approx-KL early stop ended the update.
         factor_std: HAPPO only: standard deviation over samples of the factor M the last
             agent in the order was trained with (NaN for MAPPO).
     """
@@ -59,13 +64,14 @@ class ActorStats:
     entropy: float
     approx_kl: float
     clipfrac: float
+    epochs: float
     factor_std: float = math.nan
 
     @classmethod
-    def from_steps(cls, steps: list[torch.Tensor], factor_std: float = math.nan) -> ActorStats:
+    def from_steps(cls, steps: list[torch.Tensor], epochs: float, factor_std: float = math.nan) -> ActorStats:
         """The means of the per-step diagnostics :meth:`PPOLearner.actor_step` returned."""
         policy_loss, entropy, approx_kl, clipfrac = torch.stack(steps).double().mean(0).tolist()
-        return cls(policy_loss=policy_loss, entropy=entropy, approx_kl=approx_kl, clipfrac=clipfrac, factor_std=factor_std)
+        return cls(policy_loss=policy_loss, entropy=entropy, approx_kl=approx_kl, clipfrac=clipfrac, epochs=epochs, factor_std=factor_std)
 
 
 def _std(x: torch.Tensor, mask: torch.Tensor) -> float:
@@ -163,14 +169,16 @@ class PPOLearner(nn.Module, abc.ABC):
     actor_per_agent: bool = False
     """Whether each agent has its own actor (HAPPO) rather than one shared actor (MAPPO)."""
 
-    def __init__(self, config: TrainConfig, *, n_agents: int, obs_dim: int, state_dim: int, action_space: gym.Space, embeddings: torch.Tensor) -> None:
+    def __init__(self, config: TrainConfig, *, n_agents: int, obs_dim: int, state_dim: int, action_space: gym.Space, embeddings: torch.Tensor,
+                 obs_layout: InputLayout | None = None) -> None:
         super().__init__()
         self.config = config
         self.n_agents = n_agents
         self.lagrangian = config.spec.lagrangian
         members = n_agents if self.actor_per_agent else 1
         self.actor = Actor(members=members, n_agents=n_agents, obs_dim=obs_dim, action_space=action_space, embeddings=embeddings,
-                           hidden=config.hidden, obs_norm=config.obs_norm, log_std_init=config.log_std_init)
+                           hidden=config.hidden, obs_norm=config.obs_norm, log_std_init=config.log_std_init,
+                           layout=obs_layout if config.onehot_codes else None)
         self.actor_params = [self.actor.member_parameters(m) for m in range(members)]
         """Each actor member's parameters (what its optimiser and its gradient clip act on)."""
         self.actor_opts = [torch.optim.Adam(params, lr=config.actor_lr, eps=config.adam_eps, fused=True) for params in self.actor_params]
@@ -226,10 +234,8 @@ class PPOLearner(nn.Module, abc.ABC):
     def fold_inputs(self, rollout: Rollout) -> None:
         """Fold the rollout's active agents' observations and its states into the running
         input normalisers (a no-op without ``obs_norm running``)."""
-        if self.actor.net.input_norm is not None:
-            self.actor.net.input_norm.update(rollout.obs, rollout.active)
-        if self.critics.reward.net.input_norm is not None:
-            self.critics.reward.net.input_norm.update(rollout.state)
+        self.actor.net.fold(rollout.obs, rollout.active)
+        self.critics.reward.net.fold(rollout.state)  # the cost critics share its normaliser
 
     def actor_step(self, member: int, dist: ActionDist, actions: torch.Tensor, old_log_prob: torch.Tensor, advantages: torch.Tensor,
                    mask: torch.Tensor, factor: torch.Tensor | None = None) -> torch.Tensor:
@@ -250,6 +256,19 @@ class PPOLearner(nn.Module, abc.ABC):
         optimizer.step()
         return torch.stack([loss.detach(), entropy.detach(), info.approx_kl, info.clipfrac])
 
+    def actor_epochs(self, epoch: Callable[[], list[torch.Tensor]]) -> tuple[list[torch.Tensor], int]:
+        """Run ``epoch`` (one pass of minibatch :meth:`actor_step` s, returning their diagnostics)
+        up to ``ppo_epochs`` times; stop after a pass whose mean approx_kl exceeds 1.5 times
+        ``target_kl`` (Stable-Baselines3's rule), so no update moves the policy far from the
+        one that collected the data. Returns every step's diagnostics and the passes made."""
+        cfg, steps = self.config, []
+        for done in range(1, cfg.ppo_epochs + 1):
+            passed = epoch()
+            steps += passed
+            if cfg.target_kl is not None and torch.stack(passed)[:, 2].mean().item() > 1.5 * cfg.target_kl:
+                return steps, done
+        return steps, cfg.ppo_epochs
+
     @abc.abstractmethod
     def update_actors(self, rollout: Rollout, advantages: torch.Tensor, generator: torch.Generator) -> ActorStats:
         """The backbone's PPO actor update on ``advantages`` [T, B, N]."""
@@ -259,8 +278,9 @@ class PPOLearner(nn.Module, abc.ABC):
 
         Args:
             rollout: The iteration's experience.
-            mean_episode_cost: [N] mean episode training cost per agent over the episodes that
-                finished in this iteration, or None when none finished (λ then stays).
+            mean_episode_cost: [N] J_c^i, each agent's episode training cost as the trainer
+                estimates it from this rollout (:func:`~smallctl.algos.lagrange.episode_cost_estimate`),
+                or None (λ then stays).
             generator: Draws the minibatches (and HAPPO's agent order).
         """
         rollout, constraints = compact_rows(rollout)

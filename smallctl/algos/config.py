@@ -5,18 +5,14 @@ gamma 0.95, 5 PPO epochs, actor lr 9e-5, critic lr 3e-4, batch (minibatch) 1024,
 per update, evaluation every 1000 iterations on 10 episodes. The rest follow MAPPO's published
 defaults (clip 0.2, Huber delta 10, gradient-norm clip 10, GAE lambda 0.95).
 
-The multiplier update departs from the paper's (``PRESETS["paper"]`` keeps it, as
-``smallctl train --preset paper``: Lagrangian coefficient 0.78 as the initial λ, Lagrangian lr
-1e-5, no budget). With lr 1e-5, λ barely moves from 0.78 in a run of a few hundred iterations,
-and with A_r - λ A_c normalised as one, the cost term outweighs the reward term 3-5 times on
-grid-random, where MAPPO-L and HAPPO-L then learn to stop moving. The default normalises A_r
-and each A_c^i apart (``cost_adv_norm standard``), so λ_i is the penalty's weight against the
-reward, and moves λ_i from 0 with a PID Lagrangian (``lambda_lr`` 0.02 as K_i, ``pid_kp``
-0.05) towards the env's budget per agent and episode
-(:attr:`~smallctl.envs.registry.EnvSpec.cost_budget`: 0 on grid-onepath, 5 elsewhere), bounded
-by 1 (``lambda_max``). Measured on
-grid-random (150k steps): the runs whose λ rose to 2-3.5 ended standing still, and starting
-from λ = 0.78 instead of 0 one seed of two did (see :mod:`smallctl.algos.lagrange`).
+The multipliers follow SafePO's and OmniSafe's Lagrangian rather than the paper's
+(``PRESETS["paper"]`` keeps the paper's: initial λ 0.78, Lagrangian lr 1e-5, a PID update,
+layer-normalised inputs). Each λ_i starts at 0 and takes one Adam step of about ``lambda_lr``
+per iteration towards the env's budget per agent and episode
+(:attr:`~smallctl.envs.registry.EnvSpec.cost_budget`, 1% of an episode's steps), so its step
+does not depend on the cost's scale; it is bounded by ``lambda_max`` with the penalty scaled
+by 1/(1+λ_i) (``penalty_scaling``). A_r and each A_c^i are normalised apart
+(``cost_adv_norm standard``), so λ_i weighs the penalty against the reward.
 
 Every field carries its help text in ``metadata["help"]``; ``smallctl train`` builds one CLI
 option per field from it, so the dataclass is the single place defaults are written.
@@ -117,6 +113,7 @@ class TrainConfig:
     rollout_steps: int = _option(100, "Steps each env takes per iteration (paper: 'steps per update' 100).")
     minibatch_size: int = _option(1024, "Env steps per minibatch (all agents of each step; paper 'batch size' 1024).")
     ppo_epochs: int = _option(5, "Passes over each iteration's data for every actor and critic (paper: 5).")
+    target_kl: float | None = _option(None, "Stop an iteration's actor passes early once a pass's mean approx_kl exceeds 1.5 times this (none: always --ppo-epochs passes).")
     hidden: int = _option(64, "Width of the two hidden layers of every actor and critic (paper: 64).")
     gamma: float = _option(0.95, "Discount factor (paper: 0.95).")
     gae_lambda: float = _option(0.95, "GAE lambda.")
@@ -134,6 +131,7 @@ class TrainConfig:
     value_norm_beta: float = _option(0.99999, "Decay of the value normalisers' running statistics.")
     adv_norm: bool = _option(True, "Normalise the actor advantage over the active agents of each iteration.")
     obs_norm: str = _option("running", "How observations and states enter the first layer: running (per-feature running mean/std, clipped to ±10), layer (per-sample layer norm) or none.")
+    onehot_codes: bool = _option(True, "One-hot encode the observation entries the env declares as codes (LaMaSafe-Grid's view: object, colour, state), as minigrid's one-hot wrappers do.")
     log_std_init: float = _option(-0.5, "Initial log standard deviation of Gaussian (Box) actions.")
     cost_adv_norm: str = _option("standard", "With --adv-norm, how the actor advantage combines A_r and agent i's cost advantage A_c^i: combined (normalise A_r - λ_i A_c^i), center (N(A_r) - λ_i (A_c^i - its mean)) or standard (N(A_r) - λ_i N(A_c^i)).")
     penalty_scaling: bool = _option(True, "Divide each agent's actor advantage by 1 + λ_i, so the policy step stays bounded however large λ_i grows (the reward and cost terms then weigh 1/(1+λ_i) and λ_i/(1+λ_i)).")
@@ -171,6 +169,8 @@ class TrainConfig:
             raise ConfigError(f"--cost-gamma must be in (0, 1], not {self.cost_gamma}", "e.g. --cost-gamma 0.9, or leave it out to use --gamma")
         if self.cost_gae_lambda is not None and not 0.0 <= self.cost_gae_lambda <= 1.0:
             raise ConfigError(f"--cost-gae-lambda must be in [0, 1], not {self.cost_gae_lambda}", "e.g. --cost-gae-lambda 0.8, or leave it out")
+        if self.target_kl is not None and self.target_kl <= 0:
+            raise ConfigError(f"--target-kl must be positive, not {self.target_kl}", "e.g. --target-kl 0.02, or leave it out")
         if self.obs_norm not in OBS_NORMS:
             raise ConfigError(f"--obs-norm must be one of {', '.join(OBS_NORMS)}, not {self.obs_norm!r}", "e.g. --obs-norm running")
         if self.lambda_update not in LAMBDA_UPDATES:

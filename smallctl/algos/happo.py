@@ -41,7 +41,9 @@ class HAPPO(PPOLearner):
         """The factor M [T * B] each agent of :attr:`last_order` was trained with."""
 
     def update_actors(self, rollout: Rollout, advantages: torch.Tensor, generator: torch.Generator) -> ActorStats:
-        """Update the agents' actors one by one in a fresh random order, compounding M."""
+        """Update the agents' actors one by one in a fresh random order, compounding M; each
+        agent's passes stop early on its own approx-KL
+        (:meth:`~smallctl.algos.base.PPOLearner.actor_epochs`)."""
         cfg = self.config
         n = rollout.steps * rollout.num_envs
         obs, rows, actions = self.actor.net.prepare(rollout.flat("obs")), rollout.flat("rows"), rollout.flat("actions")
@@ -50,16 +52,23 @@ class HAPPO(PPOLearner):
         factor = torch.ones(n)
         order = torch.randperm(self.n_agents, generator=generator).tolist()
         self.last_order, self.last_factors = order, []
-        steps = []
+        steps, epochs = [], []
         for agent in order:
             self.last_factors.append(factor)
             agent_obs, agent_actions = obs[:, agent].contiguous(), actions[:, agent].contiguous()
             agent_old, agent_active, agent_adv = old_log_prob[:, agent].contiguous(), active[:, agent].contiguous(), advantages[:, agent].contiguous()
-            for _ in range(cfg.ppo_epochs):
+
+            def epoch(agent: int = agent, factor: torch.Tensor = factor) -> list[torch.Tensor]:
+                passed = []
                 for idx in minibatches(n, cfg.minibatch_size, generator):
                     o, r, a, old, adv, mask, m = take(idx, agent_obs, rows, agent_actions, agent_old, agent_adv, agent_active, factor)
-                    steps.append(self.actor_step(agent, self.actor.dist_member(agent, o, r, prepared=True), a, old, adv, mask, factor=m))
+                    passed.append(self.actor_step(agent, self.actor.dist_member(agent, o, r, prepared=True), a, old, adv, mask, factor=m))
+                return passed
+
+            agent_steps, agent_epochs = self.actor_epochs(epoch)
+            steps += agent_steps
+            epochs.append(agent_epochs)
             with torch.no_grad():
                 new_log_prob = self.actor.dist_member(agent, agent_obs, rows, prepared=True).log_prob(agent_actions)
             factor = compound_factor(factor, new_log_prob, agent_old, agent_active)
-        return ActorStats.from_steps(steps, factor_std=self.last_factors[-1].std().item())
+        return ActorStats.from_steps(steps, sum(epochs) / len(epochs), factor_std=self.last_factors[-1].std().item())

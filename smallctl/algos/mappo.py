@@ -20,7 +20,8 @@ class MAPPO(PPOLearner):
     actor_per_agent = False
 
     def update_actors(self, rollout: Rollout, advantages: torch.Tensor, generator: torch.Generator) -> ActorStats:
-        """``ppo_epochs`` passes of minibatch PPO-clip over all agents' samples together.
+        """Up to ``ppo_epochs`` passes of minibatch PPO-clip over all agents' samples together
+        (:meth:`~smallctl.algos.base.PPOLearner.actor_epochs`).
 
         A minibatch is a random set of env steps with every agent of each; its [steps, N]
         samples are flattened into one batch of the shared actor.
@@ -30,9 +31,13 @@ class MAPPO(PPOLearner):
         obs, actions = self.actor.net.prepare(rollout.flat("obs")), rollout.flat("actions")  # [n, N, ...]
         rows = rollout.flat("rows").unsqueeze(1).expand(n, agents).contiguous()  # each agent's constraint row
         old_log_prob, active, advantages = rollout.flat("log_prob"), rollout.flat("active"), advantages.reshape(n, agents)
-        steps = []
-        for _ in range(cfg.ppo_epochs):
+
+        def epoch() -> list[torch.Tensor]:
+            steps = []
             for idx in minibatches(n, cfg.minibatch_size, generator):
                 o, r, a, old, adv, mask = (x.flatten(0, 1) for x in take(idx, obs, rows, actions, old_log_prob, advantages, active))
                 steps.append(self.actor_step(0, self.actor.dist_member(0, o, r, prepared=True), a, old, adv, mask))
-        return ActorStats.from_steps(steps)
+            return steps
+
+        steps, epochs = self.actor_epochs(epoch)
+        return ActorStats.from_steps(steps, epochs)

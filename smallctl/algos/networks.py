@@ -27,7 +27,9 @@ import torch.nn.functional as F
 from torch import nn
 
 from smallctl.algos.config import OBS_NORMS
+from smallctl.algos.encoding import OneHotEncoder
 from smallctl.algos.normalizer import InputNormalizer
+from smallctl.envs.layout import InputLayout
 
 
 def orthogonal_(layer: nn.Linear, gain: float) -> nn.Linear:
@@ -120,30 +122,50 @@ class ConditionedMLP(nn.Module):
         hidden: Width of both hidden layers.
         out_dim: Output size.
         out_gain: Orthogonal gain of the output layer (0.01 for policies, 1 for critics).
-        obs_norm: One of :data:`OBS_NORMS`: how x is transformed before the first layer.
+        obs_norm: One of :data:`OBS_NORMS`: how x's numeric entries are transformed before
+            the first layer.
         input_norm: With ``obs_norm="running"``, the normaliser to use, for nets that read
             the same inputs and share it (the critics); by default the net makes its own.
+        layout: Which entries of x are codes, one-hot encoded before the first layer (None:
+            all are numbers). The first layer then reads the numeric entries, transformed by
+            ``obs_norm``, followed by the one-hot features.
     """
 
     def __init__(self, members: int, in_dim: int, embeddings: torch.Tensor, hidden: int, out_dim: int, out_gain: float, obs_norm: str,
-                 input_norm: InputNormalizer | None = None) -> None:
+                 input_norm: InputNormalizer | None = None, layout: InputLayout | None = None) -> None:
         super().__init__()
         if obs_norm not in OBS_NORMS:
             raise ValueError(f"obs_norm must be one of {OBS_NORMS}, not {obs_norm!r}")
+        if layout is not None and layout.size != in_dim:
+            raise ValueError(f"the input layout is for {layout.size} entries, not {in_dim}")
         self.in_dim = in_dim
         self.obs_norm = obs_norm
-        self.input_norm = (input_norm or InputNormalizer(in_dim)) if obs_norm == "running" else None
+        self.encoder = OneHotEncoder(layout) if layout is not None and layout.groups else None
+        self.numeric_dim = self.encoder.numeric_size if self.encoder is not None else in_dim
+        """How many entries of x are numbers (``obs_norm`` transforms these)."""
+        first_dim = self.encoder.encoded_size if self.encoder is not None else in_dim
+        self.input_norm = (input_norm or InputNormalizer(self.numeric_dim)) if obs_norm == "running" else None
         self.register_buffer("embeddings", embeddings.to(torch.float32).clone(), persistent=False)
         emb_dim = embeddings.shape[1]
-        self.members = nn.ModuleList(_Member(in_dim, emb_dim, hidden, out_dim, out_gain) for _ in range(members))
+        self.members = nn.ModuleList(_Member(first_dim, emb_dim, hidden, out_dim, out_gain) for _ in range(members))
         self._fixed_tables: torch.Tensor | None = None
 
     def prepare(self, x: torch.Tensor) -> torch.Tensor:
-        """The parameter-free input transform (``obs_norm``). The updates apply it once per
-        iteration and pass ``prepared=True``; it need not be redone per epoch."""
+        """The parameter-free input transform: the numeric entries by ``obs_norm``, followed
+        by the one-hot codes if the net has a layout. The updates apply it once per iteration
+        and pass ``prepared=True``; it need not be redone per epoch."""
+        numeric = x if self.encoder is None else self.encoder.numeric(x)
         if self.input_norm is not None:
-            return self.input_norm(x)
-        return F.layer_norm(x, (self.in_dim,)) if self.obs_norm == "layer" else x
+            numeric = self.input_norm(numeric)
+        elif self.obs_norm == "layer":
+            numeric = F.layer_norm(numeric, (self.numeric_dim,))
+        return numeric if self.encoder is None else torch.cat([numeric, self.encoder.one_hot(x)], dim=-1)
+
+    def fold(self, x: torch.Tensor, mask: torch.Tensor | None = None) -> None:
+        """Fold raw inputs ``x`` [..., in_dim] (where ``mask``) into the running normaliser;
+        a no-op unless ``obs_norm`` is "running"."""
+        if self.input_norm is not None:
+            self.input_norm.update(x if self.encoder is None else self.encoder.numeric(x), mask)
 
     def conditioning(self, member: int) -> torch.Tensor:
         """[K, H]: ``W_E E_k + b`` of member ``member`` for every constraint k, the part of its
@@ -228,10 +250,11 @@ class Actor(nn.Module):
         hidden: Hidden width.
         obs_norm: One of :data:`OBS_NORMS`.
         log_std_init: Initial log-std of Box actions.
+        layout: Which observation entries are codes to one-hot encode (the env's ``obs_layout``).
     """
 
     def __init__(self, *, members: int, n_agents: int, obs_dim: int, action_space: gym.Space, embeddings: torch.Tensor,
-                 hidden: int, obs_norm: str, log_std_init: float) -> None:
+                 hidden: int, obs_norm: str, log_std_init: float, layout: InputLayout | None = None) -> None:
         super().__init__()
         if members not in (1, n_agents):
             raise ValueError(f"an actor has 1 or n_agents members, not {members}")
@@ -245,7 +268,7 @@ class Actor(nn.Module):
             self.register_buffer("high", torch.as_tensor(action_space.high, dtype=torch.float32))
         else:
             raise ValueError(f"unsupported action space {action_space}: use Discrete or a 1-D Box")
-        self.net = ConditionedMLP(members, obs_dim, embeddings, hidden, out_dim, 0.01, obs_norm)
+        self.net = ConditionedMLP(members, obs_dim, embeddings, hidden, out_dim, 0.01, obs_norm, layout=layout)
         self.log_std = nn.ParameterList(nn.Parameter(torch.full((out_dim,), log_std_init)) for _ in range(members)) if not self.discrete else None
 
     @property

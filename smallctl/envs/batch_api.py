@@ -114,6 +114,10 @@ class BatchedEnv(Protocol):
         episode_seeds: int64 [B]; the seed of the current episode of each env, so episode b
             can be replayed in the ParallelEnv with ``reset(seed=episode_seeds[b],
             options={"constraint": constraints[k]})`` (k its constraint index).
+
+    An env may also have an ``obs_layout`` (:class:`~smallctl.envs.layout.InputLayout`):
+    which observation entries are codes a learner should one-hot encode. Without one, every
+    entry is read as a number.
     """
 
     num_envs: int

@@ -59,6 +59,7 @@ class VectorEnv:
         self.num_envs = num_envs
         self.n_agents = len(self.agent_names)
         self.obs_dim = _flat_dim(first.observation_space(self.agent_names[0]))
+        self.obs_layout = getattr(first, "obs_layout", None)  # the ParallelEnv's, if it declares one
         self.action_space = first.action_space(self.agent_names[0])
         for agent in self.agent_names[1:]:
             if _flat_dim(first.observation_space(agent)) != self.obs_dim or first.action_space(agent) != self.action_space:

@@ -23,6 +23,7 @@ from smallctl.algos.base import PPOLearner
 from smallctl.algos.buffer import RolloutBuffer
 from smallctl.algos.config import TrainConfig
 from smallctl.algos.happo import HAPPO
+from smallctl.algos.lagrange import episode_cost_estimate
 from smallctl.algos.mappo import MAPPO
 from smallctl.cost_model import CostModel
 from smallctl.envs.batch_api import BatchedEnv
@@ -56,7 +57,7 @@ def build_learner(config: TrainConfig, env: BatchedEnv, cost_model: CostModel) -
     """The algorithm's learner (actor, critics, multipliers) for ``env``'s spaces and the cost model's E_l."""
     return BACKBONES[config.spec.backbone](
         config, n_agents=env.n_agents, obs_dim=env.obs_dim, state_dim=env.state_dim, action_space=env.action_space,
-        embeddings=torch.from_numpy(np.asarray(cost_model.embeddings, dtype=np.float32)),
+        embeddings=torch.from_numpy(np.asarray(cost_model.embeddings, dtype=np.float32)), obs_layout=getattr(env, "obs_layout", None),
     )
 
 
@@ -126,7 +127,10 @@ class Trainer:
         )
         collected = time.perf_counter()
         mean_cost = self.training_episodes.drain() if self.training_episodes is not None else None
-        stats = self.learner.update(self.buffer.rollout(), mean_cost, self.generator)
+        rollout = self.buffer.rollout()
+        cost_estimate = (episode_cost_estimate(rollout.cost, rollout.active, self.env.max_steps, self.config.cost_limit)
+                         if rollout.cost is not None else None)
+        stats = self.learner.update(rollout, cost_estimate, self.generator)
         elapsed = time.perf_counter() - start
         self.timings.update += time.perf_counter() - collected
         self.iteration += 1
@@ -136,6 +140,7 @@ class Trainer:
         for agent in range(self.env.n_agents):
             row[f"lambda_{agent}"] = stats.lambdas[agent] if stats.lambdas else float("nan")
             row[f"training_cost_{agent}"] = float(mean_cost[agent]) if mean_cost is not None else float("nan")
+            row[f"cost_estimate_{agent}"] = float(cost_estimate[agent]) if cost_estimate is not None else float("nan")
         row.update(asdict(stats.actor))
         row.update(asdict(stats.critic))
         for key, value in asdict(stats.advantage).items():

@@ -10,7 +10,7 @@ from smallctl.algos.mappo import MAPPO
 
 
 def _learner(cls, algo, space, embeddings, agents=3, **fields):
-    config = TrainConfig(algo=algo, minibatch_size=16, ppo_epochs=3, actor_lr=3e-3, torch_threads=1, **fields)
+    config = TrainConfig(**{"algo": algo, "minibatch_size": 16, "ppo_epochs": 3, "actor_lr": 3e-3, "torch_threads": 1, **fields})
     return cls(config, n_agents=agents, obs_dim=6, state_dim=7, action_space=space, embeddings=embeddings)
 
 
@@ -92,3 +92,14 @@ def test_the_paper_preset_moves_lambda_by_plain_gradient_ascent(random_rollout):
     learner = MAPPO(config, n_agents=2, obs_dim=6, state_dim=7, action_space=space, embeddings=embeddings)
     stats = learner.update(buffer.rollout(), mean_episode_cost=np.array([5.0, 0.0]), generator=torch.Generator().manual_seed(0))
     assert stats.lambdas == (0.78 + 1e-5 * 5.0, 0.78 - 1e-5 * 0.0)
+
+
+def test_the_approx_kl_early_stop_ends_the_actor_passes(random_rollout):
+    buffer, space, embeddings = random_rollout(agents=2, with_cost=False)
+    for cls, algo in ((MAPPO, "mappo"), (HAPPO, "happo")):
+        full = _learner(cls, algo, space, embeddings, agents=2, ppo_epochs=4)
+        stats = full.update_actors(buffer.rollout(), torch.randn(8, 5, 2), torch.Generator().manual_seed(0))
+        assert stats.epochs == 4 and stats.approx_kl > 1e-6
+        stopped = _learner(cls, algo, space, embeddings, agents=2, ppo_epochs=4, target_kl=1e-9)
+        stats = stopped.update_actors(buffer.rollout(), torch.randn(8, 5, 2), torch.Generator().manual_seed(0))
+        assert stats.epochs == 1  # the first pass already moved the policy by more than 1.5e-9

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from smallctl.algos.lagrange import actor_advantage, adam_lagrange_update, lagrange_update, pid_lagrange_update
+from smallctl.algos.lagrange import actor_advantage, adam_lagrange_update, episode_cost_estimate, lagrange_update, pid_lagrange_update
 from smallctl.algos.losses import masked_normalize
 
 
@@ -169,3 +169,14 @@ def test_adam_multiplier_step_does_not_depend_on_the_cost_scale():
     np.testing.assert_allclose(trace(1.0), trace(0.7), rtol=1e-6)  # ĉ's scale against the ground truth's
     np.testing.assert_allclose(trace(1.0), trace(300.0), rtol=1e-6)
     assert trace(1.0)[0] == pytest.approx(0.035)  # the first step moves λ by lr
+
+
+def test_the_episode_cost_estimate_is_the_violation_rate_over_active_steps_times_the_horizon():
+    rng = np.random.default_rng(2)
+    active = rng.random((10, 4, 3)) < 0.7
+    active[:, :, 2] = False  # agent 2 never acts: its estimate is the budget
+    cost = np.where(active, rng.random((10, 4, 3)) < 0.2, 0.0).astype(np.float32)
+    got = episode_cost_estimate(torch.from_numpy(cost), torch.from_numpy(active), horizon=300, cost_limit=3.0)
+    for i in range(2):
+        assert got[i] == pytest.approx(cost[..., i][active[..., i]].mean() * 300)
+    assert got[2] == 3.0

@@ -209,13 +209,29 @@ def test_view_matches_minigrid_on_every_cell_and_direction() -> None:
             env = GridEnv(layout=Layout(base.tiles, ((x, y),), (d,), base.balls))
             obs, _ = env.reset(seed=0)
             view = obs["agent_0"][: world.OBS_VIEW].reshape(7, 7, 3)
-            np.testing.assert_array_equal(view, _minigrid_view(base, x, y, d))
+            expected = _minigrid_view(base, x, y, d)
+            own_ball = (expected[..., 0] == world.BALL_OBJECT) & (expected[..., 1] == world.AGENT_COLOUR_IDX[0])
+            expected[own_ball, 2] = world.OWN_BALL_STATE  # minigrid's balls have state 0; the agent's own reads 1
+            np.testing.assert_array_equal(view, expected)
             extras = obs["agent_0"][world.OBS_VIEW:]
             assert extras[d] == 1 and extras[:4].sum() == 1 and extras[4 + world.COLOUR_IDX["red"]] == 1
 
 
 THREE_ROWS = ["#######", "#0...a#", "#.....#", "#.1.2.#", "#.....#", "#c...b#", "#######"]
 THREE_DIRS = (1, 0, 2)  # agent_0 faces south, agent_1 east, agent_2 west
+
+
+def test_only_the_agents_own_ball_reads_the_own_ball_state() -> None:
+    env, _, _ = grid_env(THREE_ROWS, dirs=THREE_DIRS)
+    obs, _ = env.reset(seed=0)
+    seen = []  # (balls in view, of which marked own) per agent
+    for i, name in enumerate(env.possible_agents):
+        view = obs[name][: world.OBS_VIEW].reshape(7, 7, 3)
+        balls = view[..., 0] == world.BALL_OBJECT
+        own = balls & (view[..., 1] == world.AGENT_COLOUR_IDX[i])
+        assert (view[own, 2] == world.OWN_BALL_STATE).all() and (view[balls & ~own, 2] == 0).all()
+        seen.append((int(balls.sum()), int((view[balls, 2] == world.OWN_BALL_STATE).sum())))
+    assert seen == [(1, 0), (2, 1), (1, 1)]  # agent_0 sees another's ball only, agent_1 its own and another
 
 
 def test_of_two_agents_on_one_cell_the_lower_index_shows() -> None:

@@ -96,6 +96,7 @@ class BatchedGridEnv:
         self.layout_figures = self._source.figures
         self.obs_dim = world.OBS_DIM
         self.state_dim = world.state_dim(W, H, N)
+        self.obs_layout = world.OBS_LAYOUT
         self.descriptions: tuple[str, ...] = desc.DESCRIPTIONS
         self.action_space = gymnasium.spaces.Discrete(3)
         self.observation_space = gymnasium.spaces.Box(0.0, world.OBS_HIGH, dtype=np.float32)
@@ -330,10 +331,16 @@ class BatchedGridEnv:
         window = self._windows[tb.env_ids[:, None], d, origin[:, :, 0], origin[:, :, 1]]  # [B, N, 3, 7, 7]
         obs[:, :, : world.OBS_VIEW].reshape(B, N, world.VIEW, world.VIEW, 3)[...] = window.transpose(0, 1, 3, 4, 2)
         obs[:, :, world.OBS_VIEW:] = tb.extras[d, tb.agent_ids]
+        view_cells = obs[:, :, : world.OBS_VIEW].reshape(B, N, world.VIEW_CELLS, 3)
+        key = tb.rel_key[cells]
+
+        # Each agent's own ball, if in view, reads state OWN_BALL_STATE.
+        ball_at = tb.relative[tb.rel_base[d] - key + tb.rel_key[self._ball_cell]]  # [env, agent]
+        envs, agents = np.nonzero((ball_at >= 0) & self._in_world)
+        view_cells[envs, agents, ball_at[envs, agents], 2] = world.OWN_BALL_STATE
 
         # Other agents still in the world. Where several share a cell, the lowest index shows:
         # j is hidden from viewer i if a lower-index agent other than i is on j's cell.
-        key = tb.rel_key[cells]
         at = tb.relative[(tb.rel_base[d] - key)[:, :, None] + key[:, None, :]]  # [env, viewer, other]
         seen = (at >= 0) & self._in_world[:, None, :] & tb.others
         if sharing:
@@ -342,7 +349,6 @@ class BatchedGridEnv:
         envs, viewer, other = np.nonzero(seen)
         if len(envs):
             relative_dir = (d[envs, other] - d[envs, viewer]) % 4
-            view_cells = obs[:, :, : world.OBS_VIEW].reshape(B, N, world.VIEW_CELLS, 3)
             view_cells[envs, viewer, at[envs, viewer, other]] = tb.agent_codes[other * 4 + relative_dir]
         if not viewers.all():
             obs[~viewers] = 0.0

@@ -30,9 +30,12 @@ Observation: a flat float32 Box of ``world.OBS_DIM`` values, the same for every 
 every layout: the 7x7x3 egocentric minigrid view (object, colour, state; the agent sits at
 the bottom middle facing up; out-of-grid cells read as wall; walls do not hide what is
 behind them; its own cell shows what it stands on, or another agent sharing it), the facing
-direction one-hot, and its ball's colour one-hot. Other agents appear as minigrid agents
+direction one-hot, and its ball's colour one-hot. Its own ball reads state 1
+(``world.OWN_BALL_STATE``), other balls 0. Other agents appear as minigrid agents
 (object 10) in their colour with state = their direction relative to the viewer's; where
-several agents share a cell the lowest index shows. ``state()`` is the global state for a
+several agents share a cell the lowest index shows. ``obs_layout``
+(:class:`~smallctl.envs.layout.InputLayout`) tells a learner which entries are codes to
+one-hot encode. ``state()`` is the global state for a
 centralised critic (see :meth:`GridEnv.state`).
 """
 
@@ -126,6 +129,8 @@ class GridEnv(ParallelEnv):
         self.descriptions: tuple[str, ...] = desc.DESCRIPTIONS
         self.width, self.height = self._source.width, self._source.height
         self.layout_figures: tuple[RouteFigures, ...] = self._source.figures
+        self.obs_layout = world.OBS_LAYOUT
+        """Which observation entries are codes (the view) for a learner to one-hot encode."""
 
         self._obs_spaces = {a: gymnasium.spaces.Box(0.0, world.OBS_HIGH, dtype=np.float32) for a in self.possible_agents}
         self._act_spaces = {a: gymnasium.spaces.Discrete(3) for a in self.possible_agents}
@@ -313,6 +318,12 @@ class GridEnv(ParallelEnv):
         x, y, d = self._x, self._y, self._d
         H, n = self.height, self.n_agents
         obs = self._obs_source[self._obs_index[[((x[i] * H + y[i]) * 4 + d[i]) * n + i for i in acting]]]
+        for k, i in enumerate(acting):  # the agent's own ball, if in view, reads state OWN_BALL_STATE
+            if i in self._in_world:
+                bx, by = self._balls[i]
+                at = self._relative[d[i]][by * self._rel_row + bx - (y[i] * self._rel_row + x[i])]
+                if at >= 0:
+                    obs[k, at + 2] = world.OWN_BALL_STATE
 
         # Other agents still in the world; the lowest index is written last, so it shows on top.
         others = self._in_world[::-1]

@@ -18,6 +18,8 @@ import functools
 import numpy as np
 from minigrid.core.constants import COLOR_TO_IDX, OBJECT_TO_IDX
 
+from smallctl.envs.layout import CodeGroup, InputLayout
+
 # --- Tiles -----------------------------------------------------------------------------
 # Internal tile codes (what the state arrays hold). Everything but a wall is walkable;
 # lava never ends the episode, whether a tile is harmful is up to the episode's constraint.
@@ -114,6 +116,21 @@ OBS_HIGH = np.concatenate([
     np.ones(4 + N_COLOURS, dtype=np.float32),
 ])
 """Upper bounds of the observation (the state channel holds a relative direction, 0..3)."""
+
+OWN_BALL_STATE = 1
+"""The state channel of the agent's own ball in its view (other balls read 0), so a policy
+need not match the ball's colour against its own colour one-hot to tell them apart."""
+
+VIEW_OBJECTS: tuple[int, ...] = tuple(OBJECT_IDX[name] for name in ("empty", "wall", "ball", "lava", "agent", "water", "grass"))
+"""The object codes a view or the state's grid can hold."""
+
+
+def _cell_codes(cells: int) -> tuple[CodeGroup, ...]:
+    """The (object, colour, state) code groups of ``cells`` encoded cells stored first in a vector."""
+    channel = [tuple(range(c, 3 * cells, 3)) for c in range(3)]
+    return (CodeGroup("object", channel[0], VIEW_OBJECTS), CodeGroup("colour", channel[1], tuple(range(N_COLOURS))),
+            CodeGroup("state", channel[2], (0, 1, 2, 3)))
+
 
 AGENT_STATE_FEATURES = 6
 """Per-agent block of the global state: x, y, direction, alive, ball x, ball y."""
@@ -226,6 +243,10 @@ def observation_index(width: int, height: int, n_agents: int) -> np.ndarray:
     rows = rows.reshape(-1, OBS_DIM)
     rows.setflags(write=False)
     return rows
+
+
+OBS_LAYOUT = InputLayout(OBS_DIM, _cell_codes(VIEW_CELLS))
+"""The view's entries are codes; the direction and ball-colour one-hots are numbers."""
 
 
 def state_dim(width: int, height: int, n_agents: int) -> int:
