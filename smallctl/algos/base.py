@@ -178,7 +178,7 @@ class PPOLearner(nn.Module, abc.ABC):
         members = n_agents if self.actor_per_agent else 1
         self.actor = Actor(members=members, n_agents=n_agents, obs_dim=obs_dim, action_space=action_space, embeddings=embeddings,
                            hidden=config.hidden, obs_norm=config.obs_norm, log_std_init=config.log_std_init,
-                           layout=obs_layout if config.onehot_codes else None)
+                           layout=obs_layout if config.onehot_codes else None, recurrent=config.recurrent)
         self.actor_params = [self.actor.member_parameters(m) for m in range(members)]
         """Each actor member's parameters (what its optimiser and its gradient clip act on)."""
         self.actor_opts = [torch.optim.Adam(params, lr=config.actor_lr, eps=config.adam_eps, fused=True) for params in self.actor_params]

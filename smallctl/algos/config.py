@@ -132,6 +132,8 @@ class TrainConfig:
     adv_norm: bool = _option(True, "Normalise the actor advantage over the active agents of each iteration.")
     obs_norm: str = _option("running", "How observations and states enter the first layer: running (per-feature running mean/std, clipped to ±10), layer (per-sample layer norm) or none.")
     onehot_codes: bool = _option(True, "One-hot encode the observation entries the env declares as codes (LaMaSafe-Grid's view: object, colour, state), as minigrid's one-hot wrappers do.")
+    recurrent: bool = _option(False, "Give the actor a GRU cell after its first hidden layer (rMAPPO's recurrent policy), with a hidden state per env and agent, reset at episode ends; the critics stay feedforward (the global state is Markov).")
+    chunk_length: int = _option(10, "With --recurrent, the steps per chunk of the actor update's truncated backpropagation through time (rMAPPO's data chunk length 10).")
     log_std_init: float = _option(-0.5, "Initial log standard deviation of Gaussian (Box) actions.")
     cost_adv_norm: str = _option("standard", "With --adv-norm, how the actor advantage combines A_r and agent i's cost advantage A_c^i: combined (normalise A_r - λ_i A_c^i), center (N(A_r) - λ_i (A_c^i - its mean)) or standard (N(A_r) - λ_i N(A_c^i)).")
     penalty_scaling: bool = _option(True, "Divide each agent's actor advantage by 1 + λ_i, so the policy step stays bounded however large λ_i grows (the reward and cost terms then weigh 1/(1+λ_i) and λ_i/(1+λ_i)).")
@@ -159,7 +161,7 @@ class TrainConfig:
             object.__setattr__(self, "cost_limit", cost_budget(self.env))
         algo_spec(self.algo)
         positive = ("steps", "num_envs", "n_agents", "rollout_steps", "minibatch_size", "ppo_epochs", "hidden",
-                    "eval_interval", "eval_episodes", "keep_checkpoints", "torch_threads")
+                    "eval_interval", "eval_episodes", "keep_checkpoints", "torch_threads", "chunk_length")
         for name in positive:
             if getattr(self, name) < 1:
                 raise ConfigError(f"--{name.replace('_', '-')} must be at least 1, not {getattr(self, name)}", "pass a positive integer")

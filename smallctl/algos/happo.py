@@ -9,6 +9,10 @@ the compounding importance factor of the agents updated before it, computed with
 freshly updated actors and held fixed (no gradient). Inactive agents contribute a ratio of 1.
 The critics are updated by :class:`~smallctl.algos.base.PPOLearner`, independently of the
 actors: the same result as updating them after all actors.
+
+A recurrent actor (``--recurrent``) is updated on chunks of ``chunk_length`` consecutive steps
+of each env instead of single steps, re-running the agent's GRU from the hidden state the
+rollout had at each chunk's first step; M is then held per step of each chunk.
 """
 
 from __future__ import annotations
@@ -18,7 +22,7 @@ from typing import Any
 import torch
 
 from smallctl.algos.base import ActorStats, PPOLearner
-from smallctl.algos.buffer import Rollout, minibatches, take
+from smallctl.algos.buffer import Rollout, Sequences, minibatches, take
 
 
 def compound_factor(factor: torch.Tensor, new_log_prob: torch.Tensor, old_log_prob: torch.Tensor, active: torch.Tensor) -> torch.Tensor:
@@ -38,12 +42,15 @@ class HAPPO(PPOLearner):
         self.last_order: list[int] = []
         """The agent order of the latest update."""
         self.last_factors: list[torch.Tensor] = []
-        """The factor M [T * B] each agent of :attr:`last_order` was trained with."""
+        """The factor M each agent of :attr:`last_order` was trained with: [T * B], or [L, S]
+        in the chunks of a recurrent actor (:class:`~smallctl.algos.buffer.Sequences`)."""
 
     def update_actors(self, rollout: Rollout, advantages: torch.Tensor, generator: torch.Generator) -> ActorStats:
         """Update the agents' actors one by one in a fresh random order, compounding M; each
         agent's passes stop early on its own approx-KL
         (:meth:`~smallctl.algos.base.PPOLearner.actor_epochs`)."""
+        if self.actor.recurrent:
+            return self._update_recurrent(rollout, advantages, generator)
         cfg = self.config
         n = rollout.steps * rollout.num_envs
         obs, rows, actions = self.actor.net.prepare(rollout.flat("obs")), rollout.flat("rows"), rollout.flat("actions")
@@ -71,4 +78,33 @@ class HAPPO(PPOLearner):
             with torch.no_grad():
                 new_log_prob = self.actor.dist_member(agent, agent_obs, rows, prepared=True).log_prob(agent_actions)
             factor = compound_factor(factor, new_log_prob, agent_old, agent_active)
+        return ActorStats.from_steps(steps, sum(epochs) / len(epochs), factor_std=self.last_factors[-1].std().item())
+
+    def _update_recurrent(self, rollout: Rollout, advantages: torch.Tensor, generator: torch.Generator) -> ActorStats:
+        """:meth:`update_actors` for recurrent actors, on minibatches of chunks."""
+        cfg = self.config
+        obs = self.actor.net.prepare(rollout.flat("obs")).reshape(rollout.steps, rollout.num_envs, self.n_agents, -1)
+        sequences = Sequences.of(rollout, obs, advantages, cfg.chunk_length)
+        factor = torch.ones(sequences.length, sequences.count)
+        order = torch.randperm(self.n_agents, generator=generator).tolist()
+        self.last_order, self.last_factors = order, []
+        steps, epochs = [], []
+        for agent in order:
+            self.last_factors.append(factor)
+            mine = sequences.agent(agent)
+
+            def epoch(agent: int = agent, mine: Sequences = mine, factor: torch.Tensor = factor) -> list[torch.Tensor]:
+                passed = []
+                for idx in mine.minibatches(cfg.minibatch_size, generator):
+                    s, m = mine.take(idx), factor.index_select(1, idx)
+                    dist = self.actor.dist_sequence(agent, s.obs, s.rows, s.hidden, s.resets, prepared=True)
+                    passed.append(self.actor_step(agent, dist, s.actions, s.old_log_prob, s.advantages, s.active, factor=m))
+                return passed
+
+            agent_steps, agent_epochs = self.actor_epochs(epoch)
+            steps += agent_steps
+            epochs.append(agent_epochs)
+            with torch.no_grad():
+                new_log_prob = self.actor.dist_sequence(agent, mine.obs, mine.rows, mine.hidden, mine.resets, prepared=True).log_prob(mine.actions)
+            factor = compound_factor(factor, new_log_prob, mine.old_log_prob, mine.active)
         return ActorStats.from_steps(steps, sum(epochs) / len(epochs), factor_std=self.last_factors[-1].std().item())

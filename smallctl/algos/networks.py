@@ -13,6 +13,14 @@ agents (MAPPO's actor, the reward critic), M = n_agents for one network per agen
 actors, the per-agent cost critics). All members run in batched matrix products; each
 member's parameters are separate tensors, so one optimiser per member (HAPPO) only ever
 moves its own agent.
+
+A recurrent net (the actor with ``--recurrent``) puts a GRU cell between its first and second
+hidden layers, as rMAPPO puts one between its MLP base and its action head: the first layer
+reads ``[x ; E_l]``, the GRU carries a hidden state of the same width from step to step, and
+the second hidden layer and the output read the GRU's state. :meth:`ConditionedMLP.step`
+advances all members by one step (rollouts); :meth:`ConditionedMLP.sequence` runs one member
+over chunks of consecutive steps from each chunk's stored initial state (the update's
+truncated backpropagation through time).
 """
 
 from __future__ import annotations
@@ -91,14 +99,35 @@ class GaussianDist:
 ActionDist = CategoricalDist | GaussianDist
 
 
+def gru_cell(input_gates: torch.Tensor, h: torch.Tensor, weight_hh: torch.Tensor, bias_hh: torch.Tensor) -> torch.Tensor:
+    """One step of a GRU cell (``torch.nn.GRUCell``'s equations) from its input's gate
+    pre-activations ``input_gates = W_ih x + b_ih`` [..., 3H] and the state h [..., H]; h is
+    [n, H] (one member) or [M, n, H] (M members, weights [M, 3H, H] and biases [M, 3H]).
+
+    The input part is passed in so that a sequence computes it for all its steps at once.
+    """
+    if h.dim() == 2:
+        hidden_gates = torch.addmm(bias_hh, h, weight_hh.T)
+    else:
+        hidden_gates = torch.baddbmm(bias_hh.unsqueeze(1), h, weight_hh.transpose(1, 2))
+    i_r, i_z, i_n = input_gates.chunk(3, -1)
+    h_r, h_z, h_n = hidden_gates.chunk(3, -1)
+    reset = torch.sigmoid(i_r + h_r)
+    update = torch.sigmoid(i_z + h_z)
+    new = torch.tanh(i_n + reset * h_n)
+    return new + update * (h - new)
+
+
 class _Member(nn.Module):
-    """One member's three layers: ``[x ; E_l] -> hidden -> hidden -> out``.
+    """One member's three layers: ``[x ; E_l] -> hidden -> hidden -> out``, with a GRU cell
+    after the first if ``recurrent``.
 
     The first layer's weight ``[W_x W_E]`` is one orthogonal matrix (gain sqrt(2), for the
     ReLU) stored as two contiguous parameters: ``l1`` (W_x and the bias) and ``l1_e`` (W_E).
+    The GRU's weights are orthogonal and its biases zero (rMAPPO's init).
     """
 
-    def __init__(self, in_dim: int, emb_dim: int, hidden: int, out_dim: int, out_gain: float) -> None:
+    def __init__(self, in_dim: int, emb_dim: int, hidden: int, out_dim: int, out_gain: float, recurrent: bool = False) -> None:
         super().__init__()
         first = orthogonal_(nn.Linear(in_dim + emb_dim, hidden), math.sqrt(2))
         self.l1 = nn.Linear(in_dim, hidden)
@@ -108,6 +137,11 @@ class _Member(nn.Module):
         self.l1_e = nn.Parameter(first.weight[:, in_dim:].detach().clone())
         self.l2 = orthogonal_(nn.Linear(hidden, hidden), math.sqrt(2))
         self.l3 = orthogonal_(nn.Linear(hidden, out_dim), out_gain)
+        self.gru: nn.GRUCell | None = None
+        if recurrent:
+            self.gru = nn.GRUCell(hidden, hidden)
+            for name, param in self.gru.named_parameters():
+                nn.init.orthogonal_(param) if name.startswith("weight") else nn.init.zeros_(param)
 
 
 class ConditionedMLP(nn.Module):
@@ -129,16 +163,20 @@ class ConditionedMLP(nn.Module):
         layout: Which entries of x are codes, one-hot encoded before the first layer (None:
             all are numbers). The first layer then reads the numeric entries, transformed by
             ``obs_norm``, followed by the one-hot features.
+        recurrent: Put a GRU cell after the first hidden layer (see the module docstring);
+            the net is then run with :meth:`step` and :meth:`sequence` instead of ``forward``.
     """
 
     def __init__(self, members: int, in_dim: int, embeddings: torch.Tensor, hidden: int, out_dim: int, out_gain: float, obs_norm: str,
-                 input_norm: InputNormalizer | None = None, layout: InputLayout | None = None) -> None:
+                 input_norm: InputNormalizer | None = None, layout: InputLayout | None = None, recurrent: bool = False) -> None:
         super().__init__()
         if obs_norm not in OBS_NORMS:
             raise ValueError(f"obs_norm must be one of {OBS_NORMS}, not {obs_norm!r}")
         if layout is not None and layout.size != in_dim:
             raise ValueError(f"the input layout is for {layout.size} entries, not {in_dim}")
         self.in_dim = in_dim
+        self.hidden = hidden
+        self.recurrent = recurrent
         self.obs_norm = obs_norm
         self.encoder = OneHotEncoder(layout) if layout is not None and layout.groups else None
         self.numeric_dim = self.encoder.numeric_size if self.encoder is not None else in_dim
@@ -147,7 +185,7 @@ class ConditionedMLP(nn.Module):
         self.input_norm = (input_norm or InputNormalizer(self.numeric_dim)) if obs_norm == "running" else None
         self.register_buffer("embeddings", embeddings.to(torch.float32).clone(), persistent=False)
         emb_dim = embeddings.shape[1]
-        self.members = nn.ModuleList(_Member(first_dim, emb_dim, hidden, out_dim, out_gain) for _ in range(members))
+        self.members = nn.ModuleList(_Member(first_dim, emb_dim, hidden, out_dim, out_gain, recurrent) for _ in range(members))
         self._fixed_tables: torch.Tensor | None = None
 
     def prepare(self, x: torch.Tensor) -> torch.Tensor:
@@ -203,7 +241,9 @@ class ConditionedMLP(nn.Module):
 
     def forward(self, x: torch.Tensor, rows: torch.Tensor, member: int | None = None, *, prepared: bool = False) -> torch.Tensor:
         """Outputs [M, n, out] for x [M, n, in_dim] and rows [M, n] (all members), or
-        [n, out] for x [n, in_dim], rows [n] when ``member`` picks one."""
+        [n, out] for x [n, in_dim], rows [n] when ``member`` picks one (feedforward nets only)."""
+        if self.recurrent:
+            raise ValueError("a recurrent net runs step by step (step) or over chunks (sequence), not as a feedforward net")
         if not prepared:
             x = self.prepare(x)
         if member is not None:
@@ -213,15 +253,27 @@ class ConditionedMLP(nn.Module):
         return self._all(x, rows)
 
     def _one(self, member: int, x: torch.Tensor, rows: torch.Tensor) -> torch.Tensor:
-        """One member on x [n, in_dim] (plain matrix products). The ReLUs work in place: no
-        layer's backward needs its pre-activation output."""
+        """One member on x [n, in_dim] (plain matrix products)."""
+        return self._head_one(member, self._first_one(member, x, rows))
+
+    def _first_one(self, member: int, x: torch.Tensor, rows: torch.Tensor) -> torch.Tensor:
+        """One member's first hidden layer [n, H] on x [n, in_dim]. The ReLUs work in place:
+        no layer's backward needs its pre-activation output."""
         m = self.members[member]
-        h = torch.relu_(torch.addmm(self.conditioning(member).index_select(0, rows), x, m.l1.weight.T))
+        return torch.relu_(torch.addmm(self.conditioning(member).index_select(0, rows), x, m.l1.weight.T))
+
+    def _head_one(self, member: int, h: torch.Tensor) -> torch.Tensor:
+        """One member's second hidden layer and output on h [n, H]."""
+        m = self.members[member]
         h = torch.relu_(torch.addmm(m.l2.bias, h, m.l2.weight.T))
         return torch.addmm(m.l3.bias, h, m.l3.weight.T)
 
     def _all(self, x: torch.Tensor, rows: torch.Tensor) -> torch.Tensor:
         """Every member at once on x [M, n, in_dim] (batched matrix products)."""
+        return self._head_all(self._first_all(x, rows))
+
+    def _first_all(self, x: torch.Tensor, rows: torch.Tensor) -> torch.Tensor:
+        """Every member's first hidden layer [M, n, H] on x [M, n, in_dim]."""
         members = list(self.members)
         m, n = rows.shape
         if self._fixed_tables is not None:
@@ -232,9 +284,47 @@ class ConditionedMLP(nn.Module):
         k, hidden = per_constraint.shape[1], per_constraint.shape[2]
         offsets = torch.arange(m, device=rows.device).unsqueeze(1) * k
         conditioning = per_constraint.reshape(m * k, hidden).index_select(0, (rows + offsets).reshape(-1)).reshape(m, n, hidden)
-        h = torch.relu_(torch.baddbmm(conditioning, x, torch.stack([c.l1.weight for c in members]).transpose(1, 2)))
+        return torch.relu_(torch.baddbmm(conditioning, x, torch.stack([c.l1.weight for c in members]).transpose(1, 2)))
+
+    def _head_all(self, h: torch.Tensor) -> torch.Tensor:
+        """Every member's second hidden layer and output on h [M, n, H]."""
+        members = list(self.members)
         h = torch.relu_(torch.baddbmm(torch.stack([c.l2.bias for c in members]).unsqueeze(1), h, torch.stack([c.l2.weight for c in members]).transpose(1, 2)))
         return torch.baddbmm(torch.stack([c.l3.bias for c in members]).unsqueeze(1), h, torch.stack([c.l3.weight for c in members]).transpose(1, 2))
+
+    def step(self, x: torch.Tensor, rows: torch.Tensor, hidden: torch.Tensor, *, prepared: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
+        """One step of a recurrent net: outputs [M, n, out] and the next hidden states [M, n, H]
+        for x [M, n, in_dim], rows [M, n] and the hidden states [M, n, H] before the step."""
+        if not prepared:
+            x = self.prepare(x)
+        if len(self.members) == 1:
+            gru = self.members[0].gru
+            first = self._first_one(0, x[0], rows[0])
+            h = gru_cell(torch.addmm(gru.bias_ih, first, gru.weight_ih.T), hidden[0], gru.weight_hh, gru.bias_hh)
+            return self._head_one(0, h).unsqueeze(0), h.unsqueeze(0)
+        grus = [m.gru for m in self.members]
+        first = self._first_all(x, rows)
+        input_gates = torch.baddbmm(torch.stack([g.bias_ih for g in grus]).unsqueeze(1), first, torch.stack([g.weight_ih for g in grus]).transpose(1, 2))
+        h = gru_cell(input_gates, hidden, torch.stack([g.weight_hh for g in grus]), torch.stack([g.bias_hh for g in grus]))
+        return self._head_all(h), h
+
+    def sequence(self, member: int, x: torch.Tensor, rows: torch.Tensor, hidden: torch.Tensor, resets: torch.Tensor, *,
+                 prepared: bool = False) -> torch.Tensor:
+        """Outputs [L, S, out] of one member of a recurrent net over S sequences of L steps:
+        x [L, S, in_dim], rows [L, S], ``hidden`` [S, H] the state before each sequence's
+        first step, and ``resets`` [L, S] where the state is zeroed before the step (an
+        episode ended with the step before)."""
+        if not prepared:
+            x = self.prepare(x)
+        length, sequences = rows.shape
+        gru = self.members[member].gru
+        first = self._first_one(member, x.reshape(length * sequences, -1), rows.reshape(-1))
+        input_gates = torch.addmm(gru.bias_ih, first, gru.weight_ih.T).reshape(length, sequences, -1)
+        states, h = [], hidden
+        for t in range(length):
+            h = gru_cell(input_gates[t], torch.where(resets[t].unsqueeze(-1), 0.0, h), gru.weight_hh, gru.bias_hh)
+            states.append(h)
+        return self._head_one(member, torch.cat(states)).reshape(length, sequences, -1)
 
 
 class Actor(nn.Module):
@@ -251,10 +341,12 @@ class Actor(nn.Module):
         obs_norm: One of :data:`OBS_NORMS`.
         log_std_init: Initial log-std of Box actions.
         layout: Which observation entries are codes to one-hot encode (the env's ``obs_layout``).
+        recurrent: Give every member a GRU cell (see the module docstring): the actor then
+            keeps a hidden state [hidden] per env and agent, which :meth:`act` takes and returns.
     """
 
     def __init__(self, *, members: int, n_agents: int, obs_dim: int, action_space: gym.Space, embeddings: torch.Tensor,
-                 hidden: int, obs_norm: str, log_std_init: float, layout: InputLayout | None = None) -> None:
+                 hidden: int, obs_norm: str, log_std_init: float, layout: InputLayout | None = None, recurrent: bool = False) -> None:
         super().__init__()
         if members not in (1, n_agents):
             raise ValueError(f"an actor has 1 or n_agents members, not {members}")
@@ -268,13 +360,23 @@ class Actor(nn.Module):
             self.register_buffer("high", torch.as_tensor(action_space.high, dtype=torch.float32))
         else:
             raise ValueError(f"unsupported action space {action_space}: use Discrete or a 1-D Box")
-        self.net = ConditionedMLP(members, obs_dim, embeddings, hidden, out_dim, 0.01, obs_norm, layout=layout)
+        self.net = ConditionedMLP(members, obs_dim, embeddings, hidden, out_dim, 0.01, obs_norm, layout=layout, recurrent=recurrent)
         self.log_std = nn.ParameterList(nn.Parameter(torch.full((out_dim,), log_std_init)) for _ in range(members)) if not self.discrete else None
 
     @property
     def members(self) -> int:
         """How many separate actors this holds."""
         return len(self.net.members)
+
+    @property
+    def recurrent(self) -> bool:
+        """Whether the actor has a GRU and a hidden state."""
+        return self.net.recurrent
+
+    def initial_hidden(self, n: int) -> torch.Tensor | None:
+        """The hidden states [n, N, hidden] at the start of an episode (zeros), or None for a
+        feedforward actor."""
+        return torch.zeros(n, self.n_agents, self.net.hidden) if self.recurrent else None
 
     def member_parameters(self, member: int) -> list[nn.Parameter]:
         """The parameters of one member (for its own optimiser)."""
@@ -304,15 +406,46 @@ class Actor(nn.Module):
         out = self.net(obs, rows, member=member, prepared=prepared)
         return self._dist(out, self.log_std[member] if self.log_std is not None else None)
 
-    def act(self, obs: torch.Tensor, rows: torch.Tensor, deterministic: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
-        """Actions [n, N] (or [n, N, act_dim]) and their log-probabilities [n, N].
+    def dist_sequence(self, member: int, obs: torch.Tensor, rows: torch.Tensor, hidden: torch.Tensor, resets: torch.Tensor, *,
+                      prepared: bool = False) -> ActionDist:
+        """The action distribution of one member of a recurrent actor over S sequences of L
+        steps -> batch shape [L, S] (see :meth:`ConditionedMLP.sequence` for the arguments)."""
+        out = self.net.sequence(member, obs, rows, hidden, resets, prepared=prepared)
+        return self._dist(out, self.log_std[member] if self.log_std is not None else None)
 
-        Sampled unless ``deterministic`` (then the mode: argmax or mean). Box actions are
-        returned unclipped, as sampled; :meth:`to_env` clips them to the space's bounds.
+    def _step_agents(self, obs: torch.Tensor, rows: torch.Tensor, hidden: torch.Tensor) -> tuple[ActionDist, torch.Tensor]:
+        """One step of a recurrent actor for every agent: obs [n, N, obs_dim], rows [n], hidden
+        [n, N, H] -> the distribution (batch shape [n, N]) and the next hidden states [n, N, H]."""
+        n, agents, _ = obs.shape
+        if self.members == 1:
+            out, hidden = self.net.step(obs.reshape(1, n * agents, -1), rows.unsqueeze(1).expand(n, agents).reshape(1, n * agents),
+                                        hidden.reshape(1, n * agents, -1))
+            out, hidden = out[0].reshape(n, agents, -1), hidden[0].reshape(n, agents, -1)
+            log_std = self.log_std[0] if self.log_std is not None else None
+        else:
+            out, hidden = self.net.step(obs.transpose(0, 1), rows.unsqueeze(0).expand(agents, -1), hidden.transpose(0, 1))
+            out, hidden = out.transpose(0, 1), hidden.transpose(0, 1)
+            log_std = torch.stack(list(self.log_std)) if self.log_std is not None else None
+        return self._dist(out, log_std), hidden
+
+    def act(self, obs: torch.Tensor, rows: torch.Tensor, deterministic: bool = False, *,
+            hidden: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
+        """Actions [n, N] (or [n, N, act_dim]), their log-probabilities [n, N] and the next
+        hidden states [n, N, H] (None for a feedforward actor).
+
+        A recurrent actor needs ``hidden``, the states before this step (:meth:`initial_hidden`
+        at an episode's start). Sampled unless ``deterministic`` (then the mode: argmax or
+        mean). Box actions are returned unclipped, as sampled; :meth:`to_env` clips them to the
+        space's bounds.
         """
-        dist = self.dist_agents(obs, rows)
+        if self.recurrent:
+            if hidden is None:
+                raise ValueError("a recurrent actor acts from a hidden state: pass hidden (initial_hidden at an episode's start)")
+            dist, hidden = self._step_agents(obs, rows, hidden)
+        else:
+            dist = self.dist_agents(obs, rows)
         actions = dist.mode() if deterministic else dist.sample()
-        return actions, dist.log_prob(actions)
+        return actions, dist.log_prob(actions), hidden
 
     def to_env(self, actions: torch.Tensor) -> torch.Tensor:
         """Actions as the env takes them: Box actions clipped into the space."""

@@ -20,11 +20,11 @@ import torch
 
 from smallctl.errors import ArtifactError
 
-FORMAT = 4
+FORMAT = 5
 """Bumped when the checkpoint layout changes; other versions are refused (2: batched envs
 save themselves with ``state_dict()``; 3: the learner holds the PID Lagrangian's state; 4: the
-learner holds its input normalisers, the multipliers' Adam moments and, for recurrent runs,
-the rollout's hidden states)."""
+learner holds its input normalisers and the multipliers' Adam moments; 5: the rollout carry
+holds a recurrent actor's hidden states, the learner its GRU)."""
 
 _NAME = re.compile(r"^ckpt-(\d{8})\.pt$")
 

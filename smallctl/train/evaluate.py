@@ -70,7 +70,8 @@ def play_episodes(actor: Actor, env: BatchedEnv, *, seed: int, pool_rows: np.nda
     with ``seed`` inside a forked RNG state, so the same seed plays the same episodes).
 
     ``pool_rows`` maps the env's pool indices to cost-table rows; ``constraint_ids`` names the
-    table's rows. Results come in env order.
+    table's rows. A recurrent actor starts every episode from a zero hidden state. Results come
+    in env order.
     """
     start = env.reset(seed)
     obs, constraint_index = start.obs, start.constraint_index
@@ -78,13 +79,17 @@ def play_episodes(actor: Actor, env: BatchedEnv, *, seed: int, pool_rows: np.nda
     first_constraint = constraint_index.copy()
     sums = {name: np.zeros(b) for name in EPISODE_SUMS}
     finished = np.zeros(b, bool)
+    hidden = actor.initial_hidden(b)
     # The actor does not change during evaluation, and sampling leaves training's generator as it was.
     with actor.net.fixed(), torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)
         while not finished.all():
             with torch.inference_mode():
-                actions, _ = actor.act(torch.from_numpy(obs), torch.from_numpy(pool_rows[constraint_index]), deterministic=not sample)
+                actions, _, hidden = actor.act(torch.from_numpy(obs), torch.from_numpy(pool_rows[constraint_index]),
+                                               deterministic=not sample, hidden=hidden)
             step = env.step(actor.to_env(actions).numpy())
+            if hidden is not None and step.done.any():
+                hidden = hidden.masked_fill(torch.from_numpy(step.done)[:, None, None], 0.0)
             live = ~finished
             for name, value in step_increments(step, predicted).items():
                 sums[name] += live * value
@@ -119,13 +124,14 @@ def render_episode(actor: Actor, config: TrainConfig, *, constraint: Constraint,
     episode = EpisodeCaptions(constraint.text if pass_constraint else "", names, predicted_row)
     captions = [episode.caption()]
     rows = torch.tensor([row])
+    hidden = actor.initial_hidden(1)
     steps = 0
     while env.agents:
         for i, name in enumerate(names):
             if name in observations:
                 obs[0, i] = np.asarray(observations[name], dtype=np.float32).ravel()
         with torch.inference_mode():
-            actions, _ = actor.act(torch.from_numpy(obs), rows, deterministic=True)
+            actions, _, hidden = actor.act(torch.from_numpy(obs), rows, deterministic=True, hidden=hidden)
         chosen = actor.to_env(actions)[0].numpy()
         joint = {name: (int(chosen[i]) if actor.discrete else chosen[i]) for i, name in enumerate(names) if name in env.agents}
         observations, _, _, _, infos = env.step(joint)

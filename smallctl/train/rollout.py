@@ -33,11 +33,14 @@ class Carry:
         obs: float32 [B, N, obs_dim] the observation each agent acts on next.
         state: float32 [B, state_dim] the current global state.
         constraint_index: int64 [B] pool index of each env's current episode constraint.
+        hidden: float32 [B, N, H] a recurrent actor's hidden state before the next step
+            (zeros at an episode's start), or None for a feedforward actor.
     """
 
     obs: np.ndarray
     state: np.ndarray
     constraint_index: np.ndarray
+    hidden: np.ndarray | None = None
 
 
 @dataclass
@@ -194,7 +197,8 @@ def collect(
 
     Per step: one actor pass for all envs and agents, one batched env step, one training
     cost computation; everything is written into ``buffer`` at index t (and, with a ``still``
-    detector, which agents did not move).
+    detector, which agents did not move). A recurrent actor's hidden state before the step is
+    stored too, and zeroed in the envs whose episode ended with the step.
     """
     actor = learner.actor
     steps = buffer.reward.shape[0]
@@ -203,9 +207,13 @@ def collect(
         for t in range(steps):
             start = clock()
             rows = pool_rows[carry.constraint_index]
+            hidden = None if carry.hidden is None else torch.from_numpy(carry.hidden)
             with torch.inference_mode():
-                actions, log_prob = actor.act(torch.from_numpy(carry.obs), torch.from_numpy(rows))
+                actions, log_prob, hidden = actor.act(torch.from_numpy(carry.obs), torch.from_numpy(rows), hidden=hidden)
                 env_actions = actor.to_env(actions).numpy()
+            if hidden is not None:
+                buffer.hidden[t] = carry.hidden
+                hidden = hidden.numpy()
             buffer.obs[t] = carry.obs
             buffer.state[t] = carry.state
             buffer.rows[t] = rows
@@ -228,8 +236,10 @@ def collect(
                 buffer.final_state[t][step.done] = step.final_state[step.done]
             if still is not None:
                 buffer.still[t] = still(carry.state, step.final_state)
+            if hidden is not None and step.done.any():
+                hidden[step.done] = 0.0
             episode_log.observe(step)
-            carry = Carry(obs=step.obs, state=step.state, constraint_index=step.next_constraint_index)
+            carry = Carry(obs=step.obs, state=step.state, constraint_index=step.next_constraint_index, hidden=hidden)
             timings.policy += after_policy - start
             timings.env += after_env - after_policy
             timings.cost += after_cost - after_env

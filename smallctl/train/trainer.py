@@ -95,13 +95,15 @@ class Trainer:
         self.buffer = RolloutBuffer(
             steps=config.rollout_steps, num_envs=config.num_envs, n_agents=env.n_agents, obs_dim=env.obs_dim, state_dim=env.state_dim,
             action_shape=() if discrete else tuple(env.action_space.shape), action_dtype=np.int64 if discrete else np.float32,
-            with_cost=config.spec.lagrangian, with_still=self.still is not None,
+            with_cost=config.spec.lagrangian, with_still=self.still is not None, hidden_size=config.hidden if config.recurrent else 0,
         )
         self.cost_source = cost_source_for(config.spec, cost_model.predicted_cost, self.pool_rows)
         self.episode_log = EpisodeLog(config.num_envs, PredictedCost(cost_model.predicted_cost, self.pool_rows))
         self.training_episodes = TrainingEpisodes(config.num_envs, env.n_agents) if self.cost_source is not None else None
         start = env.reset(config.seed)
-        self.carry = Carry(obs=start.obs, state=start.state, constraint_index=start.constraint_index)
+        hidden = self.learner.actor.initial_hidden(config.num_envs)
+        self.carry = Carry(obs=start.obs, state=start.state, constraint_index=start.constraint_index,
+                           hidden=None if hidden is None else hidden.numpy())
         self.iteration = 0
         self.env_steps = 0
         self.timings = Timings()
@@ -181,7 +183,7 @@ class Trainer:
         self.learner.load_state_dict(state["learner"])
         self.learner.load_optimizer_state(state["optimizers"])
         restore_env_state(self.env, state["env"])
-        self.carry = Carry(**{name: value.numpy().copy() for name, value in state["carry"].items()})
+        self.carry = Carry(**{name: None if value is None else value.numpy().copy() for name, value in state["carry"].items()})
         self.episode_log.load_state_dict(state["episode_log"])
         if self.training_episodes is not None:
             self.training_episodes.load_state_dict(state["training_episodes"])

@@ -54,12 +54,12 @@ def test_categorical_actor_matches_torch_categorical():
                   hidden=8, obs_norm="layer", log_std_init=0.0)
     obs, rows = torch.randn(7, 2, 5), torch.randint(0, 3, (7,))
     dist = actor.dist_agents(obs, rows)
-    actions, log_prob = actor.act(obs, rows)
+    actions, log_prob, _ = actor.act(obs, rows)
     reference = Categorical(logits=dist.log_probs)
     torch.testing.assert_close(log_prob, reference.log_prob(actions))
     torch.testing.assert_close(dist.entropy(), reference.entropy())
     assert actions.shape == (7, 2) and ((actions >= 0) & (actions < 4)).all()
-    greedy, _ = actor.act(obs, rows, deterministic=True)
+    greedy, _, _ = actor.act(obs, rows, deterministic=True)
     assert torch.equal(greedy, dist.log_probs.argmax(-1))
 
 
@@ -80,7 +80,7 @@ def test_gaussian_actor_for_box_actions():
         actor = Actor(members=members, n_agents=2, obs_dim=5, action_space=space, embeddings=torch.randn(3, 2),
                       hidden=8, obs_norm="layer", log_std_init=-0.5)
         obs, rows = torch.randn(6, 2, 5), torch.randint(0, 3, (6,))
-        actions, log_prob = actor.act(obs, rows)
+        actions, log_prob, _ = actor.act(obs, rows)
         dist = actor.dist_agents(obs, rows)
         reference = Normal(dist.mean, torch.full_like(dist.mean, np.exp(-0.5)))
         torch.testing.assert_close(log_prob, reference.log_prob(actions).sum(-1))
