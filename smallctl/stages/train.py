@@ -4,7 +4,9 @@
 :func:`resume_training` rebuilds a run from its ``config.json`` and newest checkpoint and
 continues it (optionally to a new ``--steps`` total). Both write ``metrics.parquet`` (one
 row per iteration), ``eval.parquet`` (evaluation episodes) and checkpoints every
-``checkpoint_interval`` seconds, at the end, and when ``should_stop`` says so (Ctrl-C).
+``checkpoint_interval`` seconds, at the end, and when ``should_stop`` says so (Ctrl-C), and
+log every row and evaluation to TensorBoard event files in the run folder
+(:mod:`smallctl.tensorboard`).
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from smallctl.algos.config import TrainConfig
 from smallctl.cost_model import CostModel
 from smallctl.errors import ConfigError
 from smallctl.hashing import training_code_fingerprint
+from smallctl.tensorboard import RunLog
 from smallctl.train.checkpoint import load_checkpoint, save_checkpoint
 from smallctl.train.environment import resolve_cost_model
 from smallctl.train.evaluate import summarize
@@ -45,6 +48,7 @@ class TrainResult:
         checkpoint: The newest checkpoint, or None if no iteration ran.
         last: The last iteration's metrics row, or None.
         evaluation: Means of the last evaluation's episodes, or None.
+        config: The run's training config.
     """
 
     run: Path
@@ -54,6 +58,7 @@ class TrainResult:
     checkpoint: Path | None
     last: dict[str, Any] | None
     evaluation: dict[str, float] | None
+    config: TrainConfig
 
 
 def _run_config(config: TrainConfig, trainer: Trainer) -> dict[str, Any]:
@@ -144,28 +149,33 @@ def _train(
     def persist() -> Path:
         run.write_rows(METRICS_FILE, metrics)
         run.write_rows(EVAL_FILE, evals)
+        log.flush()
         return save_checkpoint(run.checkpoints, trainer.iteration, trainer.state_dict(), config.keep_checkpoints)
 
-    while trainer.iteration < config.iterations:
-        row = trainer.train_iteration()
-        metrics.append(row)
-        final = trainer.iteration == config.iterations
-        if trainer.iteration % config.eval_interval == 0 or final:
-            results = trainer.evaluate()
-            evals.extend({"origin": "train", "checkpoint": "", "iteration": trainer.iteration, "env_steps": trainer.env_steps,
-                          "episode": k, **r.as_row()} for k, r in enumerate(results))
-            evaluation = summarize(results)
-        if on_iteration is not None:
-            on_iteration(row)
-        interrupted = should_stop()
-        now = time.monotonic()
-        if final or interrupted or now - last_checkpoint >= config.checkpoint_interval:
-            checkpoint = persist()
-            last_checkpoint = last_write = now
-        elif now - last_write >= METRICS_WRITE_INTERVAL:
-            run.write_rows(METRICS_FILE, metrics)
-            last_write = now
-        if interrupted:
-            break
+    with RunLog(run.path, config.env, config.algo) as log:
+        log.replay(metrics, evals)
+        while trainer.iteration < config.iterations:
+            row = trainer.train_iteration()
+            metrics.append(row)
+            log.write_metrics(row)
+            final = trainer.iteration == config.iterations
+            if trainer.iteration % config.eval_interval == 0 or final:
+                results = trainer.evaluate()
+                evals.extend({"origin": "train", "checkpoint": "", "iteration": trainer.iteration, "env_steps": trainer.env_steps,
+                              "episode": k, **r.as_row()} for k, r in enumerate(results))
+                evaluation = summarize(results)
+                log.write_evaluation(trainer.env_steps, evaluation)
+            if on_iteration is not None:
+                on_iteration(row)
+            interrupted = should_stop()
+            now = time.monotonic()
+            if final or interrupted or now - last_checkpoint >= config.checkpoint_interval:
+                checkpoint = persist()
+                last_checkpoint = last_write = now
+            elif now - last_write >= METRICS_WRITE_INTERVAL:
+                run.write_rows(METRICS_FILE, metrics)
+                last_write = now
+            if interrupted:
+                break
     return TrainResult(run=run.path, iterations=trainer.iteration, env_steps=trainer.env_steps, interrupted=interrupted,
-                       checkpoint=checkpoint, last=metrics[-1] if metrics else None, evaluation=evaluation)
+                       checkpoint=checkpoint, last=metrics[-1] if metrics else None, evaluation=evaluation, config=config)
