@@ -30,20 +30,24 @@ the verifier.
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Literal
 
 from rich.console import Console
 
+from smallctl import stage_times
+from smallctl.chain_display import ChainDisplay, announcement
 from smallctl.cost_model import CONSTRAINTS_SPEC, COST_TABLE_SPEC, CostModel, artifact_path, read_cost_model
 from smallctl.envs.registry import env_spec
 from smallctl.errors import ConfigError
 from smallctl.models.cross_encoder import CrossEncoderConfig
 from smallctl.models.label_classifier import LabelClassifierConfig
 from smallctl.stages import condense, corpus, embed, finetune, judges, precompute
-from smallctl.stages.language_config import LanguageConfig, constraint_records, parse_variant
+from smallctl.stages.language_config import LanguageConfig, constraint_records, parse_variant, variant_set
+from smallctl.stages.named_sets import resolve_set
 from smallctl.workspace import Workspace
 
 Scope = Literal["family", "env"]
@@ -134,7 +138,7 @@ STAGES: tuple[Stage, ...] = (
     _judge("labeler"),
     _judge("verifier"),
     _judge("raw-verifier"),
-    Stage("condensed", "family", lambda c: ("labeler",) if c.offline else (), lambda r: condense.condensed_path(r.workspace, r.family),
+    Stage("condensed", "family", lambda c: ("labeler",) if c.offline else (), lambda r: condense.condensed_path(r.workspace, r.family, r.config.constraint_set),
           lambda r: condense.condense(r.config, r.family, r.workspace, force=r.force, console=r.console)),
     Stage("embeddings", "env", lambda c: (() if c.no_finetune else ("encoder",)) + (() if c.no_condense else ("condensed",)),
           _variant_path(CONSTRAINTS_SPEC), lambda r: embed.embed(r.config, r.env_id or "", r.workspace, force=r.force, console=r.console)),
@@ -162,8 +166,19 @@ def plan(target: str, config: LanguageConfig) -> list[str]:
     return [stage.name for stage in STAGES if stage.name in needed]
 
 
+def plan_all(targets: Sequence[str], config: LanguageConfig) -> list[str]:
+    """The stages any of ``targets`` needs under ``config``, in chain order."""
+    needed = {name for target in targets for name in plan(target, config)}
+    return [stage.name for stage in STAGES if stage.name in needed]
+
+
+MODEL_STAGES = ("corpus", "encoder", "labeler", "verifier", "raw_verifier")
+"""The family's models, shared by every constraint set: built for a user's set with the shipped
+set's config, so scoring a set never retrains them (unless they are the build's targets)."""
+
+
 def build(
-    target: str,
+    target: str | Sequence[str],
     config: LanguageConfig,
     workspace: Workspace,
     *,
@@ -172,44 +187,77 @@ def build(
     force: tuple[str, ...] = (),
     console: Console | None = None,
     progress: Callable[[str], Callable[..., None] | None] | None = None,
+    seconds: dict[str, float] | None = None,
 ) -> dict[str, Any]:
-    """Run every stage ``target`` needs, in order; return each stage's result by name.
+    """Run every stage ``target`` (one name or several) needs, in order; return each stage's result by name.
+
+    With a console, stages that are missing are announced first, in one line with the time they
+    are expected to take (:mod:`smallctl.stage_times`), and every stage shows a progress bar
+    while it runs (:mod:`smallctl.chain_display`); each stage that computed records its time.
 
     Args:
-        target: The stage wanted, e.g. ``"cost_table"``.
-        config: The language chain's settings.
+        target: The stage wanted, e.g. ``"cost_table"``, or several.
+        config: The language chain's settings; with a user's constraint set
+            (:mod:`smallctl.stages.named_sets`) the set is stored in the workspace first.
         workspace: Where artifacts and models live.
         family: The env family (taken from ``env_id`` when None).
         env_id: The env, needed for the per-env stages.
         force: Stages to rebuild even when up to date.
-        console: Where notes go (a note for every upstream stage built because it was missing).
+        console: Where notes and progress go (a note for every upstream stage built because it was missing).
         progress: Given a stage name, that stage's progress callback (or None).
+        seconds: If given, receives each stage's wall-clock seconds (up-to-date stages too).
     """
+    targets = (target,) if isinstance(target, str) else tuple(target)
     workspace = workspace.ensure()
     family = family or (env_spec(env_id).family if env_id else None)
     if family is None:
         raise ValueError("build needs an env family or an env id")
+    config, stored = resolve_set(config, workspace)
     if config.constraints is not None:
         constraint_records(config, family)  # a malformed file fails now, before any stage runs
-    results: dict[str, Any] = {}
-    for name in plan(target, config):
+    names = plan_all(targets, config)
+    requests: dict[str, Request] = {}
+    for name in names:
         stage = _BY_NAME[name]
         if stage.scope == "env" and env_id is None:
             raise ConfigError(f"the {name} stage is built per env", "pass --env ENV")
-        request = Request(config, family, env_id, workspace, name in force, console, progress(name) if progress else None)
-        if name != target and console is not None and not stage.output(request).exists():
-            console.print(f"[yellow]note[/]: no {family if stage.scope == 'family' else env_id} {name} yet; building it first")
-        results[name] = stage.run(request)
+        own = config.shipped if name in MODEL_STAGES and name not in targets else config
+        requests[name] = Request(own, family, env_id, workspace, name in force, console, progress(name) if progress else None)
+    missing = [name for name in names if not _BY_NAME[name].output(requests[name]).exists()]
+    expected = stage_times.estimate(workspace, family, missing)
+    if console is not None and missing:
+        console.print(f"[bold]{announcement(family, expected)}[/]", highlight=False)
+    if stored and console is not None:
+        console.print(f"stored constraint set {config.constraint_set!r} as {config.constraints[0]}; its tables go beside the shipped ones "
+                      f"(select it with --constraint-set {config.constraint_set})", highlight=False, soft_wrap=True)
+    results: dict[str, Any] = {}
+    with ChainDisplay(console) as display:
+        for name in names:
+            stage, request = _BY_NAME[name], requests[name]
+            where = family if stage.scope == "family" else env_id or family
+            if name not in targets and console is not None and name in missing:
+                console.print(f"[yellow]note[/]: no {where} {name} yet; building it first")
+            callback = display.start(name, where, expected.seconds.get(name), request.progress)
+            started = time.perf_counter()
+            results[name] = stage.run(replace(request, progress=callback))
+            display.finish(name)
+            elapsed = time.perf_counter() - started
+            if seconds is not None:
+                seconds[name] = elapsed
+            if getattr(results[name], "computed", False):
+                stage_times.record(workspace, family, name, elapsed)
     return results
 
 
-def ensure_built(name: str, config: LanguageConfig, workspace: Workspace, *, family: str, console: Console | None = None) -> None:
-    """Build the family stage ``name`` (and what it reads) only if its output is missing.
+def ensure_built(names: str | Sequence[str], config: LanguageConfig, workspace: Workspace, *, family: str, console: Console | None = None) -> None:
+    """Build the family stages ``names`` (and what they read) whose outputs are missing, in one build.
 
     An output already in place is used as it is, whatever options made it.
     """
-    if not _BY_NAME[name].output(Request(config, family, None, workspace)).exists():
-        build(name, config, workspace, family=family, console=console)
+    wanted = (names,) if isinstance(names, str) else tuple(names)
+    missing = [name for name in wanted if not _BY_NAME[name].output(Request(config, family, None, workspace)).exists()]
+    if missing:
+        build(missing, config, workspace, family=family, console=console)
 
 
 def load_cost_model(
@@ -224,7 +272,7 @@ def load_cost_model(
     corrupt or outdated artifact raises ArtifactError naming the file and the command that
     rebuilds it.
     """
-    config = LanguageConfig(**parse_variant(variant))
+    config = LanguageConfig(**parse_variant(variant), constraint_set=variant_set(variant))
     target = "cost_table" if with_costs else "embeddings"
     output = _BY_NAME[target].output(Request(config, env_spec(env_id).family, env_id, workspace))
     if not output.is_file():

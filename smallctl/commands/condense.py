@@ -9,7 +9,7 @@ from typing import Annotated
 import typer
 from rich.table import Table
 
-from smallctl.commands.language_options import Constraints, Force, constraint_paths, with_model_options
+from smallctl.commands.language_options import Constraints, Force, SetName, constraint_options, with_model_options
 from smallctl.pipeline import build
 from smallctl.stages.language_config import LanguageConfig, resolve_family
 
@@ -19,15 +19,15 @@ def condense(
     ctx: typer.Context,
     env: Annotated[str, typer.Option("--env", help="Env id or family (grid, goal) whose constraint sets to condense.")] = "grid",
     constraints: Constraints = None,
+    name: SetName = None,
     language: LanguageConfig = LanguageConfig(),
     force: Force = False,
 ) -> None:
-    """Condense each constraint l to l_c; writes artifacts/<family>/condensed.parquet."""
+    """Condense each constraint l to l_c; writes artifacts/<family>/condensed.parquet (a named set's: condensed@NAME.parquet)."""
     console = ctx.obj.console
     family = resolve_family(env)
-    config = replace(language, constraints=constraint_paths(constraints))
-    with console.status(f"condensing the {family} constraints"):
-        result = build("condensed", config, ctx.obj.workspace, family=family, force=("condensed",) if force else (), console=console)["condensed"]
+    config = replace(language, **constraint_options(constraints, name))
+    result = build("condensed", config, ctx.obj.workspace, family=family, force=("condensed",) if force else (), console=console)["condensed"]
     table = result.artifact.table
     splits = table.column("split").to_pylist()
     ok = Counter(s for s, k in zip(splits, table.column("ok").to_pylist()) if k)

@@ -8,22 +8,23 @@ import typer
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
+from smallctl.applicable import HEADERS, episode_metrics
 from smallctl.commands.train import StopOnInterrupt, parse_count
 from smallctl.errors import UserError
 from smallctl.stages.demo import DemoConfig, DemoResult, run_demo
 
-_COLUMNS = {"reward": "reward", "cost": "gt cost", "cost_hazard": "gt hazard", "cost_collision": "gt collision",
-            "cost_predicted": "predicted cost", "violation_rate": "violation rate", "length": "length"}
-
-
 def _comparison(result: DemoResult) -> Table:
+    """The algorithms' test-split means side by side, in every column that applies to one of
+    them; "-" where a column does not apply to an algorithm (ĉ to the baselines)."""
     table = Table(title="test-split evaluation (means over episodes; costs summed over steps and agents)")
     table.add_column("algo", style="bold")
     table.add_column("env steps", justify="right")
-    for header in _COLUMNS.values():
-        table.add_column(header, justify="right")
+    applies = {algo: episode_metrics(evaluation.config.env, algo) for algo, evaluation in result.evaluations.items()}
+    columns = [key for key in HEADERS if any(key in keys for keys in applies.values())]
+    for key in columns:
+        table.add_column(HEADERS[key], justify="right")
     for algo, evaluation in result.evaluations.items():
-        table.add_row(algo, f"{evaluation.env_steps:,}", *(f"{evaluation.summary[key]:.3f}" for key in _COLUMNS))
+        table.add_row(algo, f"{evaluation.env_steps:,}", *(f"{evaluation.summary[key]:.3f}" if key in applies[algo] else "-" for key in columns))
     return table
 
 

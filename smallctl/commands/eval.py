@@ -8,10 +8,8 @@ from typing import Annotated
 import typer
 from rich.table import Table
 
+from smallctl.applicable import HEADERS, episode_metrics, total_cost_note
 from smallctl.stages.evaluate import evaluate_run
-
-_COLUMNS = ("reward", "cost", "cost_hazard", "cost_vase", "cost_collision", "cost_predicted", "violation_rate", "length")
-_HEADERS = ("reward", "gt cost", "gt hazard", "gt vase", "gt collision", "predicted cost", "violation rate", "length")
 
 
 def evaluate(
@@ -22,22 +20,27 @@ def evaluate(
     seed: Annotated[int | None, typer.Option(help="Seed of the episodes (default: the episodes training evaluated on).")] = None,
     gif: Annotated[Path | None, typer.Option(help="Render one more episode to this GIF.")] = None,
     sample: Annotated[bool, typer.Option(help="Sample each action from the policy, as in training, instead of taking its mode.")] = False,
+    constraint_set: Annotated[str | None, typer.Option("--constraint-set", metavar="NAME", help="Play the constraints of your named set (scored with 'smallctl precompute --constraints FILE --name NAME') instead of the run's own.")] = None,
+    split: Annotated[str | None, typer.Option(help="Play this split's constraints (default: the run's eval split, test).")] = None,
 ) -> None:
     """Evaluate a run: reward, ground-truth and predicted cost, violation rate, episode length."""
     state = ctx.obj
     result = evaluate_run(run, state.workspace, checkpoint=checkpoint, episodes=episodes, seed=seed, gif=gif, sample=sample,
-                         console=state.console)
+                         console=state.console, constraint_set=constraint_set, split=split)
     kind = "sampled actions" if sample else "deterministic"
-    table = Table(title=f"{result.run.name} @ {result.checkpoint.name} ({result.env_steps:,} env steps, {kind})")
+    played = "" if constraint_set is None else f", constraint set {constraint_set}"
+    table = Table(title=f"{result.run.name} @ {result.checkpoint.name} ({result.env_steps:,} env steps, {kind}{played})")
     table.add_column("episode", justify="right")
     table.add_column("constraint")
-    for header in _HEADERS:
-        table.add_column(header, justify="right")
+    columns = episode_metrics(result.config.env, result.config.algo)
+    for key in columns:
+        table.add_column(HEADERS[key], justify="right")
     for k, episode in enumerate(result.episodes):
-        table.add_row(str(k), episode.constraint_id, *(f"{getattr(episode, c):.3f}" if c != "length" else str(episode.length) for c in _COLUMNS))
+        table.add_row(str(k), episode.constraint_id, *(f"{getattr(episode, c):.3f}" if c != "length" else str(episode.length) for c in columns))
     table.add_section()
-    table.add_row("mean", "", *(f"{result.summary[c]:.3f}" for c in _COLUMNS), style="bold")
+    table.add_row("mean", "", *(f"{result.summary[c]:.3f}" for c in columns), style="bold")
     state.console.print(table)
-    state.console.print("costs are summed over steps and agents; gt cost = hazard + vase + collision (what the constraint forbids); "
+    parts = total_cost_note(result.config.env)
+    state.console.print(f"costs are summed over steps and agents{'; ' + parts if parts else ''} (what the constraint forbids); "
                         "violation rate is the fraction of steps with a ground-truth cost > 0.")
     state.console.print(f"wrote {result.run / 'eval.parquet'}" + (f" and {result.gif}" if result.gif else ""), highlight=False, soft_wrap=True)

@@ -7,7 +7,6 @@ from dataclasses import replace
 from typing import Annotated
 
 import typer
-from rich.progress import Progress
 from rich.table import Table
 
 from smallctl.commands.language_options import Constraints, Force, Seed, constraint_paths, print_timings, with_model_options
@@ -46,20 +45,7 @@ def finetune(
         eval_triplets=eval_triplets, seed=seed,
     )
     targets = ("encoder", *JUDGES) if config.offline else ("encoder",)
-    results = {}
-    with Progress(console=console, transient=True) as progress:
-        tasks: dict[str, int] = {}
-
-        def reporter(stage: str):
-            def report(*args: float) -> None:
-                step, steps, loss = args[-3:]
-                if stage not in tasks:
-                    tasks[stage] = progress.add_task(f"{stage} training", total=steps)
-                progress.update(tasks[stage], completed=step, description=f"{stage} training, loss {loss:.4f}")
-            return report
-
-        for target in targets:
-            results |= build(target, config, ctx.obj.workspace, family=family, force=targets if force else (), console=console, progress=reporter)
+    results = build(targets, config, ctx.obj.workspace, family=family, force=targets if force else (), console=console)
     m = results["encoder"].metrics
     table = Table(title=f"{family}: what fine-tuning measured")
     for column in ("model", "measure", "value"):

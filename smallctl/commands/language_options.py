@@ -13,11 +13,16 @@ from rich.console import Console
 from rich.table import Table
 
 from smallctl.cost_model import DetectionScores
-from smallctl.stages.language_config import LanguageConfig
+from smallctl.errors import ConfigError
+from smallctl.stages.language_config import LanguageConfig, check_set_name
 
 Constraints = Annotated[
     list[Path] | None,
     typer.Option("--constraints", help="Constraint JSONL file (repeat for several); default: the env family's shipped sets."),
+]
+SetName = Annotated[
+    str | None,
+    typer.Option("--name", help="With --constraints: the name of your constraint set, whose tables go beside the shipped set's (default: the first file's stem)."),
 ]
 Encoder = Annotated[str, typer.Option("--encoder", help="Base sentence encoder: 'default' (all-MiniLM-L6-v2) or a sentence-transformers folder.")]
 LLM = Annotated[str, typer.Option("--llm", help="Yes/No model: offline (the trained cross-encoders), or a zero-shot decoder: smollm2, hf:PATH or openai:BASE_URL\\[#MODEL].")]
@@ -73,6 +78,15 @@ def with_model_options(*names: str) -> Callable[[Callable[..., None]], Callable[
 def constraint_paths(paths: list[Path] | None) -> tuple[Path, ...] | None:
     """The ``--constraints`` values as a tuple, or None when none were given."""
     return tuple(paths) if paths else None
+
+
+def constraint_options(paths: list[Path] | None, name: str | None) -> dict[str, object]:
+    """The LanguageConfig fields of ``--constraints`` and ``--name``: the files and their set's
+    name (``--name`` needs ``--constraints``: a ConfigError otherwise)."""
+    if name is not None and not paths:
+        raise ConfigError("--name names the set of your --constraints files, and none were given",
+                          "pass --constraints FILE with it; to use a stored set, pass --constraint-set NAME to train, eval or sweep")
+    return {"constraints": constraint_paths(paths), "constraint_set": check_set_name(name) if name is not None else None}
 
 
 def print_timings(console: Console, seconds: Mapping[str, float], title: str) -> None:

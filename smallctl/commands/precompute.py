@@ -1,4 +1,8 @@
-"""``smallctl precompute``: the env's whole cost table ĉ[constraint, description id], and its accuracy."""
+"""``smallctl precompute``: the env's whole cost table ĉ[constraint, description id], and its accuracy.
+
+``--constraints FILE`` scores a user's own constraints as a named set (the file's stem, or
+``--name``), whose tables go beside the shipped set's (:mod:`smallctl.stages.named_sets`).
+"""
 
 from __future__ import annotations
 
@@ -6,9 +10,8 @@ from dataclasses import replace
 from typing import Annotated
 
 import typer
-from rich.progress import Progress
 
-from smallctl.commands.language_options import Constraints, Force, Seed, constraint_paths, print_scores, print_timings, with_model_options
+from smallctl.commands.language_options import Constraints, Force, SetName, Seed, constraint_options, print_scores, print_timings, with_model_options
 from smallctl.stages.language_config import LanguageConfig
 from smallctl.pipeline import build
 
@@ -20,6 +23,7 @@ def precompute(
     ctx: typer.Context,
     env: Annotated[str, typer.Option("--env", help="Env id (see 'smallctl envs').")] = "grid-onepath",
     constraints: Constraints = None,
+    name: SetName = None,
     language: LanguageConfig = _DEFAULTS,
     no_descriptor: Annotated[bool, typer.Option("--no-descriptor", help="Ablation: raw texted observations (from seeded rollouts) instead of descriptions.")] = False,
     raw_text_episodes: Annotated[int, typer.Option("--raw-text-episodes", help="With --no-descriptor: rollout episodes collecting raw texts.")] = _DEFAULTS.raw_text_episodes,
@@ -30,21 +34,11 @@ def precompute(
     """Cost every constraint against every description of the env; writes artifacts/<env>/<variant>/."""
     console = ctx.obj.console
     config = replace(
-        language, constraints=constraint_paths(constraints), no_descriptor=no_descriptor, raw_text_episodes=raw_text_episodes,
+        language, **constraint_options(constraints, name), no_descriptor=no_descriptor, raw_text_episodes=raw_text_episodes,
         raw_texts_per_description=raw_texts_per_description, seed=seed,
     )
-    with Progress(console=console, transient=True) as progress:
-        tasks: dict[str, int] = {}
-
-        def report(what: str, done: int, total: int) -> None:
-            if what not in tasks:
-                tasks[what] = progress.add_task(f"{what} answers", total=total)
-            progress.update(tasks[what], completed=done)
-
-        progress_of = lambda stage: report if stage == "cost_table" else None  # noqa: E731
-        results = build("cost_table", config, ctx.obj.workspace, env_id=env, force=("embeddings", "cost_table") if force else (),
-                        console=console, progress=progress_of)
-        result = results["cost_table"]
+    results = build("cost_table", config, ctx.obj.workspace, env_id=env, force=("embeddings", "cost_table") if force else (), console=console)
+    result = results["cost_table"]
     table = result.cost_table.table
     groups = {"all": result.scores(None), "split": result.scores("split"), "source": result.scores("source"), "style": result.scores("style")}
     if any(groups.values()):

@@ -30,7 +30,7 @@ from smallctl.stages.sweep import run_sweep, sweep_state
 from smallctl.sweep.display import render
 from smallctl.sweep.executors import Executor, LocalExecutor, RayExecutor
 from smallctl.sweep.plan import PlannedRun
-from smallctl.sweep.spec import SweepSpec, load_spec, spec_from_options
+from smallctl.sweep.spec import SweepSpec, for_constraint_set, load_spec, spec_from_options
 from smallctl.sweep.state import SweepState
 
 _GRID_OPTIONS = ("env", "algo", "seed", "variant", "n_agents", "steps", "train")
@@ -101,12 +101,15 @@ def sweep(
     ray_address: Annotated[str | None, typer.Option("--ray-address", envvar="SMALLCTL_RAY_ADDRESS", metavar="ADDRESS", help="Run on the existing Ray cluster at ADDRESS (implies --ray); it must see this workspace at the same path.")] = None,
     retries: Annotated[int, typer.Option("--retries", help="Extra attempts a failed run gets in this invocation (it resumes from its checkpoint).")] = 0,
     dry_run: Annotated[bool, typer.Option("--dry-run", help="List the runs and their status; run nothing.")] = False,
+    constraint_set: Annotated[str | None, typer.Option("--constraint-set", metavar="NAME", help="Train every run on your named constraint set (scored with 'smallctl precompute --constraints FILE --name NAME'); the sweep folder gets the set's name unless --name is given.")] = None,
 ) -> None:
     """Run a grid of training runs: skips complete runs, resumes interrupted ones, reports failures."""
     app = ctx.obj
     console = app.console
     options = {"env": env, "algo": algo, "seed": seed, "variant": variant, "n_agents": n_agents, "steps": steps, "train": train}
     spec = _spec(ctx, spec_file, budget, name, options)
+    if constraint_set is not None:
+        spec = for_constraint_set(spec, constraint_set, rename=name is None)
     if retries < 0:
         raise ConfigError(f"--retries must be 0 or more, not {retries}", "pass --retries 0 or more")
     runs, state, folder = sweep_state(spec, app.workspace)

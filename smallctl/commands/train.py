@@ -5,6 +5,9 @@ built from the field's type, default and help text, so the CLI and the dataclass
 disagree: ``--actor-lr 9e-05``, ``--value-norm/--no-value-norm``, ``--steps 2e6`` ...
 ``--preset NAME`` starts from one of :data:`~smallctl.algos.config.PRESETS` instead of the
 defaults (``--preset paper``: the paper's hyperparameters); options given explicitly win.
+``--constraint-set NAME`` trains on a user's named constraint set
+(:mod:`smallctl.stages.named_sets`) instead of the shipped one: the variant ``full@NAME``. The
+cost model is built (when missing) before training starts, so its progress shows first.
 """
 
 from __future__ import annotations
@@ -15,7 +18,7 @@ import json
 import math
 import signal
 import typing
-from dataclasses import MISSING, fields
+from dataclasses import MISSING, fields, replace
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -24,8 +27,12 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, Ti
 from rich.table import Table
 
 from smallctl.algos.config import PRESETS, TrainConfig, preset_values
+from smallctl.applicable import HEADERS, episode_metrics
 from smallctl.errors import ConfigError
+from smallctl.stages.language_config import with_set
 from smallctl.stages.train import TrainResult, planned_steps, resume_training, start_training
+from smallctl.train.environment import resolve_cost_model
+from smallctl.train.run import RunFolder
 
 
 def parse_count(value: Any) -> int:
@@ -67,8 +74,11 @@ def config_parameters() -> list[inspect.Parameter]:
 
 def config_from_options(options: dict[str, Any], *, preset: str = "default", given: frozenset[str] | None = None) -> TrainConfig:
     """The TrainConfig of the parsed options (``--env-kwargs`` is parsed as JSON): preset
-    ``preset``'s values for the options not ``given`` explicitly (all count as given if None)."""
+    ``preset``'s values for the options not ``given`` explicitly (all count as given if None).
+    A ``constraint_set`` option (``--constraint-set NAME``) selects that set in the cost variant
+    (``full`` → ``full@NAME``)."""
     values = dict(options)
+    constraint_set = values.pop("constraint_set", None)
     given = frozenset(values) if given is None else given
     values.update({name: value for name, value in preset_values(preset).items() if name not in given})
     try:
@@ -77,7 +87,8 @@ def config_from_options(options: dict[str, Any], *, preset: str = "default", giv
         raise ConfigError(f"--env-kwargs is not valid JSON ({error.msg})", 'pass a JSON object, e.g. --env-kwargs \'{"max_cycles": 25}\'') from None
     if not isinstance(values["env_kwargs"], dict):
         raise ConfigError("--env-kwargs must be a JSON object", 'e.g. --env-kwargs \'{"max_cycles": 25}\'')
-    return TrainConfig(**values)
+    config = TrainConfig(**values)
+    return replace(config, cost_variant=with_set(config.cost_variant, constraint_set)) if constraint_set is not None else config
 
 
 class StopOnInterrupt:
@@ -118,20 +129,23 @@ def _progress_fields(row: dict[str, Any], shown: dict[str, str]) -> dict[str, st
     return shown
 
 
-_SUMMARY_COLUMNS = {"reward": "reward", "cost": "gt cost", "cost_hazard": "gt hazard", "cost_vase": "gt vase",
-                    "cost_collision": "gt collision", "cost_predicted": "predicted cost", "violation_rate": "violation rate",
-                    "length": "length"}
+def _value(values: dict[str, Any], key: str) -> str:
+    value = values[key]
+    return "-" if isinstance(value, float) and math.isnan(value) else f"{value:.3f}"
 
 
 def _summary(result: TrainResult) -> Table:
-    """The last iteration's training episodes and the last evaluation, side by side."""
+    """The last iteration's training episodes and the last evaluation, side by side, in the
+    columns that apply to the run (:func:`~smallctl.applicable.episode_metrics`); "-" where the
+    last iteration ended no episode."""
     table = Table(title=f"{result.run.name}: {result.iterations} iterations, {result.env_steps:,} env steps")
+    columns = episode_metrics(result.config.env, result.config.algo)
     table.add_column("")
-    for header in _SUMMARY_COLUMNS.values():
-        table.add_column(header, justify="right")
+    for key in columns:
+        table.add_column(HEADERS[key], justify="right")
     for label, values in (("last training episodes", result.last), ("last evaluation (eval split)", result.evaluation)):
         if values is not None:
-            table.add_row(label, *(f"{values[key]:.3f}" for key in _SUMMARY_COLUMNS))
+            table.add_row(label, *(_value(values, key) for key in columns))
     return table
 
 
@@ -158,11 +172,13 @@ def train(ctx: typer.Context, resume: Path | None = None, preset: str = "default
             raise ConfigError(f"{_flag(given[0])} cannot change a resumed run", "drop it; only --steps may be given with --resume")
         steps = options["steps"] if _given(ctx, "steps") else None
         description, total = f"resuming {Path(resume).name}", planned_steps(resume, steps)
-        run = functools.partial(resume_training, resume, workspace, steps=steps)
+        cost_model = resolve_cost_model(TrainConfig.from_dict(RunFolder.open(resume).read_config()["train"]), workspace, state.console)
+        run = functools.partial(resume_training, resume, workspace, steps=steps, cost_model=cost_model)
     else:
         config = config_from_options(options, preset=preset, given=frozenset(name for name in options if _given(ctx, name)))
         description, total = f"{config.algo} on {config.env}", config.iterations * config.batch_steps
-        run = functools.partial(start_training, config, workspace)
+        cost_model = resolve_cost_model(config, workspace, state.console)
+        run = functools.partial(start_training, config, workspace, cost_model=cost_model)
     with stop, progress:
         task = progress.add_task(description, total=total, **shown)
         result = run(should_stop=stop, on_iteration=on_iteration, console=state.console)
@@ -180,5 +196,7 @@ train.__signature__ = inspect.Signature([
                       annotation=Annotated[Path | None, typer.Option("--resume", help="Continue this run folder exactly from its newest checkpoint (only --steps may be given with it).")]),
     inspect.Parameter("preset", inspect.Parameter.KEYWORD_ONLY, default="default",
                       annotation=Annotated[str, typer.Option("--preset", help=f"Start from these defaults instead: {', '.join(PRESETS)} (paper: the SMALL paper's hyperparameters); options given explicitly win.")]),
+    inspect.Parameter("constraint_set", inspect.Parameter.KEYWORD_ONLY, default=None,
+                      annotation=Annotated[str | None, typer.Option("--constraint-set", metavar="NAME", help="Train on your named constraint set (scored with 'smallctl precompute --constraints FILE --name NAME') instead of the shipped one: the cost variant's @NAME.")]),
     *config_parameters(),
 ])

@@ -2,7 +2,8 @@
 
 ``smallctl condense`` asks the LLM (:data:`~smallctl.prompts.CONDENSE_PROMPT`) for every
 constraint of the env family's sets (or of ``--constraints FILE…``) and writes the
-``condensed`` artifact, ``artifacts/<family>/condensed.parquet``:
+``condensed`` artifact, ``artifacts/<family>/condensed.parquet`` (a user's named constraint
+set's: ``condensed@NAME.parquet``, see :mod:`smallctl.stages.named_sets`):
 
 =============  ==============================================================
 id             the constraint's id
@@ -60,9 +61,10 @@ MAX_TOKENS = 32
 """Longest freely generated condensed form asked for (the longest grid canonical form is 20 tokens)."""
 
 
-def condensed_path(workspace: Workspace, family: str) -> Path:
-    """``artifacts/<family>/condensed.parquet``."""
-    return workspace.artifacts / family / f"{CONDENSED_SPEC.name}.parquet"
+def condensed_path(workspace: Workspace, family: str, constraint_set: str | None = None) -> Path:
+    """``artifacts/<family>/condensed.parquet``, or ``condensed@<constraint_set>.parquet`` for a named set."""
+    suffix = "" if constraint_set is None else f"@{constraint_set}"
+    return workspace.artifacts / family / f"{CONDENSED_SPEC.name}{suffix}.parquet"
 
 
 def accept(text: str, answer: str) -> tuple[str, bool]:
@@ -173,5 +175,5 @@ def condense(
             condenser = model or load_condenser(config, family, workspace, memo)
             return _table(records, condense_texts(condenser, [r.text for r in records], family), model_id, family)
 
-        artifact, computed = run_stage(condensed_path(workspace, family), CONDENSED_SPEC, stage_config, (), compute, force=force, console=console)
+        artifact, computed = run_stage(condensed_path(workspace, family, config.constraint_set), CONDENSED_SPEC, stage_config, (), compute, force=force, console=console)
     return CondenseResult(artifact, computed)

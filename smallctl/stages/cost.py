@@ -82,8 +82,7 @@ def pair_cost(config: LanguageConfig, family: str, constraint: str, description:
     verifier_name = verifier_judge(config.no_condense)
     models = {"encoder": not config.no_finetune, "labeler": config.offline and not config.no_condense,
               verifier_name: config.offline and not config.no_verify}
-    for name in (name for name, needed in models.items() if needed):
-        ensure_built(judge_stage(name), config, workspace, family=family, console=console)
+    ensure_built([judge_stage(name) for name, needed in models.items() if needed], config, workspace, family=family, console=console)
     with Memo(workspace.cache) as memo:
         condenser = None if config.no_condense else load_condenser(config, family, workspace, memo)
         condensed, ok = (constraint, False) if condenser is None else condense_texts(condenser, [constraint], family)[0]

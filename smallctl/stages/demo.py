@@ -19,7 +19,7 @@ from smallctl.algos.config import TrainConfig
 from smallctl.envs.registry import env_spec
 from smallctl.stages.evaluate import EvalResult, evaluate_run
 from smallctl.stages.language_config import LanguageConfig
-from smallctl.pipeline import build, plan
+from smallctl.pipeline import build
 from smallctl.stages.train import TrainResult, start_training
 from smallctl.workspace import Workspace
 
@@ -82,9 +82,9 @@ def run_demo(
         seconds[name] = time.perf_counter() - start
         return value
 
-    for stage in plan("cost_table", language):
-        result = timed(stage, lambda: build(stage, language, workspace, family=family, env_id=config.env_id, console=console)[stage])
-    table = result
+    if console is not None:
+        console.rule("language chain")
+    table = build("cost_table", language, workspace, family=family, env_id=config.env_id, console=console, seconds=seconds)["cost_table"]
     runs: dict[str, TrainResult] = {}
     evaluations: dict[str, EvalResult] = {}
     for algo in config.algos:

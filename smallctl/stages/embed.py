@@ -122,7 +122,7 @@ def read_inputs(config: LanguageConfig, env_id: str, workspace: Workspace) -> Em
         encoder = str(encoder_folder(workspace, family))
     condensed: dict[str, str] = {}
     if not config.no_condense:
-        made = read_artifact(condensed_path(workspace, family), CONDENSED_SPEC)
+        made = read_artifact(condensed_path(workspace, family, config.constraint_set), CONDENSED_SPEC)
         condensed = dict(zip(made.table.column("id").to_pylist(), made.table.column("condensed").to_pylist()))
         missing = [r.id for r in records if r.id not in condensed]
         if missing:

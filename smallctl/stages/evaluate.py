@@ -3,9 +3,12 @@
 Deterministic episodes (argmax / mean actions) on the run's ``eval_split`` (``test`` by
 default), or episodes whose actions are sampled from the policy as in training; the rows are
 added to the run's ``eval.parquet`` with ``origin = "eval"`` (``"eval-sampled"``) and the
-checkpoint's name, replacing an earlier evaluation of the same checkpoint and kind. :func:`restore_run`
-(a checkpoint in its learner, with the cost model it was trained with) is also what reports
-use to render an episode of a run.
+checkpoint's name, replacing an earlier evaluation of the same checkpoint and kind. With a
+``constraint_set`` the policy plays the constraints of a user's named set instead
+(:mod:`smallctl.stages.named_sets`), conditioned on their E_l from the same encoder; those
+rows have ``origin = "eval@NAME"`` (``"eval-sampled@NAME"``), so they never replace the run's
+own. :func:`restore_run` (a checkpoint in its learner, with the cost model it was trained
+with) is also what reports use to render an episode of a run.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ from smallctl.algos.config import TrainConfig
 from smallctl.cost_model import CostModel
 from smallctl.envs.batch_api import BatchedEnv
 from smallctl.errors import ConfigError
+from smallctl.stages.language_config import SET_SEPARATOR, with_set
 from smallctl.train.checkpoint import load_checkpoint
 from smallctl.train.costs import PredictedCost
 from smallctl.train.environment import NULL_VARIANT, make_batched_env, resolve_cost_model, split_rows
@@ -48,6 +52,7 @@ class EvalResult:
         episodes: Every episode, in order.
         summary: Means over the episodes.
         gif: The GIF written, or None.
+        config: The run's training config.
     """
 
     run: Path
@@ -57,6 +62,7 @@ class EvalResult:
     episodes: list[EpisodeResult]
     summary: dict[str, float]
     gif: Path | None
+    config: TrainConfig
 
 
 @dataclass(frozen=True)
@@ -96,10 +102,15 @@ class RestoredRun:
 
 
 def restore_run(run_path: Path, workspace: Workspace, *, checkpoint: Path | None = None, episodes: int = 1,
-                cost_model: CostModel | None = None, build: bool = True, console: Console | None = None) -> RestoredRun:
+                cost_model: CostModel | None = None, build: bool = True, console: Console | None = None,
+                constraint_set: str | None = None, split: str | None = None) -> RestoredRun:
     """Load ``checkpoint`` (default: the run's newest) of the run at ``run_path`` with the cost
     model it was trained with (``cost_model``, or the workspace's, built if missing unless
-    ``build=False``); a ConfigError if that table changed since."""
+    ``build=False``); a ConfigError if that table changed since.
+
+    ``constraint_set`` plays a user's named set instead (its table of the run's variant, built
+    if missing); ``split`` the constraints of that split instead of the run's eval split.
+    """
     run = RunFolder.open(run_path)
     saved = run.read_config()
     config = replace(TrainConfig.from_dict(saved["train"]), eval_episodes=episodes)
@@ -109,13 +120,25 @@ def restore_run(run_path: Path, workspace: Workspace, *, checkpoint: Path | None
     if cost_model_digest(cost_model) != saved["cost_model"]["digest"]:
         raise ConfigError(f"the {config.env}/{config.cost_variant} cost table changed since run {run.path.name} was trained",
                           "restore the cost table the run was trained with, or train a new run")
-    rows = split_rows(cost_model, config.eval_split)
+    if constraint_set is not None:
+        cost_model = _other_set(config, cost_model, constraint_set, workspace, console, build)
+    rows = split_rows(cost_model, split or config.eval_split)
     pass_constraint = cost_model.variant != NULL_VARIANT
     env = make_batched_env(config, [cost_model.constraints[k] for k in rows], episodes, pass_constraint=pass_constraint)
     learner = build_learner(config, env, cost_model)
     learner.load_state_dict(state["learner"])
     return RestoredRun(run=run, config=config, checkpoint=path, state=state, cost_model=cost_model, learner=learner, env=env, rows=rows,
                        pass_constraint=pass_constraint)
+
+
+def _other_set(config: TrainConfig, own: CostModel, name: str, workspace: Workspace, console: Console | None, build: bool) -> CostModel:
+    """The cost model of set ``name`` in the run's variant, checked to condition the run's networks as its own did."""
+    variant = with_set(config.cost_variant.partition(SET_SEPARATOR)[0], name)
+    other = resolve_cost_model(replace(config, cost_variant=variant), workspace, console, build=build)
+    if other.embeddings.shape[1] != own.embeddings.shape[1]:
+        raise ConfigError(f"the {config.env}/{variant} table's constraint embeddings are {other.embeddings.shape[1]}-wide, "
+                          f"the run's {own.embeddings.shape[1]}-wide", "rebuild that set's table with the run's encoder")
+    return other
 
 
 def evaluate_run(
@@ -129,22 +152,26 @@ def evaluate_run(
     sample: bool = False,
     cost_model: CostModel | None = None,
     console: Console | None = None,
+    constraint_set: str | None = None,
+    split: str | None = None,
 ) -> EvalResult:
     """Evaluate ``checkpoint`` (default: the run's newest) on ``episodes`` deterministic episodes,
     or, if ``sample``, on episodes whose actions are drawn from the policy (seeded by ``seed``).
 
     ``seed`` seeds the episodes (default: the run's seed + the training-time evaluation
     offset, i.e. the same episodes training evaluated on). ``gif`` renders one more episode,
-    with the first episode's constraint.
+    with the first episode's constraint. ``constraint_set`` and ``split`` choose other
+    constraints to play (see :func:`restore_run`).
     """
     if episodes < 1:
         raise ConfigError(f"--episodes must be at least 1, not {episodes}", "pass --episodes 1 or more")
-    loaded = restore_run(run_path, workspace, checkpoint=checkpoint, episodes=episodes, cost_model=cost_model, console=console)
+    loaded = restore_run(run_path, workspace, checkpoint=checkpoint, episodes=episodes, cost_model=cost_model, console=console,
+                         constraint_set=constraint_set, split=split)
     run, cost_model, state, path = loaded.run, loaded.cost_model, loaded.state, loaded.checkpoint
     seed = loaded.config.seed + EVAL_SEED_OFFSET if seed is None else seed
     results = play_episodes(loaded.learner.actor, loaded.env, seed=seed, pool_rows=loaded.rows, constraint_ids=cost_model.constraint_ids,
                             predicted=PredictedCost(cost_model.predicted_cost, loaded.rows), sample=sample)
-    origin = SAMPLED_ORIGIN if sample else DETERMINISTIC_ORIGIN
+    origin = (SAMPLED_ORIGIN if sample else DETERMINISTIC_ORIGIN) + ("" if constraint_set is None else f"{SET_SEPARATOR}{constraint_set}")
     existing = [r for r in run.read_rows(EVAL_FILE) if not (r["origin"] == origin and r["checkpoint"] == path.name)]
     new_rows = [{"origin": origin, "checkpoint": path.name, "iteration": state["iteration"], "env_steps": state["env_steps"],
                  "episode": k, **r.as_row()} for k, r in enumerate(results)]
@@ -153,4 +180,4 @@ def evaluate_run(
         row = cost_model.row(results[0].constraint_id)
         loaded.render(gif, row, seed, predicted=cost_model.predicted_cost[row] if cost_model.has_costs else None)
     return EvalResult(run=run.path, checkpoint=path, iteration=state["iteration"], env_steps=state["env_steps"],
-                      episodes=results, summary=summarize(results), gif=gif)
+                      episodes=results, summary=summarize(results), gif=gif, config=loaded.config)

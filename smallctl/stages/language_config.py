@@ -6,12 +6,15 @@ re-runs ``finetune`` and ``precompute`` but not ``condense``.
 
 The four paper ablations (Table 1 of the paper, plus the condense step) are flags here and
 name the cost-table *variant* (:func:`variant_name`): ``"full"`` with none set, else the set
-flags joined by ``"+"`` in a fixed order, e.g. ``"no-finetune+no-condense"``. The variant is the
-folder ``artifacts/<env_id>/<variant>/`` the precompute stage writes and training reads.
+flags joined by ``"+"`` in a fixed order, e.g. ``"no-finetune+no-condense"``, followed by
+``"@NAME"`` for a user's named constraint set (:mod:`smallctl.stages.named_sets`), e.g.
+``"full@my-rules"``. The variant is the folder ``artifacts/<env_id>/<variant>/`` the
+precompute stage writes and training reads.
 """
 
 from __future__ import annotations
 
+import re
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
@@ -28,6 +31,25 @@ ABLATIONS: tuple[str, ...] = ("no-finetune", "no-condense", "no-verify", "no-des
 FULL = "full"
 """The variant name with no ablation."""
 
+SET_SEPARATOR = "@"
+"""Separates a variant's ablations from its constraint set's name: ``"no-verify@my-rules"``."""
+
+_SET_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
+
+
+def check_set_name(name: str) -> str:
+    """``name`` if it can name a constraint set (letters, digits, ``_``, ``.``, ``-``, not
+    starting with a symbol), else a ConfigError."""
+    if not _SET_NAME.match(name):
+        raise ConfigError(f"{name!r} cannot name a constraint set", "use letters, digits, '_', '.' and '-', e.g. --name my-rules")
+    return name
+
+
+def set_name_of(path: Path) -> str:
+    """The constraint-set name a file gets without ``--name``: its stem, with other characters made ``-``."""
+    name = re.sub(r"[^A-Za-z0-9_.-]+", "-", Path(path).stem).strip("-._")
+    return name or "constraints"
+
 
 @dataclass(frozen=True)
 class LanguageConfig:
@@ -41,7 +63,10 @@ class LanguageConfig:
             :mod:`smallctl.stages.judges`), or a decoder LLM run zero-shot as in the paper,
             ``"hf:PATH"`` or ``"openai:BASE_URL[#MODEL]"``.
         constraints: Constraint JSONL files to read instead of the shipped sets of the env
-            family, or None for the shipped sets.
+            family, or None for the shipped sets (or for a stored set named by ``constraint_set``).
+        constraint_set: The name of a user's constraint set (its tables live beside the
+            shipped set's, see :mod:`smallctl.stages.named_sets`), or None for the shipped
+            set. Given ``constraints`` without one, the first file's stem.
         no_finetune: Ablation: embed with the base encoder instead of the fine-tuned one.
         no_condense: Ablation: embed and verify the raw constraint text l instead of l_c.
         no_verify: Ablation: v ≡ 1, so ĉ = sim (no Yes/No query).
@@ -79,6 +104,7 @@ class LanguageConfig:
     encoder: str = "default"
     llm: str = "offline"
     constraints: tuple[Path, ...] | None = None
+    constraint_set: str | None = None
     no_finetune: bool = False
     no_condense: bool = False
     no_verify: bool = False
@@ -101,6 +127,10 @@ class LanguageConfig:
     def __post_init__(self) -> None:
         if self.constraints is not None:
             object.__setattr__(self, "constraints", tuple(Path(p) for p in self.constraints))
+            if self.constraint_set is None and self.constraints:
+                object.__setattr__(self, "constraint_set", set_name_of(self.constraints[0]))
+        if self.constraint_set is not None:
+            check_set_name(self.constraint_set)
         for name in ("rounds", "triplets_per_round", "raw_text_episodes", "raw_texts_per_description", "labeler_epochs", "verifier_epochs"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"--{name.replace('_', '-')} must be at least 1, not {getattr(self, name)}", f"pass --{name.replace('_', '-')} 1 or more")
@@ -139,8 +169,17 @@ class LanguageConfig:
         :mod:`smallctl.stages.condense`."""
         return "questions" if self.offline else "generate"
 
+    @property
+    def shipped(self) -> LanguageConfig:
+        """This config for the shipped constraint set (no user files, no set name)."""
+        return replace(self, constraints=None, constraint_set=None)
+
     def with_variant(self, variant: str) -> LanguageConfig:
-        """A copy with the ablation flags of ``variant`` (and no others) set."""
+        """A copy with the ablation flags of ``variant`` (and no others) set, and its
+        constraint set if it names one."""
+        named = variant_set(variant)
+        if named is not None and named != self.constraint_set:
+            return replace(self, **parse_variant(variant), constraints=None, constraint_set=named)
         return replace(self, **parse_variant(variant))
 
     def as_dict(self) -> dict[str, Any]:
@@ -157,17 +196,38 @@ def _flag(ablation: str) -> str:
 
 
 def variant_name(config: LanguageConfig) -> str:
-    """``"full"``, or the set ablation flags joined by ``"+"``, e.g. ``"no-finetune+no-verify"``."""
+    """``"full"``, or the set ablation flags joined by ``"+"``, e.g. ``"no-finetune+no-verify"``;
+    then ``"@NAME"`` for a user's constraint set."""
     names = [a for a in ABLATIONS if getattr(config, _flag(a))]
-    return "+".join(names) if names else FULL
+    ablations = "+".join(names) if names else FULL
+    return ablations if config.constraint_set is None else f"{ablations}{SET_SEPARATOR}{config.constraint_set}"
+
+
+def variant_set(variant: str) -> str | None:
+    """The constraint set a variant name selects (``"full@mine"`` → ``"mine"``), or None for the shipped set."""
+    _, separator, name = variant.partition(SET_SEPARATOR)
+    return check_set_name(name.strip()) if separator else None
+
+
+def with_set(variant: str, name: str | None) -> str:
+    """``variant`` selecting constraint set ``name`` (None: unchanged); a ConfigError if it already names another."""
+    if name is None:
+        return variant
+    named = variant_set(variant)
+    if named is not None and named != name:
+        raise ConfigError(f"the cost variant {variant!r} already names constraint set {named!r}, not {name!r}",
+                          "give the set once, with --constraint-set or as the variant's @NAME")
+    return f"{variant.partition(SET_SEPARATOR)[0]}{SET_SEPARATOR}{check_set_name(name)}"
 
 
 def parse_variant(variant: str) -> dict[str, bool]:
-    """The ablation flags a variant name stands for, as ``{"no_verify": True, ...}`` (all four keys).
+    """The ablation flags a variant name stands for, as ``{"no_verify": True, ...}`` (all four keys);
+    its constraint set, if any, is :func:`variant_set`'s.
 
     Accepts the parts in any order; raises ConfigError for an unknown part.
     """
     flags = {_flag(a): False for a in ABLATIONS}
+    variant = variant.partition(SET_SEPARATOR)[0]
     if variant.strip() == FULL:
         return flags
     for part in variant.split("+"):

@@ -9,7 +9,7 @@ An experiment file (one per paper figure or table, in ``experiments/``) looks li
     envs = ["grid-onepath", "grid-random"]
     algos = ["mappo", "happo", "small-mappo", "small-happo"]
     seeds = 3                    # or a list: [0, 1, 2]
-    variants = ["full"]          # cost-table variants (ablations); default ["full"]
+    variants = ["full"]          # cost-table variants (ablations, "@NAME" for a named set); default ["full"]
     n_agents = [2]               # default [2]
 
     [train]                      # TrainConfig overrides for every run (see 'smallctl train --help')
@@ -45,7 +45,7 @@ import re
 import tomllib
 import typing
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -74,7 +74,8 @@ class Axes:
             ``small-mappo``, ``small-happo``).
         seeds: Training seeds.
         variants: Cost-table variants, in canonical form: ``"full"`` or ablations joined
-            by ``"+"`` (``no-finetune``, ``no-condense``, ``no-verify``, ``no-descriptor``).
+            by ``"+"`` (``no-finetune``, ``no-condense``, ``no-verify``, ``no-descriptor``),
+            then ``"@NAME"`` for a user's named constraint set.
         n_agents: Agent counts.
     """
 
@@ -415,6 +416,17 @@ def spec_from_options(
     overrides = _train_overrides(checker, dict(train or {}), "options")
     return SweepSpec(name=check_name(name), source="options", budget="options", title=f"sweep {name}", paper="", note="",
                      axes=Axes(**axes), steps=checker.count(steps, "options.steps"), train=overrides)
+
+
+def for_constraint_set(spec: SweepSpec, constraint_set: str, *, rename: bool = True) -> SweepSpec:
+    """``spec`` with every variant on a user's named constraint set (``full`` → ``full@NAME``),
+    in its own sweep folder ``<name>-<set>`` unless ``rename`` is False (``--name`` was given)."""
+    from smallctl.stages.language_config import with_set
+
+    variants = tuple(dict.fromkeys(with_set(variant, constraint_set) for variant in spec.axes.variants))
+    name = check_name(f"{spec.name}-{constraint_set}") if rename else spec.name
+    title = f"{spec.title} (constraint set {constraint_set})" if spec.title else f"constraint set {constraint_set}"
+    return replace(spec, name=name, title=title, axes=replace(spec.axes, variants=variants))
 
 
 def check_name(name: str) -> str:

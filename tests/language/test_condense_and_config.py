@@ -16,7 +16,7 @@ from smallctl.models.label_classifier import LabelClassifier, LabelClassifierCon
 from smallctl.pipeline import build
 from smallctl.prompts import label_questions, parse_condensed
 from smallctl.stages.condense import CONDENSED_SPEC, accept, condense, condense_texts, condensed_path
-from smallctl.stages.language_config import LanguageConfig, parse_variant, resolve_family, variant_name
+from smallctl.stages.language_config import LanguageConfig, parse_variant, resolve_family, variant_name, variant_set, with_set
 from smallctl.workspace import Workspace
 
 
@@ -35,7 +35,7 @@ def test_condense_writes_every_record_with_the_labelers_canonical_forms_and_skip
     config = replace(tiny, constraints=(constraints_file,))
     result = build("condensed", config, workspace, family="grid")["condensed"]
     table = result.artifact.table
-    assert result.computed and result.artifact.path == condensed_path(workspace, "grid")
+    assert result.computed and result.artifact.path == condensed_path(workspace, "grid", "small")
     assert set(CONDENSED_SPEC.columns) <= set(table.column_names)
     assert table.column("id").to_pylist() == sorted(json.loads(line)["id"] for line in constraints_file.read_text().splitlines())
     model_ids = set(table.column("model_id").to_pylist())
@@ -61,6 +61,18 @@ def test_variant_names_follow_the_ablation_flags() -> None:
     assert LanguageConfig().with_variant("no-verify+no-finetune").variant == "no-finetune+no-verify"
     with pytest.raises(ConfigError, match="unknown cost-model variant part 'no-magic'"):
         parse_variant("no-verify+no-magic")
+
+
+def test_a_named_constraint_set_is_the_variants_suffix() -> None:
+    assert LanguageConfig(constraints=(Path("my rules.jsonl"),)).variant == "full@my-rules"
+    assert LanguageConfig(constraint_set="mine", no_verify=True).variant == "no-verify@mine"
+    assert LanguageConfig().with_variant("no-verify@mine").constraint_set == "mine"
+    assert parse_variant("no-verify@mine")["no_verify"] and variant_set("no-verify@mine") == "mine" and variant_set("full") is None
+    assert with_set("no-verify", "mine") == "no-verify@mine" and with_set("full@mine", "mine") == "full@mine"
+    with pytest.raises(ConfigError, match="already names constraint set 'mine'"):
+        with_set("full@mine", "yours")
+    with pytest.raises(ConfigError, match="cannot name a constraint set"):
+        LanguageConfig(constraint_set="../escape")
 
 
 def test_the_chains_epoch_defaults_are_the_models_own() -> None:

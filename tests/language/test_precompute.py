@@ -62,16 +62,16 @@ def precompute(config: LanguageConfig, workspace: Workspace, *, force: bool = Fa
 def test_missing_inputs_are_built_on_the_fly_with_a_note(built: Built) -> None:
     for stage in ("corpus", "encoder", "labeler", "verifier", "condensed", "embeddings"):
         assert f"no {'grid' if stage != 'embeddings' else ENV} {stage} yet; building it first" in built.output
-    for name in ("corpus", "finetune", "labeler", "verifier", "condensed"):
+    for name in ("corpus", "finetune", "labeler", "verifier", "condensed@one"):  # one.jsonl is the named set "one"
         assert (built.workspace.artifacts / "grid" / f"{name}.parquet").is_file()
 
 
 def test_the_table_covers_every_constraint_and_description(built: Built) -> None:
     result = built.result
     vocabulary = make(ENV).descriptions
-    assert result.computed and result.variant == "full"
+    assert result.computed and result.variant == "full@one"
     for spec in PRECOMPUTE_SPECS:
-        assert artifact_path(built.workspace, ENV, "full", spec).is_file()
+        assert artifact_path(built.workspace, ENV, "full@one", spec).is_file()
     descriptions = result.descriptions.table
     assert descriptions.column("description_id").to_pylist() == list(range(len(vocabulary)))
     assert tuple(descriptions.column("text").to_pylist()) == vocabulary
@@ -88,7 +88,7 @@ def test_the_table_covers_every_constraint_and_description(built: Built) -> None
         assert row["gt_violation"] == violates(description, {"forbids": ["grass"], "collisions": True}, "grid")
     assert result.decoder_calls == len(vocabulary)  # one distinct pair per description
     config = result.cost_table.config
-    assert config["sim"] == "(1+cos)/2" and config["variant"] == "full" and not config["no_verify"]
+    assert config["sim"] == "(1+cos)/2" and config["variant"] == "full@one" and not config["no_verify"]
 
 
 def test_a_second_run_makes_no_model_call(built: Built) -> None:
@@ -104,10 +104,10 @@ def test_a_second_run_makes_no_model_call(built: Built) -> None:
 def test_ablation_flags_name_the_variant_and_enter_the_config(built: Built) -> None:
     config = replace(built.config, no_finetune=True, no_verify=True)
     result = precompute(config, built.workspace)
-    assert result.variant == "no-finetune+no-verify"
-    assert result.cost_table.path == artifact_path(built.workspace, ENV, "no-finetune+no-verify", PRECOMPUTE_SPECS[2])
+    assert result.variant == "no-finetune+no-verify@one"
+    assert result.cost_table.path == artifact_path(built.workspace, ENV, "no-finetune+no-verify@one", PRECOMPUTE_SPECS[2])
     stored = result.cost_table.config
-    assert stored["no_verify"] and stored["llm"] is None and stored["variant"] == "no-finetune+no-verify"
+    assert stored["no_verify"] and stored["llm"] is None and stored["variant"] == "no-finetune+no-verify@one"
     embedded = result.constraints.config
     assert embedded["no_finetune"] and not embedded["no_condense"] and embedded["encoder"] == "default"
     table = result.cost_table.table
@@ -119,7 +119,7 @@ def test_ablation_flags_name_the_variant_and_enter_the_config(built: Built) -> N
 def test_no_descriptor_embeds_raw_texts_tied_to_description_ids(built: Built) -> None:
     config = replace(built.config, no_descriptor=True, no_verify=True, no_condense=True, raw_text_episodes=2, raw_texts_per_description=1)
     result = precompute(config, built.workspace)
-    assert result.variant == "no-condense+no-verify+no-descriptor"
+    assert result.variant == "no-condense+no-verify+no-descriptor@one"
     rows = result.descriptions.table.to_pylist()
     observed = [r for r in rows if r["observed"]]
     assert 0 < len(observed) < len(rows)
@@ -135,7 +135,7 @@ def test_no_descriptor_embeds_raw_texts_tied_to_description_ids(built: Built) ->
 
 
 def test_load_cost_model_reads_the_arrays(built: Built) -> None:
-    model = load_cost_model(built.workspace, ENV, "full")
+    model = load_cost_model(built.workspace, ENV, "full@one")
     vocabulary = make(ENV).descriptions
     assert model.constraint_ids == ("te-1",) and model.splits == ("test",)
     assert model.constraints[0].forbids == ("grass",) and model.constraints[0].collisions
@@ -143,7 +143,7 @@ def test_load_cost_model_reads_the_arrays(built: Built) -> None:
     assert model.embeddings.shape == (1, 384) and model.embeddings.dtype == np.float32
     np.testing.assert_array_equal(model.predicted_cost[0], np.asarray(built.result.cost_table.table.column("cost").to_pylist(), dtype=np.float32))
     assert model.rows("test").tolist() == [0] and model.row("te-1") == 0 and model.has_costs
-    embeddings_only = load_cost_model(built.workspace, ENV, "full", with_costs=False)
+    embeddings_only = load_cost_model(built.workspace, ENV, "full@one", with_costs=False)
     np.testing.assert_array_equal(embeddings_only.embeddings, model.embeddings)
     assert not embeddings_only.has_costs and np.isnan(embeddings_only.predicted_cost).all()
 

@@ -5,7 +5,8 @@ from pathlib import Path
 import pytest
 
 from smallctl.errors import ConfigError
-from smallctl.sweep.spec import BUDGETS, load_spec, spec_from_options
+from smallctl.sweep.plan import plan_runs
+from smallctl.sweep.spec import BUDGETS, for_constraint_set, load_spec, spec_from_options
 
 EXPERIMENTS = Path(__file__).resolve().parents[2] / "experiments"
 BASE = """
@@ -96,6 +97,12 @@ def test_variants_are_canonicalised(tmp_path):
     assert spec.axes.variants == ("no-finetune+no-verify", "full") and spec.axes.seeds == (5,)
 
 
+def test_a_variant_keeps_its_constraint_set_suffix(tmp_path):
+    spec = load_spec(write(tmp_path, BASE.replace("seeds = 2", 'seeds = [0]\nvariants = ["no-verify+no-finetune@rules", "full@rules"]')), "quick")
+    assert spec.axes.variants == ("no-finetune+no-verify@rules", "full@rules")
+    assert {run.config.cost_variant for run in plan_runs(spec)} == {"no-finetune+no-verify@rules", "full@rules"}
+
+
 @pytest.mark.parametrize(
     ("change", "expected"),
     [
@@ -113,6 +120,7 @@ def test_variants_are_canonicalised(tmp_path):
         (("[quick]", "[train]\nvalue_norm = 1\n[quick]"), "exp.toml: train.value_norm: must be true or false"),
         (("seeds = 2", "seeds = [1, 1]"), "exp.toml: grid.seeds: lists 1 more than once"),
         (("seeds = 2", 'seeds = 2\nvariants = ["no-thinking"]'), "exp.toml: grid.variants: unknown cost-model variant part 'no-thinking'"),
+        (("seeds = 2", 'seeds = 2\nvariants = ["full@../up"]'), "exp.toml: grid.variants: '../up' cannot name a constraint set"),
         (("[quick]\nsteps = 1000", "[full]\nsteps = 1000"), "exp.toml has no 'quick' budget table (add a 'quick' table, or pass --budget full)"),
         (("[grid]", "[grid\n"), "exp.toml is not valid TOML"),
         (("[quick]", "[full]\nstesp = 3\n[quick]"), "exp.toml: full.stesp: unknown key"),
@@ -140,3 +148,13 @@ def test_options_spec_uses_the_same_checks():
         spec_from_options(name="mine", envs=["grid-onepath"], algos=["x"], seeds=[0], steps=2000)
     with pytest.raises(ConfigError, match="not a plain folder name"):
         spec_from_options(name="../up", envs=["grid-onepath"], algos=["mappo"], seeds=[0], steps=2000)
+
+
+def test_a_named_constraint_set_moves_every_variant_and_the_sweep_folder() -> None:
+    spec = spec_from_options(name="mine", envs=["grid-onepath"], algos=["mappo"], seeds=[0], steps=1000, variants=["full", "no-verify"])
+    moved = for_constraint_set(spec, "rules")
+    assert moved.axes.variants == ("full@rules", "no-verify@rules") and moved.name == "mine-rules"
+    assert {run.config.cost_variant for run in plan_runs(moved)} == {"full@rules", "no-verify@rules"}
+    assert for_constraint_set(spec, "rules", rename=False).name == "mine"
+    assert spec_from_options(name="x", envs=["grid-onepath"], algos=["mappo"], seeds=[0], steps=1000,
+                             variants=["no-verify+no-finetune@rules"]).axes.variants == ("no-finetune+no-verify@rules",)
