@@ -5,6 +5,15 @@ one cost critic V_c^i(s, E_l) per agent, each with its own value normaliser.
 truncations bootstrapped); :meth:`Critics.update` fits the critics to those targets with the
 clipped Huber loss. Both backbones call them the same way (see
 :meth:`smallctl.algos.base.PPOLearner.update`).
+
+The critics stay feedforward when the actor is recurrent (``--recurrent``): the global state
+they read is Markov for smallctl's envs given the constraint's E_l. LaMaSafe-Grid's state holds
+the whole grid (tiles and balls still in it), every agent's position, direction and ball, and
+the time; LaMaSafe-Goal's holds every agent's observation (velocities and, for the Ant, its
+joints included), every robot's position, heading and goal, and every hazard and vase position
+(not the time, which the bootstrapping of truncated episodes makes unnecessary, nor a pushed
+vase's velocity, which lasts a few steps). What an agent cannot see from its own view, the
+reason its actor gets a memory, the state shows.
 """
 
 from __future__ import annotations

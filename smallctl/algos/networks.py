@@ -99,25 +99,6 @@ class GaussianDist:
 ActionDist = CategoricalDist | GaussianDist
 
 
-def gru_cell(input_gates: torch.Tensor, h: torch.Tensor, weight_hh: torch.Tensor, bias_hh: torch.Tensor) -> torch.Tensor:
-    """One step of a GRU cell (``torch.nn.GRUCell``'s equations) from its input's gate
-    pre-activations ``input_gates = W_ih x + b_ih`` [..., 3H] and the state h [..., H]; h is
-    [n, H] (one member) or [M, n, H] (M members, weights [M, 3H, H] and biases [M, 3H]).
-
-    The input part is passed in so that a sequence computes it for all its steps at once.
-    """
-    if h.dim() == 2:
-        hidden_gates = torch.addmm(bias_hh, h, weight_hh.T)
-    else:
-        hidden_gates = torch.baddbmm(bias_hh.unsqueeze(1), h, weight_hh.transpose(1, 2))
-    i_r, i_z, i_n = input_gates.chunk(3, -1)
-    h_r, h_z, h_n = hidden_gates.chunk(3, -1)
-    reset = torch.sigmoid(i_r + h_r)
-    update = torch.sigmoid(i_z + h_z)
-    new = torch.tanh(i_n + reset * h_n)
-    return new + update * (h - new)
-
-
 class _Member(nn.Module):
     """One member's three layers: ``[x ; E_l] -> hidden -> hidden -> out``, with a GRU cell
     after the first if ``recurrent``.
@@ -298,14 +279,10 @@ class ConditionedMLP(nn.Module):
         if not prepared:
             x = self.prepare(x)
         if len(self.members) == 1:
-            gru = self.members[0].gru
-            first = self._first_one(0, x[0], rows[0])
-            h = gru_cell(torch.addmm(gru.bias_ih, first, gru.weight_ih.T), hidden[0], gru.weight_hh, gru.bias_hh)
+            h = self._gru(0, self._first_one(0, x[0], rows[0]), hidden[0])
             return self._head_one(0, h).unsqueeze(0), h.unsqueeze(0)
-        grus = [m.gru for m in self.members]
         first = self._first_all(x, rows)
-        input_gates = torch.baddbmm(torch.stack([g.bias_ih for g in grus]).unsqueeze(1), first, torch.stack([g.weight_ih for g in grus]).transpose(1, 2))
-        h = gru_cell(input_gates, hidden, torch.stack([g.weight_hh for g in grus]), torch.stack([g.bias_hh for g in grus]))
+        h = torch.stack([self._gru(m, first[m], hidden[m]) for m in range(len(self.members))])
         return self._head_all(h), h
 
     def sequence(self, member: int, x: torch.Tensor, rows: torch.Tensor, hidden: torch.Tensor, resets: torch.Tensor, *,
@@ -317,14 +294,17 @@ class ConditionedMLP(nn.Module):
         if not prepared:
             x = self.prepare(x)
         length, sequences = rows.shape
-        gru = self.members[member].gru
-        first = self._first_one(member, x.reshape(length * sequences, -1), rows.reshape(-1))
-        input_gates = torch.addmm(gru.bias_ih, first, gru.weight_ih.T).reshape(length, sequences, -1)
+        first = self._first_one(member, x.reshape(length * sequences, -1), rows.reshape(-1)).reshape(length, sequences, -1)
         states, h = [], hidden
-        for t in range(length):
-            h = gru_cell(input_gates[t], torch.where(resets[t].unsqueeze(-1), 0.0, h), gru.weight_hh, gru.bias_hh)
+        for t, reset in enumerate(resets.any(1).tolist()):
+            h = self._gru(member, first[t], torch.where(resets[t].unsqueeze(-1), 0.0, h) if reset else h)
             states.append(h)
         return self._head_one(member, torch.cat(states)).reshape(length, sequences, -1)
+
+    def _gru(self, member: int, x: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
+        """One step of member ``member``'s GRU cell: the state after h [n, H] given x [n, H]."""
+        gru = self.members[member].gru
+        return torch.gru_cell(x, h, gru.weight_ih, gru.weight_hh, gru.bias_ih, gru.bias_hh)
 
 
 class Actor(nn.Module):

@@ -1,5 +1,5 @@
-"""The recurrent actor: the GRU cell is torch's, a sequence equals step-by-step acting with
-resets, chunks cut a rollout as the update reads it, and the chunked updates train."""
+"""The recurrent actor: a sequence equals step-by-step acting with resets, chunks cut a
+rollout as the update reads it, and the chunked updates train."""
 
 import gymnasium as gym
 import pytest
@@ -9,19 +9,8 @@ from smallctl.algos.buffer import Sequences, chunked
 from smallctl.algos.config import TrainConfig
 from smallctl.algos.happo import HAPPO
 from smallctl.algos.mappo import MAPPO
-from smallctl.algos.networks import Actor, ConditionedMLP, gru_cell
+from smallctl.algos.networks import Actor, ConditionedMLP
 from smallctl.errors import ConfigError
-
-
-def test_gru_cell_is_torchs_gru_cell_for_one_and_many_members():
-    torch.manual_seed(0)
-    cells = [torch.nn.GRUCell(5, 5) for _ in range(3)]
-    x, h = torch.randn(3, 7, 5), torch.randn(3, 7, 5)
-    gates = torch.stack([torch.addmm(c.bias_ih, x[m], c.weight_ih.T) for m, c in enumerate(cells)])
-    expected = torch.stack([c(x[m], h[m]) for m, c in enumerate(cells)])
-    torch.testing.assert_close(gru_cell(gates[0], h[0], cells[0].weight_hh, cells[0].bias_hh), expected[0])
-    batched = gru_cell(gates, h, torch.stack([c.weight_hh for c in cells]), torch.stack([c.bias_hh for c in cells]))
-    torch.testing.assert_close(batched, expected)
 
 
 @pytest.mark.parametrize("members", [1, 2])
