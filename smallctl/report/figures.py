@@ -5,7 +5,8 @@ One panel per env (and agent count), each with the reward above and the ground-t
 the mean over seeds with a ± one standard deviation band. Below those, when the runs logged
 them, the diagnostics of the Lagrangian forms (:data:`DIAGNOSTIC_ROWS`): the multiplier λ
 (mean over agents) and the share of actions that left an agent where it stood, the two
-curves that show a constrained run giving up on its task.
+curves that show a constrained run giving up on its task, and the PPO update's approx KL
+(how far each iteration moves the policy).
 
 Each run's curve is its per-iteration training-episode means (iterations where no episode
 ended are skipped), smoothed by a centred moving average over :data:`SMOOTHING` of its points,
@@ -45,7 +46,8 @@ ALGO_COLORS = {
 ROWS: tuple[tuple[str, str], ...] = (("reward", "episode reward"), ("cost", "episode cost (ground truth)"))
 """The metric and y label of the rows every panel has."""
 
-DIAGNOSTIC_ROWS: tuple[tuple[str, str], ...] = (("lambda", "λ (mean over agents)"), ("still_share", "share of still actions"))
+DIAGNOSTIC_ROWS: tuple[tuple[str, str], ...] = (("lambda", "λ (mean over agents)"), ("still_share", "share of still actions"),
+                                                ("approx_kl", "approx KL per update"))
 """The rows a panel has when some run of the figure logged the metric (two points or more)."""
 
 _EXTRA_COLORS = ("#17becf", "#bcbd22", "#e377c2", "#7f7f7f", "#393b79", "#637939")

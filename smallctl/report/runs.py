@@ -31,12 +31,25 @@ from smallctl.errors import ArtifactError
 
 COST_PARTS: tuple[str, ...] = ("cost_hazard", "cost_vase", "cost_collision")
 """The parts of the ground-truth cost a run may log (runs without ``cost_vase`` have no vases)."""
-CURVE_COLUMNS: tuple[str, ...] = ("reward", "cost", *COST_PARTS, "cost_predicted", "still_share")
+CURVE_COLUMNS: tuple[str, ...] = ("reward", "cost", *COST_PARTS, "cost_predicted", "still_share", "approx_kl", "clipfrac")
 PER_AGENT_CURVES: tuple[str, ...] = ("lambda", "penalty_ratio", "training_cost")
 """Diagnostics logged once per agent (``lambda_0``, ``lambda_1``, ...): a run's curve holds
 their mean over agents under the bare name (NaN for runs without multipliers)."""
 FINAL_METRICS: tuple[str, ...] = ("reward", "cost", *COST_PARTS, "cost_predicted", "violation_rate", "length")
-"""The final-evaluation means of a run (those its ``eval.parquet`` has)."""
+"""The final-evaluation means of a run (those its ``eval.parquet`` has), and ``timeouts`` where
+its episodes can end before the step limit (:func:`ends_early`)."""
+
+
+def ends_early(env: str) -> bool:
+    """Whether ``env``'s episodes end when the team is done (grid: every agent at its goal), so
+    that an episode reaching the step limit is a timeout. Goal episodes always run to the limit
+    (a reached goal respawns), so they have no timeouts; ``module:factory`` envs are assumed to
+    end early."""
+    if ":" in env:
+        return True
+    from smallctl.envs.registry import env_spec
+
+    return env_spec(env).family == "grid"
 
 
 def total_cost(values: dict[str, Any]) -> Any:
@@ -95,7 +108,9 @@ class RunData:
         curve: Per-iteration columns: ``env_steps`` and those of :data:`CURVE_COLUMNS` the
             run logged, ``cost`` always (NaN in iterations where no training episode ended),
             and the mean over agents of each of :data:`PER_AGENT_CURVES` it logged.
-        final: Its final evaluation's means (:data:`FINAL_METRICS`), or None if it has none.
+        final: Its final evaluation's means (:data:`FINAL_METRICS`, with ``timeouts`` when its
+            env's episodes can end early and its ``config.json`` records the step limit), or
+            None if it has none.
         final_episodes: Episodes behind ``final``.
     """
 
@@ -119,8 +134,10 @@ def read_rows(path: Path) -> list[dict[str, Any]]:
         raise ArtifactError(f"{path} is unreadable ({error.__class__.__name__})", "rerun or resume the run that wrote it") from None
 
 
-def final_evaluation(eval_rows: Sequence[dict[str, Any]]) -> tuple[dict[str, float] | None, int]:
-    """The means of the training-time evaluation at the last evaluated iteration, and its episode count."""
+def final_evaluation(eval_rows: Sequence[dict[str, Any]], max_steps: int | None = None) -> tuple[dict[str, float] | None, int]:
+    """The means of the training-time evaluation at the last evaluated iteration, and its episode
+    count; with ``max_steps``, also ``timeouts``: the share of those episodes that lasted
+    ``max_steps`` steps."""
     rows = [r for r in eval_rows if r.get("origin") == "train"]
     if not rows:
         return None, 0
@@ -128,6 +145,8 @@ def final_evaluation(eval_rows: Sequence[dict[str, Any]]) -> tuple[dict[str, flo
     episodes = [r for r in rows if r["iteration"] == last]
     means = {name: float(np.mean([r[name] for r in episodes])) for name in FINAL_METRICS if name in episodes[0]}
     means["cost"] = float(total_cost(means))
+    if max_steps is not None and "length" in episodes[0]:
+        means["timeouts"] = float(np.mean([r["length"] >= max_steps for r in episodes]))
     return means, len(episodes)
 
 
@@ -135,7 +154,8 @@ def load_run(path: Path) -> RunData:
     """Read run folder ``path``; a folder without ``config.json`` is an ArtifactError."""
     path = Path(path)
     try:
-        config = json.loads((path / "config.json").read_text(encoding="utf-8"))["train"]
+        described = json.loads((path / "config.json").read_text(encoding="utf-8"))
+        config = described["train"]
     except (OSError, json.JSONDecodeError, KeyError):
         raise ArtifactError(f"{path} is not a training run (no readable config.json)", "pass run folders made by 'smallctl train' or sweep folders") from None
     metrics = read_rows(path / "metrics.parquet")
@@ -151,7 +171,8 @@ def load_run(path: Path) -> RunData:
             with np.errstate(all="ignore"), warnings.catch_warnings():
                 warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN rows (no multipliers) stay NaN
                 curve[name] = np.nanmean(values, axis=1)
-    final, episodes = final_evaluation(read_rows(path / "eval.parquet"))
+    max_steps = described.get("env", {}).get("max_steps") if ends_early(config["env"]) else None
+    final, episodes = final_evaluation(read_rows(path / "eval.parquet"), max_steps)
     return RunData(
         path=path, panel=Panel(config["env"], int(config["n_agents"])), line=Line(config["algo"], config.get("cost_variant", "full")),
         seed=int(config["seed"]), config=config, curve=curve, final=final, final_episodes=episodes,

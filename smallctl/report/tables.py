@@ -70,11 +70,13 @@ class TextTable:
 
 
 _RESULT_COLUMNS = {"reward": "reward", "cost": "cost", "cost_hazard": "hazard cost", "cost_vase": "vase cost",
-                   "cost_collision": "collision cost", "cost_predicted": "predicted cost", "violation_rate": "violation rate"}
+                   "cost_collision": "collision cost", "cost_predicted": "predicted cost", "violation_rate": "violation rate",
+                   "timeouts": "timeouts"}
 
 
 def results_table(runs: Sequence[RunData]) -> TextTable:
-    """Final evaluation of every (panel, line): reward, ground-truth cost and its parts, ĉ, violation rate."""
+    """Final evaluation of every (panel, line): reward, ground-truth cost and its parts, ĉ,
+    violation rate, and the share of episodes that timed out (envs whose episodes end early)."""
     metrics = [m for m in _RESULT_COLUMNS if any(r.final is not None and m in r.final for r in runs)]
     rows = []
     for panel, by_line in group(runs).items():

@@ -25,6 +25,14 @@ def test_the_final_evaluation_is_the_training_evaluation_at_the_last_iteration(m
     assert run.curve["env_steps"][-1] == 2000 and np.count_nonzero(~np.isnan(run.curve["reward"])) == 13
 
 
+def test_timeouts_are_the_share_of_final_episodes_at_the_step_limit_where_episodes_can_end_early(make_run):
+    grid = load_run(make_run("grid", max_steps=300, lengths=(120, 300)))
+    assert grid.final["timeouts"] == pytest.approx(0.5)
+    goal = load_run(make_run("goal", env="goal-point-easy", max_steps=1000, lengths=(1000, 1000)))
+    assert "timeouts" not in goal.final  # goal episodes always run to the limit
+    assert "timeouts" in results_table([grid]).headers and "timeouts" not in results_table([goal]).headers
+
+
 def test_cost_and_reward_claims(make_run):
     runs = runs_of(make_run, {("mappo", "full"): (10.0, 10.0), ("small-mappo", "full"): (8.5, 2.0),
                               ("happo", "full"): (10.0, 10.0), ("small-happo", "full"): (7.0, 6.0)})
