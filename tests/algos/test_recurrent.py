@@ -75,7 +75,8 @@ def test_chunks_cut_every_env_into_consecutive_steps_with_padding_and_resets(ran
 def test_the_chunked_update_moves_the_actor_and_keeps_its_statistics(random_rollout, cls, algo):
     torch.manual_seed(0)
     buffer, space, embeddings = random_rollout(steps=10, envs=4, agents=2)
-    config = TrainConfig(algo=algo, minibatch_size=10, ppo_epochs=2, actor_lr=3e-3, recurrent=True, chunk_length=4, torch_threads=1)
+    config = TrainConfig(algo=algo, minibatch_size=10, ppo_epochs=2, actor_lr=3e-3, recurrent=True, chunk_length=4, torch_threads=1,
+                         obs_norm="layer")  # no running normaliser: the check below prepares the inputs after the update
     learner = cls(config, n_agents=2, obs_dim=6, state_dim=7, action_space=space, embeddings=embeddings)
     buffer.hidden = torch.zeros(10, 4, 2, config.hidden).numpy()
     before = [p.detach().clone() for p in learner.actor.parameters()]
@@ -83,8 +84,16 @@ def test_the_chunked_update_moves_the_actor_and_keeps_its_statistics(random_roll
     assert all(not torch.equal(a, p) for a, p in zip(before, learner.actor.parameters()))  # the GRU's weights too
     assert stats.actor.epochs == 2 and stats.actor.approx_kl > 0 and 0 <= stats.actor.clipfrac <= 1
     assert all(torch.isfinite(torch.tensor(v)) for v in (stats.actor.policy_loss, stats.actor.entropy))
-    if cls is HAPPO:
-        assert learner.last_factors[0].shape == (4, 3 * 4) and not torch.equal(learner.last_factors[1], learner.last_factors[0])
+    if cls is HAPPO:  # agent 2's factor is agent 1's ratio under its updated actor, in the chunks' layout
+        first, second = learner.last_order
+        rollout = buffer.rollout()
+        seq = Sequences.of(rollout, learner.actor.net.prepare(rollout.obs), torch.zeros(10, 4, 2), 4).agent(first)
+        with torch.no_grad():
+            new = learner.actor.dist_sequence(first, seq.obs, seq.rows, seq.hidden, seq.resets, prepared=True).log_prob(seq.actions)
+        ratio = torch.where(seq.active, (new - seq.old_log_prob).exp(), 1.0)
+        assert torch.equal(learner.last_factors[0], torch.ones(4, 3 * 4))
+        torch.testing.assert_close(learner.last_factors[1], ratio, rtol=1e-5, atol=1e-6)
+        assert not torch.allclose(ratio, torch.ones_like(ratio))
 
 
 def test_chunk_length_must_be_positive():
