@@ -8,7 +8,8 @@ Every column of a metrics row is one scalar, at the row's ``env_steps``, under a
 - ``cost/``: ``cost`` and the parts the env declares, ``cost_predicted`` (ĉ, for the
   algorithms that read it), ``violation_rate`` and ``training_cost_<agent>`` (what the
   multiplier update saw);
-- ``lagrange/``: ``lambda_<agent>`` and ``penalty_ratio_<agent>``;
+- ``lagrange/``: ``lambda_<agent>``, ``penalty_ratio_<agent>`` and ``cost_estimate_<agent>``
+  (the episode cost the multiplier's update compared with the budget);
 - ``ppo/``: losses, entropy, ``approx_kl``, ``clipfrac``, explained variances, the
   advantages' scales and the still-action diagnostics;
 - ``speed/``: ``steps_per_second`` and ``seconds`` per iteration;
@@ -46,7 +47,7 @@ FLUSH_SECONDS = 10
 GROUPS: dict[str, str] = {
     **dict.fromkeys(("reward", "length", "episodes"), "reward"),
     **dict.fromkeys(("cost", "cost_hazard", "cost_vase", "cost_collision", "cost_predicted", "violation_rate", "training_cost"), "cost"),
-    **dict.fromkeys(("lambda", "penalty_ratio"), "lagrange"),
+    **dict.fromkeys(("lambda", "penalty_ratio", "cost_estimate"), "lagrange"),
     **dict.fromkeys(("policy_loss", "entropy", "approx_kl", "clipfrac", "epochs", "factor_std", "value_loss", "cost_value_loss",
                      "explained_variance", "cost_explained_variance", "reward_adv_std", "reward_adv_abs", "cost_adv_std",
                      "cost_adv_abs", "still_share", "still_gap"), "ppo"),

@@ -30,7 +30,7 @@ def test_every_scalar_of_the_metrics_rows_is_read_back_at_its_env_steps(tmp_path
         assert [step for step, _ in points] == [step for step, _ in finite], column
         assert [value for _, value in points] == pytest.approx([value for _, value in finite], rel=1e-5), column
     groups = {name.split("/")[0] for name in scalars}
-    assert groups >= {"reward", "cost", "lagrange", "ppo", "speed", "eval"}
+    assert groups == {"reward", "cost", "lagrange", "ppo", "speed", "eval"}  # every column the trainer writes has its group
     assert "cost/cost_vase" not in scalars  # grid has no vases
     assert [step for step, _ in scalars["eval/reward"]] == [400, 600]  # every evaluation, the final one last
     assert scalars["eval/reward"][-1][1] == pytest.approx(result.evaluation["reward"], rel=1e-5)
@@ -64,6 +64,7 @@ def test_a_report_reads_the_parquet_files_alone(tmp_path, shortcut_env, cost_mod
 
 def test_tags_group_columns_and_keep_unknown_ones():
     assert tag("lambda_1") == "lagrange/lambda_1"
+    assert tag("cost_estimate_0") == "lagrange/cost_estimate_0"
     assert tag("training_cost_0") == "cost/training_cost_0"
     assert tag("cost_adv_std_1") == "ppo/cost_adv_std_1"
     assert tag("seconds") == "speed/seconds"
