@@ -280,6 +280,9 @@ def _train_overrides(checker: _Checker, table: Any, where: str) -> dict[str, Any
 
 
 def _typed(checker: _Checker, kind: Any, value: Any, key: str) -> Any:
+    optional = [arg for arg in typing.get_args(kind) if arg is not type(None)]
+    if type(None) in typing.get_args(kind) and len(optional) == 1:  # ``float | None``: TOML has no null, so a value is given
+        kind = optional[0]
     if kind is bool:
         if not isinstance(value, bool):
             raise checker.fail(key, f"must be true or false, not {value!r}", "write true or false")

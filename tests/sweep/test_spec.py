@@ -62,6 +62,13 @@ def test_per_env_tables_give_one_env_its_own_steps_and_options(tmp_path):
     assert spec.as_dict()["per_env"] == {"grid-random": {"steps": 3000, "train": {"gamma": 0.99, "num_envs": 8}}}
 
 
+def test_options_that_may_be_unset_take_a_value_of_their_type(tmp_path):
+    text = BASE + '[quick.train]\ntarget_kl = 0.02\ncost_limit = 25\n'
+    assert dict(load_spec(write(tmp_path, text), "quick").train) == {"target_kl": 0.02, "cost_limit": 25.0}
+    with pytest.raises(ConfigError, match="quick.train.target_kl: must be a number"):
+        load_spec(write(tmp_path, BASE + '[quick.train]\ntarget_kl = "high"\n'), "quick")
+
+
 def test_per_env_tables_may_narrow_one_envs_algos_and_seeds(tmp_path):
     text = BASE.replace('envs = ["grid-onepath"]', 'envs = ["grid-onepath", "grid-random"]') + (
         '[quick.per_env."grid-random"]\nalgos = ["mappo"]\nseeds = [1]\n')
