@@ -121,8 +121,10 @@ class _Member(nn.Module):
         self.gru: nn.GRUCell | None = None
         if recurrent:
             self.gru = nn.GRUCell(hidden, hidden)
-            for name, param in self.gru.named_parameters():
-                nn.init.orthogonal_(param) if name.startswith("weight") else nn.init.zeros_(param)
+            for weight in (self.gru.weight_ih, self.gru.weight_hh):
+                nn.init.orthogonal_(weight)
+            for bias in (self.gru.bias_ih, self.gru.bias_hh):
+                nn.init.zeros_(bias)
 
 
 class ConditionedMLP(nn.Module):
