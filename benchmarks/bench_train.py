@@ -2,7 +2,7 @@
 
     python benchmarks/bench_train.py [--env grid-onepath] [--algos mappo,happo,mappo-lag,happo-lag,small-mappo,small-happo]
                                      [--num-envs 64] [--iterations 4] [--threads 1] [--minibatch-size 1024]
-                                     [--sequential-update] [--recurrent] [--workspace DIR]
+                                     [--sequential-update] [--recurrent] [--raw-codes] [--workspace DIR]
 
 Baseline, measured first in the same process: the raw batched env stepped with random
 actions at the same batch size. For each algorithm it prints training env steps/s (wall
@@ -14,6 +14,8 @@ thread while the actors update (``parallel_update``, the default) unless ``--seq
 With ``--recurrent``, each algorithm is measured a second time with the GRU actor
 (``recurrent``, its update on chunks of ``chunk_length`` steps), printed as ``ALGO+gru`` with its
 steps/s as a ratio of the feedforward row's, measured just before in the same process.
+With ``--raw-codes``, likewise ``ALGO-raw``: the view's codes fed as plain numbers instead of
+one-hot (``--no-onehot-codes``), which shows what the one-hot view's wider first layer costs.
 The header shows the machine's load average: on shared cores, compare runs made together.
 
 The cost model: the workspace's table of the env if ``--workspace`` holds one, else
@@ -73,9 +75,11 @@ def raw_env_steps_per_second(env_id: str, model: CostModel, num_envs: int, steps
 
 
 def measure(env: str, algo: str, model: CostModel, num_envs: int, iterations: int, threads: int, minibatch_size: int, parallel: bool,
-            recurrent: bool = False) -> dict[str, float]:
+            **options: bool) -> dict[str, float]:
+    """Training speed and time shares of ``algo`` with the defaults, except ``options``
+    (``recurrent``, ``onehot_codes``)."""
     config = TrainConfig(env=env, algo=algo, num_envs=num_envs, steps=10**9, torch_threads=threads, minibatch_size=minibatch_size,
-                         parallel_update=parallel, recurrent=recurrent)
+                         parallel_update=parallel, **options)
     trainer = Trainer(config, model)
     trainer.train_iteration()  # warm-up: first-call costs of torch and numpy
     trainer.timings = Timings()
@@ -106,6 +110,8 @@ def main() -> None:
     parser.add_argument("--minibatch-size", type=int, default=TrainConfig().minibatch_size, help="env steps per minibatch (default: the paper's 1024)")
     parser.add_argument("--sequential-update", action="store_true", help="update the critics after the actors, on one thread")
     parser.add_argument("--recurrent", action="store_true", help="also measure each algorithm with the GRU actor, as a ratio of its feedforward row")
+    parser.add_argument("--raw-codes", action="store_true",
+                        help="also measure each algorithm with the view's codes read as numbers (--no-onehot-codes), as a ratio of its row")
     parser.add_argument("--workspace", type=Path, default=None)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
@@ -126,6 +132,10 @@ def main() -> None:
             gru = measure(args.env, algo, model, args.num_envs, args.iterations, args.threads, args.minibatch_size, not args.sequential_update,
                           recurrent=True)
             print(row(f"{algo}+gru", gru, baseline, f"{gru['wall'] / feedforward['wall']:.2f}x the feedforward {algo}"))
+        if args.raw_codes:
+            raw = measure(args.env, algo, model, args.num_envs, args.iterations, args.threads, args.minibatch_size, not args.sequential_update,
+                          onehot_codes=False)
+            print(row(f"{algo}-raw", raw, baseline, f"{raw['wall'] / feedforward['wall']:.2f}x {algo} with one-hot codes"))
 
 
 if __name__ == "__main__":
