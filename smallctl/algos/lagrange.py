@@ -53,26 +53,30 @@ from smallctl.algos.config import COST_ADV_NORMS
 from smallctl.algos.losses import masked_mean, masked_normalize
 
 
-def episode_cost_estimate(cost: torch.Tensor, active: torch.Tensor, horizon: int, cost_limit: float) -> np.ndarray:
-    """J_c^i estimated from one rollout: agent i's mean cost per step it was active, times the
-    episode's time limit ``horizon``, as float64 [N].
+def episode_cost_estimate(cost: torch.Tensor, active: torch.Tensor, episode_length: float, cost_limit: float) -> np.ndarray:
+    """J_c^i estimated from one rollout: agent i's cost per env step of the rollout, times the
+    steps an episode lasts (``episode_length``), as float64 [N].
 
-    This is the cost a full-length episode would have at the rollout's violation rate: the
-    quantity the budget d (per agent and episode) is compared with. Every iteration has one,
-    so the multipliers move every iteration, even in envs whose episodes all end on the same
-    iteration (a goal episode spans ten iterations of 100 steps). An agent that never acted in
-    the rollout gets ``cost_limit``, an error of 0.
+    This is the cost an episode of that length would have at the rollout's rate: the quantity
+    the budget d (per agent and episode) is compared with. Every iteration has one, so the
+    multipliers move every iteration, even in envs whose episodes all end on the same
+    iteration (a goal episode spans ten iterations of 100 steps). Counting per env step, not
+    per active step, keeps the agents that finished early: their inactive steps cost nothing,
+    as in their episodes. An agent that never acted in the rollout gets ``cost_limit``, an
+    error of 0.
 
     Args:
         cost: [T, B, N] the training cost of each step (0 where inactive).
         active: bool [T, B, N].
-        horizon: Steps of a full episode (the env's ``max_steps``).
+        episode_length: Mean steps of an episode: of the episodes that ended in the rollout,
+            or the env's ``max_steps`` where none did (every goal episode lasts that long).
         cost_limit: The budget d.
     """
-    steps = active.sum(dim=(0, 1)).to(torch.float64)
+    steps, envs = cost.shape[0], cost.shape[1]
     total = torch.where(active, cost, 0.0).sum(dim=(0, 1)).to(torch.float64)
-    estimate = torch.where(steps > 0, total / steps.clamp(min=1.0) * horizon, torch.tensor(cost_limit, dtype=torch.float64))
-    return estimate.numpy()
+    estimate = total / (steps * envs) * episode_length
+    acted = active.any(dim=1).any(dim=0)
+    return torch.where(acted, estimate, torch.tensor(cost_limit, dtype=torch.float64)).numpy()
 
 
 def lagrange_update(lambdas: np.ndarray, mean_episode_cost: np.ndarray, cost_limit: float, lr: float) -> np.ndarray:

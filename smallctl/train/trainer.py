@@ -129,15 +129,16 @@ class Trainer:
         )
         collected = time.perf_counter()
         mean_cost = self.training_episodes.drain() if self.training_episodes is not None else None
+        episodes = self.episode_log.drain()
         rollout = self.buffer.rollout()
-        cost_estimate = (episode_cost_estimate(rollout.cost, rollout.active, self.env.max_steps, self.config.cost_limit)
+        episode_length = episodes.length if episodes.episodes > 0 else float(self.env.max_steps)
+        cost_estimate = (episode_cost_estimate(rollout.cost, rollout.active, episode_length, self.config.cost_limit)
                          if rollout.cost is not None else None)
         stats = self.learner.update(rollout, cost_estimate, self.generator)
         elapsed = time.perf_counter() - start
         self.timings.update += time.perf_counter() - collected
         self.iteration += 1
         self.env_steps += self.config.batch_steps
-        episodes = self.episode_log.drain()
         row: dict[str, Any] = {"iteration": self.iteration, "env_steps": self.env_steps, **asdict(episodes)}
         for agent in range(self.env.n_agents):
             row[f"lambda_{agent}"] = stats.lambdas[agent] if stats.lambdas else float("nan")

@@ -171,12 +171,21 @@ def test_adam_multiplier_step_does_not_depend_on_the_cost_scale():
     assert trace(1.0)[0] == pytest.approx(0.035)  # the first step moves λ by lr
 
 
-def test_the_episode_cost_estimate_is_the_violation_rate_over_active_steps_times_the_horizon():
+def test_the_episode_cost_estimate_is_the_cost_per_env_step_times_the_episode_length():
     rng = np.random.default_rng(2)
     active = rng.random((10, 4, 3)) < 0.7
     active[:, :, 2] = False  # agent 2 never acts: its estimate is the budget
     cost = np.where(active, rng.random((10, 4, 3)) < 0.2, 0.0).astype(np.float32)
-    got = episode_cost_estimate(torch.from_numpy(cost), torch.from_numpy(active), horizon=300, cost_limit=3.0)
+    got = episode_cost_estimate(torch.from_numpy(cost), torch.from_numpy(active), episode_length=25.0, cost_limit=3.0)
     for i in range(2):
-        assert got[i] == pytest.approx(cost[..., i][active[..., i]].mean() * 300)
+        assert got[i] == pytest.approx(cost[..., i].sum() / 40 * 25.0)  # 40 env steps, episodes of 25 steps
     assert got[2] == 3.0
+
+
+def test_short_episodes_are_not_extrapolated_to_the_time_limit():
+    # Episodes of 10 steps with one violation each, in a rollout of 100 steps: 1 per episode,
+    # whatever the env's time limit.
+    cost = torch.zeros(100, 2, 1)
+    cost[::10] = 1.0
+    active = torch.ones(100, 2, 1, dtype=torch.bool)
+    assert episode_cost_estimate(cost, active, episode_length=10.0, cost_limit=0.0)[0] == pytest.approx(1.0)
