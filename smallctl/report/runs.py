@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 import pyarrow.parquet as pq
 
+from smallctl.envs.registry import env_spec
 from smallctl.errors import ArtifactError
 
 COST_PARTS: tuple[str, ...] = ("cost_hazard", "cost_vase", "cost_collision")
@@ -45,11 +46,7 @@ def ends_early(env: str) -> bool:
     that an episode reaching the step limit is a timeout. Goal episodes always run to the limit
     (a reached goal respawns), so they have no timeouts; ``module:factory`` envs are assumed to
     end early."""
-    if ":" in env:
-        return True
-    from smallctl.envs.registry import env_spec
-
-    return env_spec(env).family == "grid"
+    return True if ":" in env else env_spec(env).family == "grid"
 
 
 def total_cost(values: dict[str, Any]) -> Any:

@@ -7,11 +7,13 @@ contracts, never the accuracy, which ``benchmarks/bench_language.py`` measures).
 
 from __future__ import annotations
 
+import io
 import json
 from pathlib import Path
 
 import pytest
 import torch
+from rich.console import Console
 
 from smallctl.stages.language_config import LanguageConfig
 from smallctl.workspace import Workspace
@@ -74,3 +76,14 @@ TINY = LanguageConfig(rounds=2, triplets_per_round=3, eval_triplets=4, corpus_si
 def tiny() -> LanguageConfig:
     """:data:`TINY`."""
     return TINY
+
+
+def _recording_console() -> tuple[Console, io.StringIO]:
+    buffer = io.StringIO()
+    return Console(file=buffer, width=250), buffer
+
+
+@pytest.fixture(scope="session")
+def recording_console():
+    """A wide console writing into a buffer: ``console, buffer = recording_console()``."""
+    return _recording_console

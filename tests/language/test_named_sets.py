@@ -47,17 +47,13 @@ class Scored:
     output: str
 
 
-def _console() -> tuple[Console, io.StringIO]:
-    buffer = io.StringIO()
-    return Console(file=buffer, width=250), buffer
-
 
 @pytest.fixture(scope="module")
-def scored(tmp_path_factory: pytest.TempPathFactory, make_workspace, write_constraints, tiny: LanguageConfig) -> Scored:
+def scored(tmp_path_factory: pytest.TempPathFactory, make_workspace, write_constraints, tiny: LanguageConfig, recording_console) -> Scored:
     root = tmp_path_factory.mktemp("named")
     workspace = make_workspace(root / "ws")
     mine = write_constraints(root / "my rules.jsonl", MINE)
-    console, buffer = _console()
+    console, buffer = recording_console()
     shipped = build("cost_table", tiny, workspace, env_id=ENV, console=console)
     mine = build("cost_table", replace(tiny, constraints=(mine,)), workspace, env_id=ENV, console=console)
     return Scored(workspace, mine, shipped, buffer.getvalue())
@@ -109,20 +105,20 @@ def test_an_unknown_set_is_one_line_naming_the_command_that_scores_it(tmp_path: 
 
 
 def test_a_cold_build_says_so_first_with_an_estimate_and_records_its_stage_times(scored: Scored, write_constraints, tmp_path: Path,
-                                                                              tiny: LanguageConfig) -> None:
+                                                                              tiny: LanguageConfig, recording_console) -> None:
     first = scored.output.splitlines()[0]
     assert first.startswith("building the grid language chain first (finetune corpus, encoder, labeler, verifier, condensed forms")
     assert "no stage has been built in this workspace yet" in first
     times = stage_times.read_times(scored.workspace)["grid"]
     assert {"corpus", "encoder", "labeler", "verifier", "condensed", "embeddings", "cost_table"} <= set(times)
     other = write_constraints(tmp_path / "other.jsonl", MINE[:1] + MINE[2:])
-    console, buffer = _console()
+    console, buffer = recording_console()
     build("embeddings", replace(tiny, constraints=(other,)), scored.workspace, env_id=ENV, console=console)
     assert "(condensed forms, embeddings): about" in buffer.getvalue() and "measured in this workspace" in buffer.getvalue()
 
 
-def test_models_built_for_one_check_are_announced_once(tmp_path: Path, make_workspace, tiny: LanguageConfig) -> None:
-    console, buffer = _console()
+def test_models_built_for_one_check_are_announced_once(tmp_path: Path, make_workspace, tiny: LanguageConfig, recording_console) -> None:
+    console, buffer = recording_console()
     ensure_built(["corpus", "encoder"], tiny, make_workspace(tmp_path / "ws"), family="grid", console=console)
     assert buffer.getvalue().count("building the grid language chain first (finetune corpus, encoder)") == 1
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import io
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -37,19 +36,15 @@ class Built:
     output: str
 
 
-def _console() -> tuple[Console, io.StringIO]:
-    buffer = io.StringIO()
-    return Console(file=buffer, width=200), buffer
-
 
 @pytest.fixture(scope="module")
-def built(tmp_path_factory: pytest.TempPathFactory, make_workspace, write_constraints, tiny: LanguageConfig) -> Built:
+def built(tmp_path_factory: pytest.TempPathFactory, make_workspace, write_constraints, tiny: LanguageConfig, recording_console) -> Built:
     """Cost one constraint on grid-onepath from an empty workspace: every upstream stage runs first."""
     root = tmp_path_factory.mktemp("precompute")
     workspace = make_workspace(root / "ws")
     path = write_constraints(root / "one.jsonl", ONE)
     config = replace(tiny, constraints=(path,))
-    console, buffer = _console()
+    console, buffer = recording_console()
     result = precompute(config, workspace, console=console)
     return Built(workspace, config, result, buffer.getvalue())
 
@@ -91,12 +86,12 @@ def test_the_table_covers_every_constraint_and_description(built: Built) -> None
     assert config["sim"] == "(1+cos)/2" and config["variant"] == "full@one" and not config["no_verify"]
 
 
-def test_a_second_run_makes_no_model_call(built: Built) -> None:
+def test_a_second_run_makes_no_model_call(built: Built, recording_console) -> None:
     results = build("cost_table", built.config, built.workspace, env_id=ENV, force=("embeddings", "cost_table"))
     again = results["cost_table"]
     assert again.computed and again.decoder_calls == 0 and results["embeddings"].encoder_calls == 0
     assert again.cost_table.table.column("cost").to_pylist() == built.result.cost_table.table.column("cost").to_pylist()
-    console, buffer = _console()
+    console, buffer = recording_console()
     skipped = precompute(built.config, built.workspace, console=console)
     assert not skipped.computed and "cost table is up to date" in buffer.getvalue()
 
@@ -148,18 +143,18 @@ def test_load_cost_model_reads_the_arrays(built: Built) -> None:
     assert not embeddings_only.has_costs and np.isnan(embeddings_only.predicted_cost).all()
 
 
-def test_load_cost_model_builds_a_missing_variant_with_a_note(built: Built) -> None:
+def test_load_cost_model_builds_a_missing_variant_with_a_note(built: Built, recording_console) -> None:
     variant = "no-finetune+no-condense+no-verify"
-    console, buffer = _console()
+    console, buffer = recording_console()
     load_cost_model(built.workspace, ENV, variant, with_costs=False, console=console)
     assert f"the {ENV}/{variant} embeddings are missing; building them first" in buffer.getvalue()
-    console, buffer = _console()
+    console, buffer = recording_console()
     model = load_cost_model(built.workspace, ENV, variant, console=console)
     assert f"the {ENV}/{variant} cost table is missing; building it first" in buffer.getvalue()
     shipped = [r.id for r in constraint_set("grid") if r.split in ("train", "test")]
     assert model.constraint_ids == tuple(shipped)
     assert model.predicted_cost.shape == (len(shipped), len(make(ENV).descriptions))
-    console, buffer = _console()
+    console, buffer = recording_console()
     load_cost_model(built.workspace, ENV, variant, console=console)
     assert "missing" not in buffer.getvalue()
     with pytest.raises(ConfigError, match="unknown cost-model variant"):
