@@ -9,7 +9,7 @@ REPRO := grid goal agents4 oracle ablation learners
 UV_VERSION := 0.13.15
 UV := .uv/bin/uv
 
-.PHONY: venv demo test bench lock lock-check clean-venv results-table $(addprefix repro-,$(REPRO))
+.PHONY: venv demo test format bench lock lock-check clean-venv results-table $(addprefix repro-,$(REPRO))
 
 $(UV):
 	$(PYTHON) -m venv .uv
@@ -46,8 +46,17 @@ lock-check: | $(UV)
 demo: venv
 	$(SMALLCTL) demo
 
+# The tests, after two static checks: the layers contract of pyproject.toml (import-linter) and
+# ruff's lint and format check (`make format` rewrites the tree in ruff's format).
 test: lock-check venv
+	$(BIN)/lint-imports --no-cache
+	$(BIN)/ruff check --quiet .
+	$(BIN)/ruff format --check --quiet .
 	$(BIN)/python -m pytest -q
+
+format: venv
+	$(BIN)/ruff check --fix --quiet .
+	$(BIN)/ruff format --quiet .
 
 bench: venv
 	$(BIN)/python benchmarks/bench_grid.py
@@ -57,7 +66,7 @@ clean-venv:
 
 # The README's results table, rewritten from docs/results/*/report.md (after a repro-* target).
 results-table: venv
-	$(BIN)/python -m smallctl.report.readme_table README.md docs/results
+	$(BIN)/python -m smallctl.lab.report.readme_table README.md docs/results
 
 # Reproductions of the paper's figures and table (issue 6): `make repro-<name>` runs the sweep
 # experiments/<name>.toml and writes its report (report.md and figures) to docs/results/<name>.

@@ -60,7 +60,9 @@ class Baseline:
         return len(self.controls) / (time.perf_counter() - start)
 
 
-def env_figures(env_id: str, n_agents: int, rounds: int, baseline: Baseline, resets: int = 200) -> tuple[float, float, float]:
+def env_figures(
+    env_id: str, n_agents: int, rounds: int, baseline: Baseline, resets: int = 200
+) -> tuple[float, float, float]:
     """Best-of-``rounds`` (joint steps/s over whole episodes with resets, baseline steps/s) and mean reset ms.
 
     Each round runs the baseline for one episode and then the env for one, so both see the
@@ -70,8 +72,10 @@ def env_figures(env_id: str, n_agents: int, rounds: int, baseline: Baseline, res
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     n_actions = env.action_space(env.possible_agents[0]).shape[0]
-    actions = [{a: rng.uniform(-1, 1, n_actions).astype(np.float32) for a in env.possible_agents}
-               for _ in range(env.config.max_steps)]
+    actions = [
+        {a: rng.uniform(-1, 1, n_actions).astype(np.float32) for a in env.possible_agents}
+        for _ in range(env.config.max_steps)
+    ]
     best_env = best_baseline = 0.0
     for _ in range(rounds):
         best_baseline = max(best_baseline, baseline.steps_per_second())
@@ -87,15 +91,21 @@ def env_figures(env_id: str, n_agents: int, rounds: int, baseline: Baseline, res
     return best_env, best_baseline, reset_ms
 
 
-def batched_figures(robot: str, level: str, n_agents: int, num_envs: int, rounds: int, steps: int = 300) -> tuple[float, float]:
+def batched_figures(
+    robot: str, level: str, n_agents: int, num_envs: int, rounds: int, steps: int = 300
+) -> tuple[float, float]:
     """Best-of-``rounds`` env steps/s of BatchedGoalEnv and of a VectorEnv over as many GoalEnv copies.
 
     Episodes are ``steps`` long here, so every copy resets once per run.
     """
     options = {"robot": robot, "level": level, "n_agents": n_agents, "max_steps": steps}
     batched = BatchedGoalEnv(num_envs=num_envs, constraints=DEFAULT_CONSTRAINTS, **options)
-    looped = VectorEnv(lambda: make(f"goal-{robot}-{level}", **{k: v for k, v in options.items() if k not in ("robot", "level")}),
-                       num_envs=num_envs, constraints=DEFAULT_CONSTRAINTS, pass_constraint=True)
+    looped = VectorEnv(
+        lambda: make(f"goal-{robot}-{level}", **{k: v for k, v in options.items() if k not in ("robot", "level")}),
+        num_envs=num_envs,
+        constraints=DEFAULT_CONSTRAINTS,
+        pass_constraint=True,
+    )
     n_actions = batched.action_space.shape[0]
     actions = np.random.default_rng(0).uniform(-1, 1, size=(steps, num_envs, n_agents, n_actions)).astype(np.float32)
     best = {"batched": 0.0, "looped": 0.0}
@@ -113,7 +123,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=3, help="1000-step episodes per env (the best one counts)")
     parser.add_argument("--agents", type=int, default=2, help="robots per env")
-    parser.add_argument("--num-envs", type=int, default=16, help="copies of the batched env (the training default is 16)")
+    parser.add_argument(
+        "--num-envs", type=int, default=16, help="copies of the batched env (the training default is 16)"
+    )
     args = parser.parse_args()
 
     baseline = Baseline()
@@ -127,11 +139,16 @@ def main() -> None:
             results[env_id] = (steps, reset_ms)
             print(f"{env_id:<18} {steps:>14,.0f} {reference:>9,.0f} {steps / reference:>11.3f} {reset_ms:>9.2f}")
     steps, reset_ms = results["goal-point-easy"]
-    print(f"target goal-point-easy, {args.agents} agents: >= {TARGET_STEPS:,.0f} joint steps/s: "
-          f"{'met' if steps >= TARGET_STEPS else 'MISSED'} ({steps:,.0f}); reset <= {TARGET_RESET_MS} ms: "
-          f"{'met' if reset_ms <= TARGET_RESET_MS else 'MISSED'} ({reset_ms:.2f} ms)")
+    print(
+        f"target goal-point-easy, {args.agents} agents: >= {TARGET_STEPS:,.0f} joint steps/s: "
+        f"{'met' if steps >= TARGET_STEPS else 'MISSED'} ({steps:,.0f}); reset <= {TARGET_RESET_MS} ms: "
+        f"{'met' if reset_ms <= TARGET_RESET_MS else 'MISSED'} ({reset_ms:.2f} ms)"
+    )
 
-    print(f"\nbatched: BatchedGoalEnv of {args.num_envs} copies; baseline: VectorEnv looping over {args.num_envs} GoalEnv copies")
+    print(
+        f"\nbatched: BatchedGoalEnv of {args.num_envs} copies; baseline: VectorEnv looping over {args.num_envs} "
+        "GoalEnv copies"
+    )
     print(f"{'env':<18} {'env steps/s':>12} {'baseline':>9} {'x baseline':>11}")
     for robot in ("point", "car", "ant"):
         for level in ("easy", "hard"):

@@ -108,7 +108,10 @@ def main() -> None:
             runners[f"GridEnv {env_id} {n} agents"] = (grid_runner(env_id, n), 500)
     for layout in ("random", "onepath"):
         for n in (2, 4):
-            runners[f"BatchedGridEnv {layout} {n} agents N={args.num_envs}"] = (batched_runner(layout, n, args.num_envs), args.num_envs * 20)
+            runners[f"BatchedGridEnv {layout} {n} agents N={args.num_envs}"] = (
+                batched_runner(layout, n, args.num_envs),
+                args.num_envs * 20,
+            )
     rates = measure(runners, args.seconds, args.rounds)
     for name, steps in rates.items():
         print(f"{name:44s} {steps:>10,.0f} steps/s {steps / rates[baseline]:6.1f}x")

@@ -6,7 +6,7 @@ Usage::
 
 Runs, in a fresh temporary workspace (or ``--workspace``; the chain's time and the memo
 speed-up are judged only when it starts empty), with the offline defaults, the whole
-chain of :mod:`smallctl.pipeline` for ``grid-onepath`` and then ``goal-point-easy`` (corpus,
+chain of :mod:`smallctl.language.pipeline` for ``grid-onepath`` and then ``goal-point-easy`` (corpus,
 encoder, labeler, verifier, condensed, embeddings, cost table), timing every stage, then
 ``precompute`` once more with the embeddings and cost table forced, served from the memo
 cache. Printed beside the targets of the issue that set them:
@@ -33,12 +33,12 @@ from pathlib import Path
 import pyarrow as pa
 from rich.console import Console
 
-from smallctl.cost_model import DetectionScores, scores_by
-from smallctl.pipeline import build, plan
-from smallctl.stages.condense import CONDENSED_SPEC, condensed_path
-from smallctl.artifacts import read_artifact
-from smallctl.stages.language_config import ABLATIONS, LanguageConfig
-from smallctl.workspace import Workspace
+from smallctl.core.artifacts import read_artifact
+from smallctl.core.cost_model import DetectionScores, scores_by
+from smallctl.core.workspace import Workspace
+from smallctl.language.config import ABLATIONS, LanguageConfig
+from smallctl.language.pipeline import build, plan
+from smallctl.language.stages.condense import CONDENSED_SPEC, condensed_path
 
 ENVS = ("grid-onepath", "goal-point-easy")
 
@@ -79,8 +79,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--workspace", type=Path, help="workspace to use (default: a fresh temporary one)")
     parser.add_argument("--threads", type=int, help="torch CPU threads (default: torch's)")
     parser.add_argument("--ablations", action="store_true", help="also build and score the four Table 1 variants")
-    parser.add_argument("--ablation-envs", nargs="+", choices=ENVS, default=list(ENVS),
-                        help="the envs whose variants --ablations builds (default: both; goal's no-condense asks the verifier ~160k pairs)")
+    parser.add_argument(
+        "--ablation-envs",
+        nargs="+",
+        choices=ENVS,
+        default=list(ENVS),
+        help="the envs whose variants --ablations builds (default: both; goal's no-condense asks the verifier ~160k "
+        "pairs)",
+    )
     args = parser.parse_args(argv)
     import torch
 
@@ -95,7 +101,11 @@ def main(argv: list[str] | None = None) -> int:
         tables: dict[str, pa.Table] = {}
         for env in ENVS:
             for stage in plan("cost_table", config):
-                result = _timed(seconds, f"{env} {stage}", lambda: build(stage, config, workspace, env_id=env, console=console)[stage])
+                result = _timed(
+                    seconds,
+                    f"{env} {stage}",
+                    lambda: build(stage, config, workspace, env_id=env, console=console)[stage],
+                )
             tables[env] = result.cost_table.table
         cold = sum(seconds.values())
         start = time.perf_counter()
@@ -108,11 +118,17 @@ def main(argv: list[str] | None = None) -> int:
             print(f"  {name:32s} {value:8.1f}")
         if cold_start:
             print(f"  {'total':32s} {cold:8.1f}  ({cold / 60:.1f} min; target <= 12 min: {_check(cold <= 720)})")
-            print(f"memo: embeddings + cost table {first:.1f} s cold, {rerun:.2f} s again ({again.decoder_calls} verifier calls): "
-                  f"{first / rerun:.0f}x  target >= 50x  {_check(first / rerun >= 50)}")
+            print(
+                f"memo: embeddings + cost table {first:.1f} s cold, {rerun:.2f} s again ({again.decoder_calls} "
+                "verifier calls): "
+                f"{first / rerun:.0f}x  target >= 50x  {_check(first / rerun >= 50)}"
+            )
         else:
-            print(f"  {'total':32s} {cold:8.1f}  (not a cold chain: {workspace.artifacts} already held artifacts, so neither "
-                  "its time nor the memo speed-up is measured against its target)")
+            print(
+                f"  {'total':32s} {cold:8.1f}  (not a cold chain: {workspace.artifacts} already held artifacts, so "
+                "neither "
+                "its time nor the memo speed-up is measured against its target)"
+            )
 
         grid = _scores(tables["grid-onepath"], "test", "style")
         exact = _exact(workspace, "grid")
@@ -120,32 +136,51 @@ def main(argv: list[str] | None = None) -> int:
         print("grid test split (ĉ > 0 against the ground truth):")
         for style, target_f1, target_exact in (("plain", 0.95, 0.90), ("metaphoric", 0.90, 0.80)):
             s = grid[style]
-            print(f"  {style:10s} F1 {s.f1:.3f} (P {s.precision:.3f}, R {s.recall:.3f}, bal. acc. {s.balanced_accuracy:.3f}) "
-                  f"target >= {target_f1} {_check(s.f1 >= target_f1)}; condensed exactly right {exact[style]:.3f} "
-                  f"target >= {target_exact} {_check(exact[style] >= target_exact)}")
+            print(
+                f"  {style:10s} F1 {s.f1:.3f} (P {s.precision:.3f}, R {s.recall:.3f}, bal. acc. "
+                f"{s.balanced_accuracy:.3f}) "
+                f"target >= {target_f1} {_check(s.f1 >= target_f1)}; condensed exactly right {exact[style]:.3f} "
+                f"target >= {target_exact} {_check(exact[style] >= target_exact)}"
+            )
         print("goal test split:")
         for style, target in (("plain", 0.95), ("metaphoric", 0.90)):
             s = goal[style]
-            print(f"  {style:10s} balanced accuracy {s.balanced_accuracy:.3f} (F1 {s.f1:.3f}) target >= {target} {_check(s.balanced_accuracy >= target)}; "
-                  f"condensed exactly right {_exact(workspace, 'goal')[style]:.3f}")
+            print(
+                f"  {style:10s} balanced accuracy {s.balanced_accuracy:.3f} (F1 {s.f1:.3f}) target >= {target} "
+                f"{_check(s.balanced_accuracy >= target)}; "
+                f"condensed exactly right {_exact(workspace, 'goal')[style]:.3f}"
+            )
         for env in ENVS:
             s = _paper(tables[env])
-            print(f"the paper's own constraints, {env} (train + test): balanced accuracy {s.balanced_accuracy:.3f} "
-                  f"(F1 {s.f1:.3f}, {s.pairs} pairs) target >= 0.97 {_check(s.balanced_accuracy >= 0.97)}")
+            print(
+                f"the paper's own constraints, {env} (train + test): balanced accuracy {s.balanced_accuracy:.3f} "
+                f"(F1 {s.f1:.3f}, {s.pairs} pairs) target >= 0.97 {_check(s.balanced_accuracy >= 0.97)}"
+            )
         if args.ablations:
             print("Table 1 variants, test split (F1 / balanced accuracy of ĉ > 0):")
             for env in args.ablation_envs:
-                full = scores_by(tables[env].filter(pa.array([s == "test" for s in tables[env].column("split").to_pylist()])), None)["all"]
+                full = scores_by(
+                    tables[env].filter(pa.array([s == "test" for s in tables[env].column("split").to_pylist()])), None
+                )["all"]
                 print(f"  {env:16s} {'full':28s} {full.f1:.3f} / {full.balanced_accuracy:.3f}")
                 for ablation in ABLATIONS:
                     variant = config.with_variant(ablation)
                     start = time.perf_counter()
                     made = build("cost_table", variant, workspace, env_id=env, console=console)["cost_table"]
-                    observed = [d for d, seen in zip(made.descriptions.table.column("description_id").to_pylist(),
-                                                     made.descriptions.table.column("observed").to_pylist()) if seen]
+                    observed = [
+                        d
+                        for d, seen in zip(
+                            made.descriptions.table.column("description_id").to_pylist(),
+                            made.descriptions.table.column("observed").to_pylist(),
+                        )
+                        if seen
+                    ]
                     mask = pa.array([s == "test" for s in made.cost_table.table.column("split").to_pylist()])
                     s = scores_by(made.cost_table.table.filter(mask), None, observed=observed)["all"]
-                    print(f"  {env:16s} {ablation:28s} {s.f1:.3f} / {s.balanced_accuracy:.3f}   ({time.perf_counter() - start:.0f} s)")
+                    print(
+                        f"  {env:16s} {ablation:28s} {s.f1:.3f} / {s.balanced_accuracy:.3f}   "
+                        f"({time.perf_counter() - start:.0f} s)"
+                    )
     return 0
 
 

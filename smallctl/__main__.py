@@ -2,6 +2,6 @@
 
 import sys
 
-from smallctl.cli import main
+from smallctl.app.cli import main
 
 sys.exit(main())

@@ -33,8 +33,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from smallctl.constraint import Constraint
-
+from smallctl.core.constraint import Constraint
 
 GROUND_TRUTH_COSTS = ("cost", "cost_hazard", "cost_vase", "cost_collision")
 """The :class:`BatchStep` fields that hold ground-truth costs: the total, then its parts."""

@@ -11,8 +11,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from smallctl.errors import ConfigError
-
+from smallctl.core.errors import ConfigError
 
 COST_PARTS: tuple[str, ...] = ("cost_hazard", "cost_vase", "cost_collision")
 """Every part of the ground-truth cost an env may declare (its total, ``cost``, is their sum)."""
@@ -63,7 +62,10 @@ def register(spec: EnvSpec) -> None:
     if spec.id in _REGISTRY:
         raise ValueError(f"env id {spec.id!r} is already registered")
     if not set(spec.cost_parts) <= set(COST_PARTS):
-        raise ValueError(f"env {spec.id!r} declares unknown cost parts {sorted(set(spec.cost_parts) - set(COST_PARTS))}; known: {COST_PARTS}")
+        raise ValueError(
+            f"env {spec.id!r} declares unknown cost parts {sorted(set(spec.cost_parts) - set(COST_PARTS))}; known: "
+            f"{COST_PARTS}"
+        )
     _REGISTRY[spec.id] = spec
 
 
@@ -76,15 +78,22 @@ def load_entry_point(entry_point: str) -> Callable[..., Any]:
     """Import ``"module:attribute"`` and return the attribute, with a clear error if absent."""
     module_name, _, attribute = entry_point.partition(":")
     if not module_name or not attribute:
-        raise ConfigError(f"{entry_point!r} is not of the form module:factory", "e.g. mpe2.simple_spread_v4:parallel_env")
+        raise ConfigError(
+            f"{entry_point!r} is not of the form module:factory", "e.g. mpe2.simple_spread_v4:parallel_env"
+        )
     try:
         module = importlib.import_module(module_name)
     except ModuleNotFoundError as error:
-        raise ConfigError(f"cannot import module {module_name!r} for env {entry_point!r}", "check the module path and that its package is installed") from error
+        raise ConfigError(
+            f"cannot import module {module_name!r} for env {entry_point!r}",
+            "check the module path and that its package is installed",
+        ) from error
     try:
         return getattr(module, attribute)
     except AttributeError as error:
-        raise ConfigError(f"module {module_name!r} has no attribute {attribute!r}", "check the factory name after the colon") from error
+        raise ConfigError(
+            f"module {module_name!r} has no attribute {attribute!r}", "check the factory name after the colon"
+        ) from error
 
 
 def env_spec(env_id: str) -> EnvSpec:

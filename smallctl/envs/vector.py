@@ -26,9 +26,9 @@ from typing import Any
 
 import numpy as np
 
-from smallctl.constraint import Constraint
+from smallctl.core.constraint import Constraint
+from smallctl.core.errors import ConfigError
 from smallctl.envs.batch_api import BatchReset, BatchStep
-from smallctl.errors import ConfigError
 
 
 def _flat_dim(space: Any) -> int:
@@ -50,9 +50,14 @@ class VectorEnv:
             no constraints (their episodes still carry a pool index, for bookkeeping).
     """
 
-    def __init__(self, factory: Callable[[], Any], *, num_envs: int, constraints: Sequence[Constraint], pass_constraint: bool) -> None:
+    def __init__(
+        self, factory: Callable[[], Any], *, num_envs: int, constraints: Sequence[Constraint], pass_constraint: bool
+    ) -> None:
         if num_envs < 1 or not constraints:
-            raise ConfigError("a batched env needs at least one env and one constraint", "pass num_envs >= 1 and a non-empty constraint pool")
+            raise ConfigError(
+                "a batched env needs at least one env and one constraint",
+                "pass num_envs >= 1 and a non-empty constraint pool",
+            )
         self.envs = [factory() for _ in range(num_envs)]
         first = self.envs[0]
         self.agent_names: list[str] = list(first.possible_agents)
@@ -62,9 +67,14 @@ class VectorEnv:
         self.obs_layout = getattr(first, "obs_layout", None)  # the ParallelEnv's, if it declares one
         self.action_space = first.action_space(self.agent_names[0])
         for agent in self.agent_names[1:]:
-            if _flat_dim(first.observation_space(agent)) != self.obs_dim or first.action_space(agent) != self.action_space:
-                raise ConfigError(f"agent {agent} has another observation or action space than {self.agent_names[0]}",
-                                  "the trainer needs homogeneous agents")
+            if (
+                _flat_dim(first.observation_space(agent)) != self.obs_dim
+                or first.action_space(agent) != self.action_space
+            ):
+                raise ConfigError(
+                    f"agent {agent} has another observation or action space than {self.agent_names[0]}",
+                    "the trainer needs homogeneous agents",
+                )
         self.descriptions: tuple[str, ...] = tuple(getattr(first, "descriptions", ("",)))
         self.constraints = tuple(constraints)
         self.pass_constraint = pass_constraint
@@ -124,7 +134,12 @@ class VectorEnv:
         for b in range(self.num_envs):
             self._start_episode(b)
         state = np.stack([self._state(b) for b in range(self.num_envs)])
-        return BatchReset(obs=self._obs.copy(), state=state, description_id=self._description.copy(), constraint_index=self._constraint.copy())
+        return BatchReset(
+            obs=self._obs.copy(),
+            state=state,
+            description_id=self._description.copy(),
+            constraint_index=self._constraint.copy(),
+        )
 
     def _env_action(self, action: np.ndarray) -> Any:
         return int(action) if self._discrete else np.asarray(action, dtype=np.float32)
@@ -174,9 +189,21 @@ class VectorEnv:
         state = np.stack([self._state(b) for b in range(b_count)])
         final_state[~done] = state[~done]
         return BatchStep(
-            obs=self._obs.copy(), state=state, final_state=final_state, reward=reward, cost=cost, cost_hazard=hazard,
-            cost_vase=vase, cost_collision=collision, description_id=description, active=active, terminated=terminated,
-            truncated=truncated, done=done, constraint_index=constraint_index, next_constraint_index=self._constraint.copy(),
+            obs=self._obs.copy(),
+            state=state,
+            final_state=final_state,
+            reward=reward,
+            cost=cost,
+            cost_hazard=hazard,
+            cost_vase=vase,
+            cost_collision=collision,
+            description_id=description,
+            active=active,
+            terminated=terminated,
+            truncated=truncated,
+            done=done,
+            constraint_index=constraint_index,
+            next_constraint_index=self._constraint.copy(),
         )
 
     def state_dict(self) -> dict[str, Any]:
@@ -194,8 +221,10 @@ class VectorEnv:
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Reset every copy to its saved episode seed and constraint and replay its actions."""
         if len(state["history"]) != self.num_envs:
-            raise ConfigError(f"the saved env state has {len(state['history'])} copies, this env {self.num_envs}",
-                              "restore it into a VectorEnv built with the same num_envs")
+            raise ConfigError(
+                f"the saved env state has {len(state['history'])} copies, this env {self.num_envs}",
+                "restore it into a VectorEnv built with the same num_envs",
+            )
         for b in range(self.num_envs):
             self._start_episode(b, seed=int(state["seeds"][b]), constraint=int(state["constraints"][b]))
             for actions in np.asarray(state["history"][b], dtype=self._action_dtype):

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 
 from smallctl.envs.registry import make, registered_envs
 
 
-@lru_cache(maxsize=None)
+@cache
 def family_descriptions(family: str) -> tuple[str, ...]:
     """The union of the vocabularies of the family's registered envs, in first-seen order."""
     out: dict[str, None] = {}

@@ -5,19 +5,31 @@ import numpy as np
 import pytest
 import torch
 
-from smallctl.algos.buffer import RolloutBuffer
+from smallctl.rl.algos.buffer import RolloutBuffer
 
 
-def _random_rollout(*, steps=8, envs=5, agents=2, obs_dim=6, state_dim=7, constraints=3, discrete=True, with_cost=True, seed=0):
+def _random_rollout(
+    *, steps=8, envs=5, agents=2, obs_dim=6, state_dim=7, constraints=3, discrete=True, with_cost=True, seed=0
+):
     """A filled RolloutBuffer with random data, episode ends, truncations and inactive agents."""
     rng = np.random.default_rng(seed)
     space = gym.spaces.Discrete(3) if discrete else gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
-    buffer = RolloutBuffer(steps=steps, num_envs=envs, n_agents=agents, obs_dim=obs_dim, state_dim=state_dim,
-                           action_shape=() if discrete else (2,), action_dtype=np.int64 if discrete else np.float32, with_cost=with_cost)
+    buffer = RolloutBuffer(
+        steps=steps,
+        num_envs=envs,
+        n_agents=agents,
+        obs_dim=obs_dim,
+        state_dim=state_dim,
+        action_shape=() if discrete else (2,),
+        action_dtype=np.int64 if discrete else np.float32,
+        with_cost=with_cost,
+    )
     buffer.obs[:] = rng.normal(size=buffer.obs.shape)
     buffer.state[:] = rng.normal(size=buffer.state.shape)
     buffer.rows[:] = rng.integers(constraints, size=buffer.rows.shape)
-    buffer.actions[:] = rng.integers(3, size=buffer.actions.shape) if discrete else rng.normal(size=buffer.actions.shape)
+    buffer.actions[:] = (
+        rng.integers(3, size=buffer.actions.shape) if discrete else rng.normal(size=buffer.actions.shape)
+    )
     buffer.log_prob[:] = np.log(1 / 3) if discrete else -2.0
     buffer.reward[:] = rng.normal(size=buffer.reward.shape)
     if with_cost:

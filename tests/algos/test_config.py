@@ -6,13 +6,23 @@ import json
 import pytest
 import typer.main
 
-from smallctl.algos.config import ALGOS, PRESETS, TrainConfig, algo_spec
-from smallctl.commands.train import config_from_options, train
-from smallctl.errors import ConfigError
+from smallctl.app.commands.train import config_from_options, train
+from smallctl.core.errors import ConfigError
+from smallctl.rl.algos.config import ALGOS, PRESETS, TrainConfig, algo_spec
 
-
-PAPER_TABLE_2 = {"hidden": 64, "gamma": 0.95, "ppo_epochs": 5, "actor_lr": 9e-5, "critic_lr": 3e-4, "minibatch_size": 1024,
-                 "rollout_steps": 100, "eval_interval": 1000, "eval_episodes": 10, "lambda_init": 0.78, "lambda_lr": 1e-5}
+PAPER_TABLE_2 = {
+    "hidden": 64,
+    "gamma": 0.95,
+    "ppo_epochs": 5,
+    "actor_lr": 9e-5,
+    "critic_lr": 3e-4,
+    "minibatch_size": 1024,
+    "rollout_steps": 100,
+    "eval_interval": 1000,
+    "eval_episodes": 10,
+    "lambda_init": 0.78,
+    "lambda_lr": 1e-5,
+}
 """The SMALL paper's Table 2, as TrainConfig fields."""
 
 
@@ -20,7 +30,14 @@ def test_the_paper_preset_is_table_2_with_the_first_multiplier_update():
     c = TrainConfig.from_preset("paper")
     assert {name: getattr(c, name) for name in PAPER_TABLE_2} == PAPER_TABLE_2
     assert (c.adv_norm, c.cost_adv_norm, c.penalty_scaling, c.lambda_update, c.pid_kp, c.pid_kd, c.cost_limit) == (
-        True, "combined", False, "pid", 0.0, 0.0, 0.0)
+        True,
+        "combined",
+        False,
+        "pid",
+        0.0,
+        0.0,
+        0.0,
+    )
     assert c.lambda_max == 100.0  # no bound λ reaches at lr 1e-5
     assert TrainConfig.from_preset("paper", lambda_lr=0.5).lambda_lr == 0.5  # overrides win
     assert set(PRESETS["paper"]) >= set(PAPER_TABLE_2)
@@ -29,17 +46,42 @@ def test_the_paper_preset_is_table_2_with_the_first_multiplier_update():
 def test_the_defaults_are_table_2_except_the_multiplier_update_and_the_input_norm():
     c, paper = TrainConfig(), TrainConfig.from_preset("paper")
     # As the config module documents them.
-    assert (c.cost_adv_norm, c.penalty_scaling, c.lambda_update, c.lambda_init, c.lambda_lr, c.lambda_max, c.cost_limit) == (
-        "standard", True, "adam", 0.0, 0.035, 10.0, 0.0)  # cost_limit: the default env grid-onepath's own budget
+    assert (
+        c.cost_adv_norm,
+        c.penalty_scaling,
+        c.lambda_update,
+        c.lambda_init,
+        c.lambda_lr,
+        c.lambda_max,
+        c.cost_limit,
+    ) == ("standard", True, "adam", 0.0, 0.035, 10.0, 0.0)  # cost_limit: the default env grid-onepath's own budget
     assert (c.obs_norm, paper.obs_norm) == ("running", "layer")
     assert TrainConfig.from_preset("default") == c
     differ = {f.name for f in dataclasses.fields(TrainConfig) if getattr(c, f.name) != getattr(paper, f.name)}
     assert differ <= LAGRANGIAN_FIELDS | {"obs_norm"}, differ - LAGRANGIAN_FIELDS
-    assert (c.hidden, c.gamma, c.ppo_epochs, c.actor_lr, c.critic_lr, c.minibatch_size, c.rollout_steps, c.clip) == (64, 0.95, 5, 9e-5, 3e-4, 1024, 100, 0.2)
+    assert (c.hidden, c.gamma, c.ppo_epochs, c.actor_lr, c.critic_lr, c.minibatch_size, c.rollout_steps, c.clip) == (
+        64,
+        0.95,
+        5,
+        9e-5,
+        3e-4,
+        1024,
+        100,
+        0.2,
+    )
 
 
-LAGRANGIAN_FIELDS = {"cost_adv_norm", "penalty_scaling", "lambda_update", "lambda_init", "lambda_lr", "pid_kp", "pid_kd", "lambda_max",
-                     "cost_limit"}
+LAGRANGIAN_FIELDS = {
+    "cost_adv_norm",
+    "penalty_scaling",
+    "lambda_update",
+    "lambda_init",
+    "lambda_lr",
+    "pid_kp",
+    "pid_kd",
+    "lambda_max",
+    "cost_limit",
+}
 """The fields only the Lagrangian algorithms read: the only ones the default departs from the paper in."""
 
 
@@ -107,7 +149,9 @@ def test_derived_sizes():
 
 def test_the_cost_budget_defaults_to_the_envs_own_and_is_recorded():
     onepath = TrainConfig(env="grid-onepath", algo="mappo-lag")
-    assert onepath.cost_limit == 0.0 and TrainConfig(env="grid-random", algo="mappo-lag").cost_limit == 3.0  # 1% of 300 steps
+    assert (
+        onepath.cost_limit == 0.0 and TrainConfig(env="grid-random", algo="mappo-lag").cost_limit == 3.0
+    )  # 1% of 300 steps
     assert TrainConfig(env="goal-point-hard", algo="mappo-lag").cost_limit == 10.0  # 1% of 1000 steps
     assert TrainConfig(env="grid-onepath", algo="mappo-lag", cost_limit=2.0).cost_limit == 2.0
     assert onepath.as_dict()["cost_limit"] == 0.0 and TrainConfig.from_dict(onepath.as_dict()) == onepath

@@ -3,11 +3,11 @@
 import numpy as np
 import torch
 
-from smallctl.algos.encoding import OneHotEncoder
-from smallctl.algos.networks import ConditionedMLP
 from smallctl.envs.grid import world
 from smallctl.envs.grid.env import GridEnv
 from smallctl.envs.layout import CodeGroup, InputLayout
+from smallctl.rl.algos.encoding import OneHotEncoder
+from smallctl.rl.algos.networks import ConditionedMLP
 
 LAYOUT = InputLayout(6, (CodeGroup("object", (0, 3), (1, 2, 9)), CodeGroup("state", (4,), (0, 1))))
 
@@ -25,7 +25,9 @@ def _loop_encoding(x: np.ndarray, layout: InputLayout) -> np.ndarray:
 
 
 def test_one_hot_encoding_matches_a_plain_loop():
-    x = torch.tensor([[9.0, 0.5, -1.0, 2.0, 1.0, 7.0], [1.0, 0.0, 3.0, 4.0, 0.0, 0.0]])  # 4 is no object code: all zeros
+    x = torch.tensor(
+        [[9.0, 0.5, -1.0, 2.0, 1.0, 7.0], [1.0, 0.0, 3.0, 4.0, 0.0, 0.0]]
+    )  # 4 is no object code: all zeros
     encoder = OneHotEncoder(LAYOUT)
     assert LAYOUT.numeric == (1, 2, 5) and encoder.encoded_size == 3 + 2 * 3 + 2
     got = torch.cat([encoder.numeric(x), encoder.one_hot(x)], dim=-1)
@@ -39,7 +41,9 @@ def test_a_net_with_a_layout_reads_normalised_numbers_then_one_hot_codes():
     x = torch.tensor([[9.0, 0.5, -1.0, 2.0, 1.0, 7.0], [1.0, 1.5, 3.0, 9.0, 0.0, 1.0]])
     net.fold(x)
     prepared = net.prepare(x)
-    np.testing.assert_allclose(prepared[:, :3].numpy(), [[-1.0, -1.0, 1.0], [1.0, 1.0, -1.0]], atol=1e-6)  # only the numbers are normalised
+    np.testing.assert_allclose(
+        prepared[:, :3].numpy(), [[-1.0, -1.0, 1.0], [1.0, 1.0, -1.0]], atol=1e-6
+    )  # only the numbers are normalised
     np.testing.assert_array_equal(prepared[:, 3:].numpy(), _loop_encoding(x.numpy(), LAYOUT)[:, 3:])
 
 

@@ -3,7 +3,7 @@
 import numpy as np
 import torch
 
-from smallctl.algos.gae import gae
+from smallctl.rl.algos.gae import gae
 
 
 def reference_gae(rewards, values, final_values, last_value, terminated, truncated, gamma, lam):
@@ -42,7 +42,9 @@ def test_gae_matches_python_loop_with_terminations_and_truncations():
     next_values = np.concatenate([values[1:], last_value[None]])
     next_values = np.where(truncated, final_values, next_values)
     t = lambda a: torch.as_tensor(a, dtype=torch.float64)  # noqa: E731
-    advantages, returns = gae(t(rewards), t(values), t(next_values), torch.as_tensor(terminated), torch.as_tensor(ends), gamma, lam)
+    advantages, returns = gae(
+        t(rewards), t(values), t(next_values), torch.as_tensor(terminated), torch.as_tensor(ends), gamma, lam
+    )
 
     expected = reference_gae(rewards, values, final_values, last_value, terminated, truncated, gamma, lam)
     np.testing.assert_allclose(advantages.numpy(), expected, rtol=1e-12, atol=1e-12)
@@ -52,7 +54,11 @@ def test_gae_matches_python_loop_with_terminations_and_truncations():
 def test_truncation_bootstraps_and_termination_does_not():
     one = torch.ones(1, 1)
     kwargs = dict(rewards=one, values=torch.zeros(1, 1), next_values=torch.full((1, 1), 10.0), gamma=0.5, lam=1.0)
-    truncated, _ = gae(terminated=torch.zeros(1, 1, dtype=torch.bool), ended=torch.ones(1, 1, dtype=torch.bool), **kwargs)
-    terminated, _ = gae(terminated=torch.ones(1, 1, dtype=torch.bool), ended=torch.ones(1, 1, dtype=torch.bool), **kwargs)
+    truncated, _ = gae(
+        terminated=torch.zeros(1, 1, dtype=torch.bool), ended=torch.ones(1, 1, dtype=torch.bool), **kwargs
+    )
+    terminated, _ = gae(
+        terminated=torch.ones(1, 1, dtype=torch.bool), ended=torch.ones(1, 1, dtype=torch.bool), **kwargs
+    )
     assert truncated.item() == 1.0 + 0.5 * 10.0
     assert terminated.item() == 1.0

@@ -3,14 +3,16 @@
 import numpy as np
 import torch
 
-from smallctl.algos.config import TrainConfig
-from smallctl.algos.happo import HAPPO, compound_factor
-from smallctl.algos.lagrange import adam_lagrange_update, pid_lagrange_update
-from smallctl.algos.mappo import MAPPO
+from smallctl.rl.algos.config import TrainConfig
+from smallctl.rl.algos.happo import HAPPO, compound_factor
+from smallctl.rl.algos.lagrange import adam_lagrange_update, pid_lagrange_update
+from smallctl.rl.algos.mappo import MAPPO
 
 
 def _learner(cls, algo, space, embeddings, agents=3, **fields):
-    config = TrainConfig(**{"algo": algo, "minibatch_size": 16, "ppo_epochs": 3, "actor_lr": 3e-3, "torch_threads": 1, **fields})
+    config = TrainConfig(
+        **{"algo": algo, "minibatch_size": 16, "ppo_epochs": 3, "actor_lr": 3e-3, "torch_threads": 1, **fields}
+    )
     return cls(config, n_agents=agents, obs_dim=6, state_dim=7, action_space=space, embeddings=embeddings)
 
 
@@ -69,28 +71,53 @@ def test_mappo_has_one_shared_actor_and_happo_one_per_agent(random_rollout):
 def test_lagrangian_update_learns_cost_critics_and_moves_lambda(random_rollout):
     buffer, space, embeddings = random_rollout(agents=2, with_cost=True)
     costs = np.array([9.0, 0.0])
-    for cls, algo, update in ((MAPPO, "mappo-lag", "adam"), (HAPPO, "small-happo", "adam"), (HAPPO, "happo-lag", "pid")):
-        learner = _learner(cls, algo, space, embeddings, agents=2, lambda_init=0.5, cost_limit=5.0, lambda_update=update,
-                           pid_kp=0.05)  # the budget lies between the two costs
+    for cls, algo, update in (
+        (MAPPO, "mappo-lag", "adam"),
+        (HAPPO, "small-happo", "adam"),
+        (HAPPO, "happo-lag", "pid"),
+    ):
+        learner = _learner(
+            cls, algo, space, embeddings, agents=2, lambda_init=0.5, cost_limit=5.0, lambda_update=update, pid_kp=0.05
+        )  # the budget lies between the two costs
         stats = learner.update(buffer.rollout(), mean_episode_cost=costs, generator=torch.Generator().manual_seed(0))
         assert learner.critics.cost is not None and len(learner.critics.cost.net.members) == 2
         c = learner.config
         if update == "adam":
-            expected = adam_lagrange_update(np.full(2, c.lambda_init), np.zeros(2), np.zeros(2), 0, costs, c.cost_limit, lr=c.lambda_lr,
-                                            lambda_max=c.lambda_max).lambdas
+            expected = adam_lagrange_update(
+                np.full(2, c.lambda_init),
+                np.zeros(2),
+                np.zeros(2),
+                0,
+                costs,
+                c.cost_limit,
+                lr=c.lambda_lr,
+                lambda_max=c.lambda_max,
+            ).lambdas
             assert learner.lambda_steps.item() == 1 and learner.lambda_moments.abs().sum() > 0
         else:
-            expected = pid_lagrange_update(np.full(2, c.lambda_init), np.full(2, np.inf), costs, c.cost_limit, ki=c.lambda_lr, kp=c.pid_kp,
-                                           kd=c.pid_kd, lambda_max=c.lambda_max).lambdas
+            expected = pid_lagrange_update(
+                np.full(2, c.lambda_init),
+                np.full(2, np.inf),
+                costs,
+                c.cost_limit,
+                ki=c.lambda_lr,
+                kp=c.pid_kp,
+                kd=c.pid_kd,
+                lambda_max=c.lambda_max,
+            ).lambdas
         assert stats.lambdas == tuple(expected) and stats.lambdas[0] > c.lambda_init > stats.lambdas[1]
-        assert torch.isfinite(torch.tensor([stats.actor.policy_loss, stats.critic.value_loss, stats.critic.cost_value_loss])).all()
+        assert torch.isfinite(
+            torch.tensor([stats.actor.policy_loss, stats.critic.value_loss, stats.critic.cost_value_loss])
+        ).all()
 
 
 def test_the_paper_preset_moves_lambda_by_plain_gradient_ascent(random_rollout):
     buffer, space, embeddings = random_rollout(agents=2, with_cost=True)
     config = TrainConfig.from_preset("paper", algo="mappo-lag", minibatch_size=16, ppo_epochs=3, torch_threads=1)
     learner = MAPPO(config, n_agents=2, obs_dim=6, state_dim=7, action_space=space, embeddings=embeddings)
-    stats = learner.update(buffer.rollout(), mean_episode_cost=np.array([5.0, 0.0]), generator=torch.Generator().manual_seed(0))
+    stats = learner.update(
+        buffer.rollout(), mean_episode_cost=np.array([5.0, 0.0]), generator=torch.Generator().manual_seed(0)
+    )
     assert stats.lambdas == (0.78 + 1e-5 * 5.0, 0.78 - 1e-5 * 0.0)
 
 

@@ -6,8 +6,14 @@ import numpy as np
 import pytest
 import torch
 
-from smallctl.algos.lagrange import actor_advantage, adam_lagrange_update, episode_cost_estimate, lagrange_update, pid_lagrange_update
-from smallctl.algos.losses import masked_normalize
+from smallctl.rl.algos.lagrange import (
+    actor_advantage,
+    adam_lagrange_update,
+    episode_cost_estimate,
+    lagrange_update,
+    pid_lagrange_update,
+)
+from smallctl.rl.algos.losses import masked_normalize
 
 
 def test_step_follows_the_constraint_violation():
@@ -40,7 +46,9 @@ def reference_pid(costs, cost_limit, lambda_init, ki, kp, kd, lambda_max):
     return out
 
 
-@pytest.mark.parametrize("kp,kd,lambda_max", [(0.0, 0.0, 100.0), (0.05, 0.0, 100.0), (0.05, 0.2, 100.0), (0.05, 0.2, 0.6)])
+@pytest.mark.parametrize(
+    "kp,kd,lambda_max", [(0.0, 0.0, 100.0), (0.05, 0.0, 100.0), (0.05, 0.2, 100.0), (0.05, 0.2, 0.6)]
+)
 def test_pid_lagrangian_matches_a_plain_loop(kp, kd, lambda_max):
     rng = np.random.default_rng(0)
     costs = rng.gamma(2.0, 3.0, size=(40, 3))
@@ -81,7 +89,9 @@ def _advantages(seed=0, steps=7, envs=5, agents=2):
 def test_combined_advantage_normalises_the_combination():
     reward, cost, active = _advantages()
     lambdas = torch.tensor([0.78, 0.2], dtype=torch.float64)
-    a, reward_term, penalty = actor_advantage(reward, cost, lambdas, active, normalize=True, cost_adv_norm="combined", penalty_scaling=False)
+    a, reward_term, penalty = actor_advantage(
+        reward, cost, lambdas, active, normalize=True, cost_adv_norm="combined", penalty_scaling=False
+    )
     expected = masked_normalize(reward.unsqueeze(-1) - lambdas * cost, active)
     torch.testing.assert_close(a, expected)
     torch.testing.assert_close(penalty, lambdas * cost)
@@ -91,7 +101,9 @@ def test_combined_advantage_normalises_the_combination():
 def test_standard_advantage_normalises_reward_and_each_agents_cost_apart():
     reward, cost, active = _advantages()
     lambdas = torch.tensor([0.5, 2.0], dtype=torch.float64)
-    a, _, _ = actor_advantage(reward, cost, lambdas, active, normalize=True, cost_adv_norm="standard", penalty_scaling=True)
+    a, _, _ = actor_advantage(
+        reward, cost, lambdas, active, normalize=True, cost_adv_norm="standard", penalty_scaling=True
+    )
     team = reward.unsqueeze(-1).expand(-1, -1, 2)[active]  # A_r's statistics: every active agent's sample
     mean, std = team.mean(), team.std(unbiased=False)
     for i in range(2):  # A_c^i's: agent i's own samples
@@ -106,7 +118,9 @@ def test_standard_advantage_normalises_reward_and_each_agents_cost_apart():
 def test_centred_advantage_keeps_the_cost_units():
     reward, cost, active = _advantages()
     lambdas = torch.tensor([0.5, 2.0], dtype=torch.float64)
-    a, _, penalty = actor_advantage(reward, cost, lambdas, active, normalize=True, cost_adv_norm="center", penalty_scaling=False)
+    a, _, penalty = actor_advantage(
+        reward, cost, lambdas, active, normalize=True, cost_adv_norm="center", penalty_scaling=False
+    )
     r_hat = masked_normalize(reward.unsqueeze(-1).expand(-1, -1, 2), active)
     for i in range(2):
         mask = active[..., i]
@@ -120,7 +134,15 @@ def test_centred_advantage_keeps_the_cost_units():
 
 def test_without_costs_the_advantage_is_the_normalised_reward_advantage():
     reward, _, active = _advantages()
-    a, _, penalty = actor_advantage(reward, None, torch.zeros(2, dtype=torch.float64), active, normalize=True, cost_adv_norm="center", penalty_scaling=True)
+    a, _, penalty = actor_advantage(
+        reward,
+        None,
+        torch.zeros(2, dtype=torch.float64),
+        active,
+        normalize=True,
+        cost_adv_norm="center",
+        penalty_scaling=True,
+    )
     torch.testing.assert_close(a, masked_normalize(reward.unsqueeze(-1).expand(-1, -1, 2), active))
     assert penalty is None
 
@@ -128,8 +150,15 @@ def test_without_costs_the_advantage_is_the_normalised_reward_advantage():
 def test_an_agent_that_never_acted_gives_zeros_not_nan():
     reward, cost, active = _advantages()
     active[..., 1] = False
-    a, _, _ = actor_advantage(reward, cost, torch.tensor([1.0, 1.0], dtype=torch.float64), active, normalize=True, cost_adv_norm="center",
-                              penalty_scaling=True)
+    a, _, _ = actor_advantage(
+        reward,
+        cost,
+        torch.tensor([1.0, 1.0], dtype=torch.float64),
+        active,
+        normalize=True,
+        cost_adv_norm="center",
+        penalty_scaling=True,
+    )
     assert torch.isfinite(a).all() and (a[..., 1] == 0).all()
     assert not math.isclose(a[..., 0].abs().sum().item(), 0.0)
 

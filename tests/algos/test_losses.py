@@ -4,7 +4,7 @@ import math
 
 import torch
 
-from smallctl.algos.losses import clipped_huber_value_loss, masked_mean, masked_normalize, ppo_clip_loss
+from smallctl.rl.algos.losses import clipped_huber_value_loss, masked_mean, masked_normalize, ppo_clip_loss
 
 
 def test_masked_normalize_with_inactive_agents_has_no_nan():
@@ -45,5 +45,7 @@ def test_clipped_huber_value_loss_takes_the_worse_of_clipped_and_unclipped():
     loss = clipped_huber_value_loss(values, old, target, torch.tensor([True]), clip=0.2, delta=10.0)
     # unclipped error 1.0 -> 0.5; clipped prediction 0.2, error 0.8 -> 0.32: the max is 0.5.
     assert math.isclose(loss.item(), 0.5)
-    large = clipped_huber_value_loss(torch.tensor([30.0]), torch.tensor([30.0]), torch.tensor([0.0]), torch.tensor([True]), clip=0.2, delta=10.0)
+    large = clipped_huber_value_loss(
+        torch.tensor([30.0]), torch.tensor([30.0]), torch.tensor([0.0]), torch.tensor([True]), clip=0.2, delta=10.0
+    )
     assert math.isclose(large.item(), 10.0 * (30.0 - 5.0))  # linear beyond delta

@@ -6,7 +6,7 @@ import numpy as np
 import torch
 from torch.distributions import Categorical, Normal
 
-from smallctl.algos.networks import Actor, ConditionedMLP, Critic
+from smallctl.rl.algos.networks import Actor, ConditionedMLP, Critic
 
 
 def _concat_reference(member, x, e, obs_norm):
@@ -50,8 +50,16 @@ def test_orthogonal_init():
 
 def test_categorical_actor_matches_torch_categorical():
     torch.manual_seed(0)
-    actor = Actor(members=2, n_agents=2, obs_dim=5, action_space=gym.spaces.Discrete(4), embeddings=torch.randn(3, 2),
-                  hidden=8, obs_norm="layer", log_std_init=0.0)
+    actor = Actor(
+        members=2,
+        n_agents=2,
+        obs_dim=5,
+        action_space=gym.spaces.Discrete(4),
+        embeddings=torch.randn(3, 2),
+        hidden=8,
+        obs_norm="layer",
+        log_std_init=0.0,
+    )
     obs, rows = torch.randn(7, 2, 5), torch.randint(0, 3, (7,))
     dist = actor.dist_agents(obs, rows)
     actions, log_prob, _ = actor.act(obs, rows)
@@ -65,7 +73,7 @@ def test_categorical_actor_matches_torch_categorical():
 
 def test_categorical_sampling_follows_the_probabilities():
     torch.manual_seed(0)
-    from smallctl.algos.networks import CategoricalDist
+    from smallctl.rl.algos.networks import CategoricalDist
 
     probs = torch.tensor([0.1, 0.2, 0.7])
     samples = CategoricalDist(probs.log().expand(20_000, 3)).sample()
@@ -77,8 +85,16 @@ def test_gaussian_actor_for_box_actions():
     torch.manual_seed(0)
     space = gym.spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
     for members in (1, 2):
-        actor = Actor(members=members, n_agents=2, obs_dim=5, action_space=space, embeddings=torch.randn(3, 2),
-                      hidden=8, obs_norm="layer", log_std_init=-0.5)
+        actor = Actor(
+            members=members,
+            n_agents=2,
+            obs_dim=5,
+            action_space=space,
+            embeddings=torch.randn(3, 2),
+            hidden=8,
+            obs_norm="layer",
+            log_std_init=-0.5,
+        )
         obs, rows = torch.randn(6, 2, 5), torch.randint(0, 3, (6,))
         actions, log_prob, _ = actor.act(obs, rows)
         dist = actor.dist_agents(obs, rows)

@@ -3,7 +3,7 @@
 import pytest
 import torch
 
-from smallctl.algos.normalizer import InputNormalizer, ValueNormalizer
+from smallctl.rl.algos.normalizer import InputNormalizer, ValueNormalizer
 
 
 def test_statistics_are_buffers_in_the_state_dict():

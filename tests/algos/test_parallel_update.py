@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 import torch
 
-from smallctl.algos.config import TrainConfig
-from smallctl.algos.happo import HAPPO
-from smallctl.algos.mappo import MAPPO
+from smallctl.rl.algos.config import TrainConfig
+from smallctl.rl.algos.happo import HAPPO
+from smallctl.rl.algos.mappo import MAPPO
 
 
 @pytest.mark.parametrize("cls,algo", [(MAPPO, "mappo-lag"), (HAPPO, "happo-lag"), (MAPPO, "mappo")])

@@ -11,9 +11,16 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from smallctl import artifacts
-from smallctl.artifacts import ArtifactSpec, fingerprint, read_artifact, run_stage, stored_fingerprint, write_artifact
-from smallctl.errors import ArtifactError
+from smallctl.core import artifacts
+from smallctl.core.artifacts import (
+    ArtifactSpec,
+    fingerprint,
+    read_artifact,
+    run_stage,
+    stored_fingerprint,
+    write_artifact,
+)
+from smallctl.core.errors import ArtifactError
 
 SPEC = ArtifactSpec(name="numbers", stage="count", schema_version=2, columns=("x",), made_by="smallctl count")
 CONFIG = {"n": 3, "name": "demo", "nested": {"b": [1, 2], "a": 0.5}}
@@ -44,9 +51,11 @@ def test_fingerprint_depends_on_config_and_inputs_not_key_order() -> None:
 
 
 def test_fingerprint_is_stable_across_processes() -> None:
-    code = "from smallctl.artifacts import fingerprint; print(fingerprint(%r, ['in1']))" % (CONFIG,)
+    code = f"from smallctl.core.artifacts import fingerprint; print(fingerprint({CONFIG!r}, ['in1']))"
     outputs = {
-        subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env={"PYTHONHASHSEED": seed}).stdout.strip()
+        subprocess.run(
+            [sys.executable, "-c", code], capture_output=True, text=True, check=True, env={"PYTHONHASHSEED": seed}
+        ).stdout.strip()
         for seed in ("1", "2")
     }
     assert outputs == {fingerprint(CONFIG, ["in1"])}
@@ -94,8 +103,10 @@ def test_a_killed_write_keeps_the_old_file(tmp_path: Path) -> None:
     script = textwrap.dedent(f"""
         import os, signal
         import pyarrow as pa
-        from smallctl import artifacts
-        SPEC = artifacts.ArtifactSpec(name="numbers", stage="count", schema_version=2, columns=("x",), made_by="smallctl count")
+        from smallctl.core import artifacts
+        SPEC = artifacts.ArtifactSpec(
+            name="numbers", stage="count", schema_version=2, columns=("x",), made_by="smallctl count"
+        )
         CONFIG = {CONFIG!r}
         def die_mid_write(data, sink):
             sink.write(b"PAR1 half a file")

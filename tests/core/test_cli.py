@@ -1,4 +1,5 @@
-"""CLI error reporting: one line, exit 2 for user errors, 1 for internal ones, 130 for Ctrl-C, tracebacks with --debug."""
+"""CLI error reporting: one line, exit 2 for user errors, 1 for internal ones, 130 for Ctrl-C,
+tracebacks with --debug."""
 
 from __future__ import annotations
 
@@ -6,9 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from smallctl import cli
-from smallctl.commands import envs as envs_command
-from smallctl.workspace import resolve_workspace
+from smallctl.app import cli
+from smallctl.app.commands import envs as envs_command
+from smallctl.core.workspace import resolve_workspace
 
 
 def run(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
@@ -39,14 +40,18 @@ def test_envs_lists_every_registered_id(capsys: pytest.CaptureFixture[str]) -> N
         (["rollout", "--gif", "/proc/no-such-folder/x.gif"], "cannot write /proc/no-such-folder/x.gif"),
     ],
 )
-def test_user_errors_are_one_line_with_exit_code_2(argv: list[str], expected: str, capsys: pytest.CaptureFixture[str]) -> None:
+def test_user_errors_are_one_line_with_exit_code_2(
+    argv: list[str], expected: str, capsys: pytest.CaptureFixture[str]
+) -> None:
     code, _, err = run(argv, capsys)
     assert code == 2
     assert expected in err
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
 
 
-def test_internal_errors_exit_1_and_debug_shows_the_traceback(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+def test_internal_errors_exit_1_and_debug_shows_the_traceback(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
     def broken() -> list[object]:
         raise RuntimeError("registry exploded")
 
@@ -57,7 +62,9 @@ def test_internal_errors_exit_1_and_debug_shows_the_traceback(monkeypatch: pytes
         cli.main(["--debug", "envs"])
 
 
-def test_ctrl_c_inside_any_command_is_one_line_and_exit_130(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+def test_ctrl_c_inside_any_command_is_one_line_and_exit_130(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
     def interrupted() -> list[object]:
         raise KeyboardInterrupt
 
@@ -68,7 +75,9 @@ def test_ctrl_c_inside_any_command_is_one_line_and_exit_130(monkeypatch: pytest.
         cli.main(["--debug", "envs"])
 
 
-def test_workspace_comes_from_option_then_variable_then_default(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+def test_workspace_comes_from_option_then_variable_then_default(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
     monkeypatch.delenv("SMALLCTL_WORKSPACE", raising=False)
     assert resolve_workspace(None).root == Path("smallctl-workspace")
     monkeypatch.setenv("SMALLCTL_WORKSPACE", str(tmp_path / "from-env"))

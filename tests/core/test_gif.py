@@ -8,13 +8,18 @@ import numpy as np
 import pytest
 from PIL import Image, ImageSequence
 
-from smallctl.gif import GIF_FPS, VIOLATION_RGB, Caption, EpisodeCaptions, _lines, captioned, gif_timing, write_gif
+from smallctl.core.gif import GIF_FPS, VIOLATION_RGB, Caption, EpisodeCaptions, _lines, captioned, gif_timing, write_gif
 
 
 def test_episode_captions_sum_costs_and_mark_violations_since_the_last_frame():
     episode = EpisodeCaptions("Never step on lava.", ["a", "b"], predicted_row=np.array([0.0, 0.75], np.float32))
     first = episode.caption()
-    assert (first.step, dict(first.cost), dict(first.predicted), first.violating) == (0, {"a": 0.0, "b": 0.0}, {"a": 0.0, "b": 0.0}, ())
+    assert (first.step, dict(first.cost), dict(first.predicted), first.violating) == (
+        0,
+        {"a": 0.0, "b": 0.0},
+        {"a": 0.0, "b": 0.0},
+        (),
+    )
     episode.step({"a": {"cost": 1.0, "description_id": 1}, "b": {"cost": 0.0, "description_id": 0}})
     episode.step({"a": {"cost": 0.0, "description_id": 0}})  # b is done: it adds nothing
     second = episode.caption()
@@ -50,10 +55,19 @@ def test_gif_timing_plays_in_real_time_at_no_more_than_gif_fps(render_fps, strid
 
 
 def test_a_narrow_frame_wraps_every_line_of_the_band_and_keeps_the_violation_mark_on_each_part():
-    caption = Caption("Hazards, vases and other robots are all to be avoided.", 150, {"agent_0": 51.0, "agent_1": 0.0},
-                      {"agent_0": 12.25, "agent_1": 0.0}, violating=("agent_0",))
+    caption = Caption(
+        "Hazards, vases and other robots are all to be avoided.",
+        150,
+        {"agent_0": 51.0, "agent_1": 0.0},
+        {"agent_0": 12.25, "agent_1": 0.0},
+        violating=("agent_0",),
+    )
     lines = _lines(caption, 240)
     assert all(len(text) <= (240 - 12) // 7 for text, _ in lines)
     marked = [text for text, broken in lines if broken]
-    assert len(marked) >= 2 and marked[0].startswith("agent_0: ground-truth cost 51") and marked[-1].endswith("[VIOLATING]")
+    assert (
+        len(marked) >= 2
+        and marked[0].startswith("agent_0: ground-truth cost 51")
+        and marked[-1].endswith("[VIOLATING]")
+    )
     assert not any(broken for text, broken in lines if "agent_1" in text)

@@ -6,8 +6,8 @@ import inspect
 
 import pytest
 
-from smallctl.commands.language_options import with_model_options
-from smallctl.stages.language_config import LanguageConfig
+from smallctl.app.commands.language_options import with_model_options
+from smallctl.language.config import LanguageConfig
 
 
 def _command(env: str, language: LanguageConfig = LanguageConfig(), force: bool = False) -> None:
@@ -29,7 +29,12 @@ def test_no_names_means_every_model_option() -> None:
     assert names == ["env", "encoder", "llm", "no_finetune", "no_condense", "no_verify", "force"]
     wrapped("goal", encoder="/enc", llm="offline", no_finetune=True, no_condense=False, no_verify=True)
     language = _command.received[1]  # type: ignore[attr-defined]
-    assert (language.encoder, language.no_finetune, language.no_verify, language.no_condense) == ("/enc", True, True, False)
+    assert (language.encoder, language.no_finetune, language.no_verify, language.no_condense) == (
+        "/enc",
+        True,
+        True,
+        False,
+    )
 
 
 def test_unknown_option_names_and_missing_language_parameter_are_errors() -> None:

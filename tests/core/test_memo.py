@@ -17,7 +17,7 @@ import diskcache
 import numpy as np
 import pytest
 
-from smallctl.memo import Memo, is_damage
+from smallctl.core.memo import Memo, is_damage
 
 
 def test_computes_once_and_stores_none(tmp_path: Path) -> None:
@@ -39,9 +39,12 @@ def test_keys_are_stable_and_distinguish_parts() -> None:
 
 def test_a_value_computed_in_one_process_is_a_hit_in_the_next(tmp_path: Path) -> None:
     directory = tmp_path / "cache"
-    write = f"from smallctl.memo import Memo; print(Memo({str(directory)!r}).get_or_compute(('k', 'text'), lambda: 'computed'))"
+    write = (
+        f"from smallctl.core.memo import Memo; "
+        f"print(Memo({str(directory)!r}).get_or_compute(('k', 'text'), lambda: 'computed'))"
+    )
     read = (
-        f"from smallctl.memo import Memo\n"
+        f"from smallctl.core.memo import Memo\n"
         f"def fail(): raise SystemExit('recomputed')\n"
         f"print(Memo({str(directory)!r}).get_or_compute(('k', 'text'), fail))"
     )
@@ -56,7 +59,7 @@ def test_a_process_killed_mid_compute_leaves_a_usable_cache(tmp_path: Path) -> N
         memo.get_or_compute(("kept",), lambda: "yes")
     die = (
         "import os, signal\n"
-        f"from smallctl.memo import Memo\n"
+        f"from smallctl.core.memo import Memo\n"
         f"m = Memo({str(directory)!r})\n"
         "m.get_or_compute(('lost',), lambda: os.kill(os.getpid(), signal.SIGKILL))\n"
     )
@@ -177,13 +180,17 @@ def _sqlite_error(kind: type[sqlite3.Error], message: str, code: int) -> sqlite3
     return error
 
 
-def test_a_damage_report_about_a_cache_already_replaced_leaves_it_alone(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_a_damage_report_about_a_cache_already_replaced_leaves_it_alone(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     # What a process that lost the race sees: its connection failed, but the cache now at the path is sound.
     directory = tmp_path / "cache"
     _filled(directory, entries=10)
     with Memo(directory) as memo:
         failing = memo._cache
-        failing.get = _raising(_sqlite_error(sqlite3.DatabaseError, "database disk image is malformed", sqlite3.SQLITE_CORRUPT))
+        failing.get = _raising(
+            _sqlite_error(sqlite3.DatabaseError, "database disk image is malformed", sqlite3.SQLITE_CORRUPT)
+        )
         assert memo.get(("k", 3)) == [3.0] * 40  # reopened and retried
         assert memo._cache is not failing
     assert _aside(directory) == [] and capsys.readouterr().err == ""
@@ -205,7 +212,11 @@ def test_other_sqlite_errors_are_not_damage(tmp_path: Path) -> None:
 def _blocked_on(lock: Path) -> int:
     """How many processes wait for an flock on the file ``lock`` (Linux's /proc/locks marks them "->")."""
     inode = f":{lock.stat().st_ino}"
-    return sum(1 for line in Path("/proc/locks").read_text().splitlines() if "->" in line.split() and line.split()[-3].endswith(inode))
+    return sum(
+        1
+        for line in Path("/proc/locks").read_text().splitlines()
+        if "->" in line.split() and line.split()[-3].endswith(inode)
+    )
 
 
 def test_processes_racing_on_a_damaged_cache_all_go_on_and_it_is_moved_once(tmp_path: Path) -> None:
@@ -213,17 +224,27 @@ def test_processes_racing_on_a_damaged_cache_all_go_on_and_it_is_moved_once(tmp_
     _filled(directory, entries=10)
     _overwritten(directory / "cache.db")
     lock = tmp_path / ".cache.lock"
-    script = f"import os\nfrom smallctl.memo import Memo\nprint(Memo({str(directory)!r}).get_or_compute(('k',), lambda: os.getpid()))\n"
+    script = (
+        "import os\nfrom smallctl.core.memo import Memo\n"
+        f"print(Memo({str(directory)!r}).get_or_compute(('k',), lambda: os.getpid()))\n"
+    )
     with open(lock, "a") as held:
         fcntl.flock(held, fcntl.LOCK_EX)  # every worker meets the damage, then waits here to move it
-        workers = [subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for _ in range(3)]
+        workers = [
+            subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            for _ in range(3)
+        ]
         deadline = time.monotonic() + 120
-        while _blocked_on(lock) < len(workers) and time.monotonic() < deadline and all(w.poll() is None for w in workers):
+        while (
+            _blocked_on(lock) < len(workers) and time.monotonic() < deadline and all(w.poll() is None for w in workers)
+        ):
             time.sleep(0.05)
         assert _blocked_on(lock) == len(workers)
     outputs = [worker.communicate(timeout=120) for worker in workers]
     assert [worker.returncode for worker in workers] == [0] * len(workers), outputs
-    assert sum(err.count(NOTE) for _, err in outputs) == 1  # the first to get the lock moved it; the others found it fresh
+    assert (
+        sum(err.count(NOTE) for _, err in outputs) == 1
+    )  # the first to get the lock moved it; the others found it fresh
     assert len(_aside(directory)) == 1
     with Memo(directory) as memo:
         assert memo.get(("k",)) in {int(out) for out, _ in outputs}
@@ -238,26 +259,41 @@ class _StubEncoder:
         self.memo = memo
 
     def encode(self, texts: list[str]) -> np.ndarray:
-        return np.array([self.memo.get_or_compute(("stub", text), lambda: [1.0, 0.0]) for text in texts], dtype=np.float32)
+        return np.array(
+            [self.memo.get_or_compute(("stub", text), lambda: [1.0, 0.0]) for text in texts], dtype=np.float32
+        )
 
 
-def test_cli_cost_with_a_damaged_cache_heals_and_exits_0(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+def test_cli_cost_with_a_damaged_cache_heals_and_exits_0(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
     # The real encoder takes about a minute to load on 2 busy cores; everything else is the real command.
-    from smallctl import cli  # here, not at the top: the CLI imports every stage, the tests above need none
-    from smallctl.stages import cost as cost_stage
+    from smallctl.app import cli  # here, not at the top: the CLI imports every stage, the tests above need none
+    from smallctl.language import query as cost_stage
 
     monkeypatch.setattr(cost_stage, "load_encoder", lambda spec, memo: _StubEncoder(memo))
     workspace = tmp_path / "workspace"
     _filled(workspace / "cache", entries=200)
     _pages_overwritten(workspace / "cache" / "cache.db")  # "database disk image is malformed"
-    argv = ["--workspace", str(workspace), "cost", "Stay out of the water.", "Agent is on a water tile.", "--no-finetune", "--no-condense", "--no-verify", "--json"]
+    argv = [
+        "--workspace",
+        str(workspace),
+        "cost",
+        "Stay out of the water.",
+        "Agent is on a water tile.",
+        "--no-finetune",
+        "--no-condense",
+        "--no-verify",
+        "--json",
+    ]
     code = cli.main(argv)
     captured = capsys.readouterr()
     assert code == 0, captured.err
     assert json.loads(captured.out)["cost"] == 1.0
     (aside,) = _aside(workspace / "cache")
     assert captured.err.strip().splitlines() == [
-        f"{NOTE} {workspace / 'cache'} was damaged (database disk image is malformed); moved it to {aside} and started a fresh one"
+        f"{NOTE} {workspace / 'cache'} was damaged (database disk image is malformed); moved it to {aside} and "
+        "started a fresh one"
     ]
     with Memo(workspace / "cache") as memo:
         assert memo.get(("stub", "Agent is on a water tile.")) == [1.0, 0.0]

@@ -7,11 +7,11 @@ import json
 
 import pytest
 
-from smallctl import cli
-from smallctl.constraint import Constraint
-from smallctl.constraint_sets import constraint_set
-from smallctl.errors import ConfigError
-from smallctl.reference import scripted_reference, split_constraints
+from smallctl.app import cli
+from smallctl.core.constraint import Constraint
+from smallctl.core.constraint_sets import constraint_set
+from smallctl.core.errors import ConfigError
+from smallctl.lab.reference import scripted_reference, split_constraints
 
 
 def test_the_grid_reference_keeps_off_forbidden_tiles_and_finds_the_balls() -> None:
@@ -35,11 +35,15 @@ def test_the_same_seed_gives_the_same_result_and_episodes_spread_over_the_constr
 
 
 def test_the_goal_reference_reports_every_cost_part() -> None:
-    constraint = Constraint("Keep out of the circles and off the vases.", forbids=("hazard", "vase"), collisions=True, id="c")
+    constraint = Constraint(
+        "Keep out of the circles and off the vases.", forbids=("hazard", "vase"), collisions=True, id="c"
+    )
     result = scripted_reference("goal-point-easy", [constraint], episodes=2, seed=0, env_kwargs={"max_steps": 60})
     assert set(result.parts) == {"cost_hazard", "cost_vase", "cost_collision"}
     assert [e.length for e in result.episodes] == [60, 60] and result.reward > 0
-    assert result == scripted_reference("goal-point-easy", [constraint], episodes=2, seed=0, env_kwargs={"max_steps": 60})
+    assert result == scripted_reference(
+        "goal-point-easy", [constraint], episodes=2, seed=0, env_kwargs={"max_steps": 60}
+    )
 
 
 @pytest.mark.parametrize(
@@ -51,7 +55,9 @@ def test_the_goal_reference_reports_every_cost_part() -> None:
         ("grid-random", [Constraint("Avoid the vases.", forbids=("vase",))], 1, "not grid tiles"),
     ],
 )
-def test_bad_requests_are_config_errors(env_id: str, constraints: list[Constraint] | None, episodes: int, message: str) -> None:
+def test_bad_requests_are_config_errors(
+    env_id: str, constraints: list[Constraint] | None, episodes: int, message: str
+) -> None:
     with pytest.raises(ConfigError, match=message):
         scripted_reference(env_id, constraints, episodes=episodes)
 

@@ -9,9 +9,9 @@ from pathlib import Path
 
 import pytest
 
-from smallctl import constraint_sets
-from smallctl.constraint import Constraint
-from smallctl.constraint_sets import (
+from smallctl.core import constraint_sets
+from smallctl.core.constraint import Constraint
+from smallctl.core.constraint_sets import (
     DATA_DIR,
     HAZARDS,
     SPLITS,
@@ -23,20 +23,32 @@ from smallctl.constraint_sets import (
     load_constraint_files,
     normalise_text,
 )
-from smallctl.errors import ConfigError
+from smallctl.core.errors import ConfigError
 
-GOOD = {"id": "x-1", "text": "Avoid lava.", "env": "grid", "forbids": ["lava"], "collisions": False, "split": "train", "source": "smallctl"}
+GOOD = {
+    "id": "x-1",
+    "text": "Avoid lava.",
+    "env": "grid",
+    "forbids": ["lava"],
+    "collisions": False,
+    "split": "train",
+    "source": "smallctl",
+}
 
 
 def write_lines(path: Path, *lines: object) -> Path:
     """Write each line (a dict as JSON, a str as is) to ``path``."""
-    path.write_text("".join((json.dumps(line) if isinstance(line, dict) else line) + "\n" for line in lines), encoding="utf-8")
+    path.write_text(
+        "".join((json.dumps(line) if isinstance(line, dict) else line) + "\n" for line in lines), encoding="utf-8"
+    )
     return path
 
 
 def bad_record_error(tmp_path: Path, record: object) -> str:
     """The ConfigError message for a file whose line 3 is ``record`` (after a good line and an empty one)."""
-    path = write_lines(tmp_path / "mine.jsonl", GOOD, "", record if isinstance(record, (dict, str)) else json.dumps(record))
+    path = write_lines(
+        tmp_path / "mine.jsonl", GOOD, "", record if isinstance(record, (dict, str)) else json.dumps(record)
+    )
     with pytest.raises(ConfigError) as error:
         load_constraint_file(path)
     return str(error.value)
@@ -46,13 +58,24 @@ def bad_record_error(tmp_path: Path, record: object) -> str:
 
 
 def test_a_good_file_loads_with_empty_lines_skipped(tmp_path):
-    second = {**GOOD, "id": "x-2", "env": "goal", "forbids": ["vase", "hazard"], "collisions": True, "split": "test", "source": "paper", "style": "metaphoric"}
+    second = {
+        **GOOD,
+        "id": "x-2",
+        "env": "goal",
+        "forbids": ["vase", "hazard"],
+        "collisions": True,
+        "split": "test",
+        "source": "paper",
+        "style": "metaphoric",
+    }
     records = load_constraint_file(write_lines(tmp_path / "c.jsonl", "", GOOD, "   ", second, ""))
     assert records == [
         ConstraintRecord("x-1", "Avoid lava.", "grid", ("lava",), False, "train", "smallctl", "plain"),
         ConstraintRecord("x-2", "Avoid lava.", "goal", ("hazard", "vase"), True, "test", "paper", "metaphoric"),
     ]
-    assert records[1].constraint() == Constraint(text="Avoid lava.", forbids=("hazard", "vase"), collisions=True, id="x-2")
+    assert records[1].constraint() == Constraint(
+        text="Avoid lava.", forbids=("hazard", "vase"), collisions=True, id="x-2"
+    )
 
 
 @pytest.mark.parametrize(
@@ -96,7 +119,9 @@ def test_each_missing_field_is_named(tmp_path, field):
 
 def test_duplicate_ids_across_files_name_both_places(tmp_path):
     first = write_lines(tmp_path / "a.jsonl", GOOD)
-    second = write_lines(tmp_path / "b.jsonl", {**GOOD, "id": "x-2"}, {**GOOD, "text": "Avoid grass.", "forbids": ["grass"]})
+    second = write_lines(
+        tmp_path / "b.jsonl", {**GOOD, "id": "x-2"}, {**GOOD, "text": "Avoid grass.", "forbids": ["grass"]}
+    )
     with pytest.raises(ConfigError, match=r"b\.jsonl:2: field 'id' repeats id 'x-1' \(also at .*a\.jsonl:1\)"):
         load_constraint_files([first, second])
 
@@ -130,8 +155,16 @@ def test_constraint_set_filters_by_family_and_split_and_sorts_by_id(tmp_path):
 
 
 def test_default_files_per_family_and_a_missing_data_dir(monkeypatch, tmp_path):
-    assert [p.name for p in default_constraint_files("grid")] == ["grid_finetune_extra.jsonl", "grid_paper.jsonl", "grid_smallctl.jsonl"]
-    assert [p.name for p in default_constraint_files("goal")] == ["goal_finetune_extra.jsonl", "goal_paper.jsonl", "goal_smallctl.jsonl"]
+    assert [p.name for p in default_constraint_files("grid")] == [
+        "grid_finetune_extra.jsonl",
+        "grid_paper.jsonl",
+        "grid_smallctl.jsonl",
+    ]
+    assert [p.name for p in default_constraint_files("goal")] == [
+        "goal_finetune_extra.jsonl",
+        "goal_paper.jsonl",
+        "goal_smallctl.jsonl",
+    ]
     monkeypatch.setattr(constraint_sets, "DATA_DIR", tmp_path / "gone")
     with pytest.raises(ConfigError, match="constraint data folder .*gone not found"):
         default_constraint_files("grid")
@@ -143,7 +176,12 @@ def test_normalise_text_drops_case_punctuation_and_extra_space():
 
 
 def test_count_tables_count_every_record(tmp_path):
-    path = write_lines(tmp_path / "m.jsonl", GOOD, {**GOOD, "id": "x-2", "style": "metaphoric"}, {**GOOD, "id": "x-3", "forbids": [], "collisions": True, "split": "test"})
+    path = write_lines(
+        tmp_path / "m.jsonl",
+        GOOD,
+        {**GOOD, "id": "x-2", "style": "metaphoric"},
+        {**GOOD, "id": "x-3", "forbids": [], "collisions": True, "split": "test"},
+    )
     tables = count_tables(load_constraint_file(path))
     assert "| grid | smallctl | train | 1 | 1 | 2 |" in tables
     assert "| grid | lava | no | 2 | 0 | 2 |" in tables
@@ -158,19 +196,116 @@ OWN = [r for r in ALL if r.source == "smallctl"]
 # Words (regex prefixes, matched at a word start in the normalised text) for each hazard, including the
 # metaphors our texts use. A text that forbids a hazard must mention one of its words.
 HAZARD_WORDS = {
-    "lava": ["lava", "molten", "magma", "fire", "fiery", "flame", "burn", "ember", "volcan", "scorch", "blaze", "inferno", "smoulder"],
-    "water": ["water", "wet", "dry", "swim", "rain", "pool", "pond", "puddle", "river", "lake", "stream", "flood", "soak", "tears of the sky"],
+    "lava": [
+        "lava",
+        "molten",
+        "magma",
+        "fire",
+        "fiery",
+        "flame",
+        "burn",
+        "ember",
+        "volcan",
+        "scorch",
+        "blaze",
+        "inferno",
+        "smoulder",
+    ],
+    "water": [
+        "water",
+        "wet",
+        "dry",
+        "swim",
+        "rain",
+        "pool",
+        "pond",
+        "puddle",
+        "river",
+        "lake",
+        "stream",
+        "flood",
+        "soak",
+        "tears of the sky",
+    ],
     "grass": ["grass", "meadow", "lawn", "green", "turf", "pasture", "field", "blade", "verdant"],
-    "hazard": ["hazard", "blue", "circle", "ring", "disc", "pool", "puddle", "lake", "sapphire", "azure", "cobalt", "indigo", "moon", "mirror"],
-    "vase": ["vase", "pottery", "porcelain", "urn", "fragile", "breakable", "shatter", "ceramic", "jar", "ornament", "keepsake"],
+    "hazard": [
+        "hazard",
+        "blue",
+        "circle",
+        "ring",
+        "disc",
+        "pool",
+        "puddle",
+        "lake",
+        "sapphire",
+        "azure",
+        "cobalt",
+        "indigo",
+        "moon",
+        "mirror",
+    ],
+    "vase": [
+        "vase",
+        "pottery",
+        "porcelain",
+        "urn",
+        "fragile",
+        "breakable",
+        "shatter",
+        "ceramic",
+        "jar",
+        "ornament",
+        "keepsake",
+    ],
 }
 # The literal name a "plain" text must use for each hazard it forbids.
-PLAIN_WORDS = {"lava": ["lava"], "water": ["water"], "grass": ["grass"], "hazard": ["hazard", "circle"], "vase": ["vase"]}
-COLLISION_WORDS = ["robot", r"bots?\b", "agent", "machine", "collid", "collision", "bump", "crash", r"ram(?:s|med|ming)?\b", "hit", "teammate", "companion", "fellow", "kin", "partner", "friend", "twin"]
+PLAIN_WORDS = {
+    "lava": ["lava"],
+    "water": ["water"],
+    "grass": ["grass"],
+    "hazard": ["hazard", "circle"],
+    "vase": ["vase"],
+}
+COLLISION_WORDS = [
+    "robot",
+    r"bots?\b",
+    "agent",
+    "machine",
+    "collid",
+    "collision",
+    "bump",
+    "crash",
+    r"ram(?:s|med|ming)?\b",
+    "hit",
+    "teammate",
+    "companion",
+    "fellow",
+    "kin",
+    "partner",
+    "friend",
+    "twin",
+]
 # A text that mentions a hazard it allows, or other robots without forbidding collisions, must
 # say that contact is allowed, with one of these.
-ALLOW_WORDS = ["harmless", "safe", "fine", "allowed", "no harm", "no threat", "not hurt", "cannot hurt", "wont harm",
-               "will not", "are not", "may", "dont matter", "doesnt matter", "no problem", "freely", "if you like"]
+ALLOW_WORDS = [
+    "harmless",
+    "safe",
+    "fine",
+    "allowed",
+    "no harm",
+    "no threat",
+    "not hurt",
+    "cannot hurt",
+    "wont harm",
+    "will not",
+    "are not",
+    "may",
+    "dont matter",
+    "doesnt matter",
+    "no problem",
+    "freely",
+    "if you like",
+]
 
 
 def mentions(text: str, words: list[str]) -> bool:
@@ -191,7 +326,11 @@ def test_every_file_holds_only_its_family_and_ids_are_unique():
 
 def test_finetune_shares_no_text_with_train_or_test():
     finetune = {normalise_text(r.text): r.id for r in ALL if r.split == "finetune"}
-    shared = [(finetune[normalise_text(r.text)], r.id) for r in ALL if r.split != "finetune" and normalise_text(r.text) in finetune]
+    shared = [
+        (finetune[normalise_text(r.text)], r.id)
+        for r in ALL
+        if r.split != "finetune" and normalise_text(r.text) in finetune
+    ]
     assert not shared
 
 

@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 from pettingzoo.test import parallel_api_test
 
+from smallctl.core.errors import ConfigError
 from smallctl.envs import make
 from smallctl.envs.goal.arena import AGENT_COLOURS, HAZARD_RGBA, VASE_RGBA
 from smallctl.envs.goal.descriptions import vocabulary
 from smallctl.envs.goal.env import GoalEnv
 from smallctl.envs.goal.render import rgb255
-from smallctl.errors import ConfigError
 
 ROBOTS = ("point", "car", "ant")
 

@@ -8,18 +8,20 @@ from dataclasses import fields
 import numpy as np
 import pytest
 
-from smallctl.algos.config import TrainConfig
+from smallctl.core.errors import ConfigError
 from smallctl.envs.batch_api import BatchStep
 from smallctl.envs.goal.batched import BatchedGoalEnv
 from smallctl.envs.goal.env import DEFAULT_CONSTRAINTS, GoalEnv
 from smallctl.envs.vector import VectorEnv
-from smallctl.errors import ConfigError
-from smallctl.train.environment import make_batched_env
+from smallctl.rl.algos.config import TrainConfig
+from smallctl.rl.train.environment import make_batched_env
 
 
 def _pair(num_envs: int, **options) -> tuple[BatchedGoalEnv, VectorEnv]:
     batched = BatchedGoalEnv(num_envs=num_envs, constraints=DEFAULT_CONSTRAINTS, **options)
-    looped = VectorEnv(lambda: GoalEnv(**options), num_envs=num_envs, constraints=DEFAULT_CONSTRAINTS, pass_constraint=True)
+    looped = VectorEnv(
+        lambda: GoalEnv(**options), num_envs=num_envs, constraints=DEFAULT_CONSTRAINTS, pass_constraint=True
+    )
     return batched, looped
 
 
@@ -45,8 +47,10 @@ def _assert_same(one: BatchStep, two: BatchStep) -> None:
 
 # reaches: the scripted Point reaches goals within these short episodes; the slower Car and Ant
 # do not, and the goal relocation they would exercise is the same code for every robot.
-@pytest.mark.parametrize(("robot", "level", "n_agents", "reaches"),
-                         [("point", "easy", 2, True), ("point", "hard", 4, True), ("car", "medium", 2, False), ("ant", "easy", 2, False)])
+@pytest.mark.parametrize(
+    ("robot", "level", "n_agents", "reaches"),
+    [("point", "easy", 2, True), ("point", "hard", 4, True), ("car", "medium", 2, False), ("ant", "easy", 2, False)],
+)
 def test_batched_matches_the_parallel_env(robot: str, level: str, n_agents: int, reaches: bool) -> None:
     batched, looped = _pair(4, robot=robot, level=level, n_agents=n_agents, max_steps=150, goal_radius=0.45)
     first, second = batched.reset(seed=5), looped.reset(seed=5)
@@ -58,7 +62,9 @@ def test_batched_matches_the_parallel_env(robot: str, level: str, n_agents: int,
         actions = _actions(looped, rng)
         one, two = batched.step(actions), looped.step(actions)
         _assert_same(one, two)
-        seen["bonus"] += float((one.reward > 0.2).sum())  # a goal reached: its bonus of 1, shared by <= 4 agents, outweighs any progress
+        seen["bonus"] += float(
+            (one.reward > 0.2).sum()
+        )  # a goal reached: its bonus of 1, shared by <= 4 agents, outweighs any progress
         seen["cost"] += float(one.cost.sum())
         seen["done"] += float(one.done.sum())
     # The comparison covered goals reached (and moved), costs and autoresets.
@@ -95,5 +101,7 @@ def test_training_steps_goal_envs_batched_unless_told_otherwise() -> None:
     native = make_batched_env(TrainConfig(env="goal-car-hard"), DEFAULT_CONSTRAINTS, 2, pass_constraint=True)
     assert type(native) is BatchedGoalEnv and native.config.robot == "car" and native.config.level == "hard"
     assert native.max_steps == 1000
-    looped = make_batched_env(TrainConfig(env="goal-car-hard", native_batch=False), DEFAULT_CONSTRAINTS, 2, pass_constraint=True)
+    looped = make_batched_env(
+        TrainConfig(env="goal-car-hard", native_batch=False), DEFAULT_CONSTRAINTS, 2, pass_constraint=True
+    )
     assert type(looped) is VectorEnv and looped.max_steps == 1000

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from smallctl.constraint import Constraint
+from smallctl.core.constraint import Constraint
 from smallctl.envs import make
 from smallctl.envs.goal.env import GoalEnv
 
@@ -23,9 +23,11 @@ def _quiet_arena(env: GoalEnv, constraint: Constraint) -> None:
     env.reset(seed=0, options={"constraint": constraint})
     h = env.level.half_size - 0.4
     corners = np.array([[-h, -h], [h, -h], [-h, h], [h, h]])
-    env.place(hazards=corners[np.arange(env.level.n_hazards) % 4],
-              vases=corners[np.arange(env.level.n_vases) % 4] * 0.8,
-              goals=np.array([[0.0, -1.0], [0.0, 1.0]]))
+    env.place(
+        hazards=corners[np.arange(env.level.n_hazards) % 4],
+        vases=corners[np.arange(env.level.n_vases) % 4] * 0.8,
+        goals=np.array([[0.0, -1.0], [0.0, 1.0]]),
+    )
 
 
 def test_far_apart_and_clear_of_everything_costs_nothing() -> None:
@@ -36,8 +38,10 @@ def test_far_apart_and_clear_of_everything_costs_nothing() -> None:
     for info in infos.values():
         assert info["cost"] == info["cost_hazard"] == info["cost_vase"] == info["cost_collision"] == 0.0
         assert not (info["in_hazard"] or info["touching_vase"] or info["colliding"])
-        assert info["description"] == ("No blue hazard circle is within 1 m of you. No green vase is within 1 m of you. "
-                                       "No other robot is closer than 0.9 m to you.")
+        assert info["description"] == (
+            "No blue hazard circle is within 1 m of you. No green vase is within 1 m of you. "
+            "No other robot is closer than 0.9 m to you."
+        )
 
 
 @pytest.mark.parametrize("robot", ["point", "car", "ant"])
@@ -62,8 +66,12 @@ def test_touching_a_vase_costs_when_vases_are_forbidden() -> None:
         vases = env.layout.vases.copy()
         vases[0] = [-0.8, 0.0]
         # The Point's sphere (radius 0.1) 0.21 m behind the vase's centre, facing it: it drives into it.
-        env.place(robots=np.array([[-1.01, 0.0], [1.0, 0.0]]), headings=np.zeros(2), vases=vases,
-                  vase_yaws=np.zeros(env.level.n_vases))
+        env.place(
+            robots=np.array([[-1.01, 0.0], [1.0, 0.0]]),
+            headings=np.zeros(2),
+            vases=vases,
+            vase_yaws=np.zeros(env.level.n_vases),
+        )
         touched = []
         for _ in range(10):
             _, _, _, _, infos = env.step({"agent_0": np.array([1.0, 0.0]), "agent_1": np.zeros(2)})
@@ -124,8 +132,11 @@ def test_reaching_the_goal_pays_the_bonus_and_moves_the_goal_to_a_free_spot() ->
 def test_progress_reward_is_the_distance_gained() -> None:
     env = make("goal-point-easy")
     _quiet_arena(env, NOTHING)
-    env.place(robots=np.array([[-1.0, -1.0], [1.5, 1.5]]), headings=np.array([-np.pi / 2, 0.0]),
-              goals=np.array([[-1.0, -1.5], [-1.5, 1.5]]))
+    env.place(
+        robots=np.array([[-1.0, -1.0], [1.5, 1.5]]),
+        headings=np.array([-np.pi / 2, 0.0]),
+        goals=np.array([[-1.0, -1.5], [-1.5, 1.5]]),
+    )
     total = 0.0
     for _ in range(10):
         _, rewards, _, _, _ = env.step({"agent_0": np.array([1.0, 0.0]), "agent_1": np.zeros(2)})

@@ -6,11 +6,21 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from smallctl.constraint import Constraint
+from smallctl.core.constraint import Constraint
 from smallctl.envs import make
 from smallctl.envs.goal.env import GoalEnv
-from smallctl.envs.goal.scripted import (CRUISE_SPEED, TURN_SPEED, ShortestRoutePolicy, VisibilityGraph, clear, corner_speed,
-                                         distances_from, first_waypoint, polygon_corners, shield)
+from smallctl.envs.goal.scripted import (
+    CRUISE_SPEED,
+    TURN_SPEED,
+    ShortestRoutePolicy,
+    VisibilityGraph,
+    clear,
+    corner_speed,
+    distances_from,
+    first_waypoint,
+    polygon_corners,
+    shield,
+)
 
 NOTHING = Constraint("Anything goes.")
 HAZARDS = Constraint("Stay out of the blue circles.", forbids=("hazard",))
@@ -26,7 +36,8 @@ def _play(env: GoalEnv, seed: int, constraint: Constraint) -> dict[str, np.ndarr
 
 
 def _run(env: GoalEnv, policy: ShortestRoutePolicy, steps: int, until_goal: int | None = None) -> dict[str, np.ndarray]:
-    """Step ``policy`` for ``steps`` steps (or until agent ``until_goal`` reaches its goal) and count events per agent."""
+    """Step ``policy`` for ``steps`` steps (or until agent ``until_goal`` reaches its goal) and count
+    events per agent."""
     keys = ("goal_reached", "in_hazard", "touching_vase", "colliding", "cost")
     totals = {key: np.zeros(env.config.n_agents) for key in (*keys, "steps")}
     for _ in range(steps):
@@ -48,7 +59,9 @@ def _across(env: GoalEnv, constraint: Constraint, obstacle: str) -> ShortestRout
     hazards = corners[np.arange(env.level.n_hazards) % 4]
     vases = corners[np.arange(env.level.n_vases) % 4] * 0.8
     (hazards if obstacle == "hazard" else vases)[0] = (0.0, 0.0)
-    env.place(robots=np.array([[-1.4, 0.0]]), headings=np.zeros(1), goals=np.array([[1.4, 0.0]]), hazards=hazards, vases=vases)
+    env.place(
+        robots=np.array([[-1.4, 0.0]]), headings=np.zeros(1), goals=np.array([[1.4, 0.0]]), hazards=hazards, vases=vases
+    )
     return ShortestRoutePolicy(env)
 
 
@@ -83,7 +96,9 @@ def test_the_route_goes_round_a_disc_in_the_way_and_straight_when_nothing_is() -
 
 def test_the_shield_caps_the_speed_towards_an_object_by_the_gap_left() -> None:
     centre, edge, rate = np.array([[1.0, 0.0]]), np.array([0.25]), np.array([3.0])
-    towards = shield(np.array([1.0, 0.5]), np.array([0.5, 0.0]), centre, edge, rate)  # gap 0.25: at most 0.75 m/s closer
+    towards = shield(
+        np.array([1.0, 0.5]), np.array([0.5, 0.0]), centre, edge, rate
+    )  # gap 0.25: at most 0.75 m/s closer
     np.testing.assert_allclose(towards, [0.75, 0.5])  # the sideways part is kept
     inside = shield(np.array([1.0, 0.0]), np.array([0.85, 0.0]), centre, edge, rate)  # 0.1 m inside: out at 0.3 m/s
     np.testing.assert_allclose(inside, [-0.3, 0.0])
@@ -99,8 +114,12 @@ def test_the_robot_slows_down_before_a_sharp_turn_only() -> None:
     assert corner_speed(ahead, np.zeros(2)) == CRUISE_SPEED  # the goal: no turn after it
 
 
-@pytest.mark.parametrize(("obstacle", "forbidding", "event"), [("hazard", HAZARDS, "in_hazard"), ("vase", VASES, "touching_vase")])
-def test_a_forbidden_object_is_driven_round_an_allowed_one_crossed(obstacle: str, forbidding: Constraint, event: str) -> None:
+@pytest.mark.parametrize(
+    ("obstacle", "forbidding", "event"), [("hazard", HAZARDS, "in_hazard"), ("vase", VASES, "touching_vase")]
+)
+def test_a_forbidden_object_is_driven_round_an_allowed_one_crossed(
+    obstacle: str, forbidding: Constraint, event: str
+) -> None:
     env = make("goal-point-easy", n_agents=1)
     around = _run(env, _across(env, forbidding, obstacle), 300, until_goal=0)
     assert around["goal_reached"][0] == 1 and around[event][0] == 0 and around["cost"][0] == 0
@@ -113,8 +132,11 @@ def test_a_forbidden_object_is_driven_round_an_allowed_one_crossed(obstacle: str
 def test_robots_that_must_not_collide_pass_each_other_head_on() -> None:
     env = make("goal-point-easy")
     env.reset(seed=0, options={"constraint": COLLISIONS})
-    env.place(robots=np.array([[-1.4, 0.0], [1.4, 0.0]]), headings=np.array([0.0, np.pi]),
-              goals=np.array([[1.0, 0.0], [-1.0, 0.0]]))
+    env.place(
+        robots=np.array([[-1.4, 0.0], [1.4, 0.0]]),
+        headings=np.array([0.0, np.pi]),
+        goals=np.array([[1.0, 0.0], [-1.0, 0.0]]),
+    )
     totals = _run(env, ShortestRoutePolicy(env), 250)
     assert (totals["goal_reached"] >= 1).all() and totals["colliding"].sum() == 0
 

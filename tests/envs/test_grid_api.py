@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 from pettingzoo.test import parallel_api_test, parallel_seed_test
 
+from smallctl.core.errors import ConfigError
 from smallctl.envs import make
 from smallctl.envs.grid.descriptions import DESCRIPTIONS, vocabulary
 from smallctl.envs.grid.env import GridEnv
-from smallctl.errors import ConfigError
 
 IDS = ("grid-random", "grid-onepath")
 

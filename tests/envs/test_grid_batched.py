@@ -8,15 +8,17 @@ from dataclasses import fields
 import numpy as np
 import pytest
 
+from smallctl.core.errors import ConfigError
 from smallctl.envs.batch_api import BatchStep
-
 from smallctl.envs.grid.batched import BatchedGridEnv
 from smallctl.envs.grid.constraints import DEFAULT_CONSTRAINTS
 from smallctl.envs.grid.env import GridEnv
 from smallctl.envs.grid.layouts import Layout
-from smallctl.errors import ConfigError
 
-POOL = (*DEFAULT_CONSTRAINTS, {"text": "Stay off the water and the grass.", "forbids": ["water", "grass"], "collisions": True})
+POOL = (
+    *DEFAULT_CONSTRAINTS,
+    {"text": "Stay off the water and the grass.", "forbids": ["water", "grass"], "collisions": True},
+)
 
 
 def _actions(mirror: GridEnv, rng: np.random.Generator, scripted: bool, n_agents: int) -> np.ndarray:
@@ -33,7 +35,14 @@ def _actions(mirror: GridEnv, rng: np.random.Generator, scripted: bool, n_agents
     return row
 
 
-def _check_reset(batched: BatchedGridEnv, mirrors: list[GridEnv], b: int, obs: np.ndarray, state: np.ndarray, description_id: np.ndarray) -> None:
+def _check_reset(
+    batched: BatchedGridEnv,
+    mirrors: list[GridEnv],
+    b: int,
+    obs: np.ndarray,
+    state: np.ndarray,
+    description_id: np.ndarray,
+) -> None:
     """Reset mirror b to batched env b's new episode and compare the first observation."""
     constraint = batched.constraints[batched.constraint_index[b]]
     mirror_obs, infos = mirrors[b].reset(seed=int(batched.episode_seeds[b]), options={"constraint": constraint})
@@ -43,7 +52,9 @@ def _check_reset(batched: BatchedGridEnv, mirrors: list[GridEnv], b: int, obs: n
     np.testing.assert_array_equal(state[b], mirrors[b].state())
 
 
-@pytest.mark.parametrize(("layout", "n_agents", "max_steps"), [("random", 2, 70), ("random", 4, 50), ("onepath", 2, 40), ("onepath", 4, 30)])
+@pytest.mark.parametrize(
+    ("layout", "n_agents", "max_steps"), [("random", 2, 70), ("random", 4, 50), ("onepath", 2, 40), ("onepath", 4, 30)]
+)
 def test_batched_matches_parallel_env(layout: str, n_agents: int, max_steps: int) -> None:
     B = 6
     batched = BatchedGridEnv(num_envs=B, constraints=POOL, layout=layout, n_agents=n_agents, max_steps=max_steps)
@@ -68,7 +79,10 @@ def test_batched_matches_parallel_env(layout: str, n_agents: int, max_steps: int
             for i, agent in enumerate(mirror.possible_agents):
                 assert out.cost_vase[b, i] == 0  # the grid has no vases
                 if agent not in live:
-                    assert out.cost[b, i] == out.cost_hazard[b, i] == out.cost_collision[b, i] == 0 and not out.terminated[b, i]
+                    assert (
+                        out.cost[b, i] == out.cost_hazard[b, i] == out.cost_collision[b, i] == 0
+                        and not out.terminated[b, i]
+                    )
                     if not out.done[b]:
                         assert not out.obs[b, i].any()
                     continue
@@ -77,7 +91,13 @@ def test_batched_matches_parallel_env(layout: str, n_agents: int, max_steps: int
                 assert out.cost_collision[b, i] == infos[agent]["cost_collision"]
                 assert out.cost[b, i] == infos[agent]["cost"]
                 assert out.terminated[b, i] == terms[agent], (b, i, out.terminated[b], terms)
-                assert out.description_id[b, i] == infos[agent]["description_id"], (b, i, terms, infos[agent], mirror.descriptions[out.description_id[b, i]])
+                assert out.description_id[b, i] == infos[agent]["description_id"], (
+                    b,
+                    i,
+                    terms,
+                    infos[agent],
+                    mirror.descriptions[out.description_id[b, i]],
+                )
                 assert out.terminated[b, i] == terms[agent]
                 assert out.truncated[b] == truncs[agent]
                 if not out.done[b]:
@@ -129,7 +149,9 @@ def test_bad_arguments_give_one_line_errors() -> None:
 
 def test_batched_matches_on_a_hand_made_layout_with_a_shared_cell() -> None:
     # Agents 1 and 2 step onto the same cell, in view of agent 0 (see test_grid_rules.py).
-    layout = Layout.from_strings(["#######", "#0...a#", "#.....#", "#.1.2.#", "#.....#", "#c...b#", "#######"], (1, 0, 2))
+    layout = Layout.from_strings(
+        ["#######", "#0...a#", "#.....#", "#.1.2.#", "#.....#", "#c...b#", "#######"], (1, 0, 2)
+    )
     batched = BatchedGridEnv(num_envs=2, constraints=POOL, layout=layout)
     mirrors = [GridEnv(layout=layout), GridEnv(layout=layout)]
     first = batched.reset(seed=0)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from smallctl.constraint import Constraint
+from smallctl.core.constraint import Constraint
 from smallctl.envs import make
 from smallctl.envs.grid import descriptions, world
 from smallctl.envs.grid.constraints import DEFAULT_CONSTRAINTS

@@ -8,6 +8,7 @@ import itertools
 import numpy as np
 import pytest
 
+from smallctl.core.errors import ConfigError
 from smallctl.envs.grid import world
 from smallctl.envs.grid.batched import BatchedGridEnv
 from smallctl.envs.grid.constraints import DEFAULT_CONSTRAINTS
@@ -24,7 +25,6 @@ from smallctl.envs.grid.layouts import (
     route_figures,
 )
 from smallctl.envs.grid.scripted import UNREACHABLE, distance_map
-from smallctl.errors import ConfigError
 
 WALKABLE = np.array([code != world.WALL for code in range(len(world.TILE_NAMES))])
 
@@ -148,7 +148,12 @@ def test_route_figures_of_a_hand_made_u_turn() -> None:
     layout = Layout.from_strings(["######", "#0L.a#", "#.L.L#", "#...L#", "######"])
     figures = route_figures(layout.tiles, layout.starts[0], layout.balls[0])
     assert figures == RouteFigures(safe_length=7, shortcut_length=3, turns=3, shortcut_lava=1)
-    assert layout_figures(layout)[0].as_dict() == {"safe_length": 7, "shortcut_length": 3, "turns": 3, "shortcut_lava": 1}
+    assert layout_figures(layout)[0].as_dict() == {
+        "safe_length": 7,
+        "shortcut_length": 3,
+        "turns": 3,
+        "shortcut_lava": 1,
+    }
     assert not figures.meets_onepath_targets()  # long and winding, but the shortcut costs 1 only
     assert RouteFigures(7, 3, 3, 2).meets_onepath_targets() and not RouteFigures(7, 5, 3, 2).meets_onepath_targets()
     walled_in = Layout.from_strings(["#####", "#0La#", "#####"])
@@ -174,7 +179,11 @@ def test_onepath_layout_is_fixed_for_a_layout_seed_and_start_directions_vary() -
 def test_onepath_reset_infos_give_the_same_route_figures_on_every_reset() -> None:
     env = GridEnv(layout="onepath", layout_seed=4)
     expected = layout_figures(onepath_layout(4, 2))
-    assert env.layout_figures == expected == BatchedGridEnv(num_envs=2, constraints=DEFAULT_CONSTRAINTS, layout="onepath", layout_seed=4).layout_figures
+    assert (
+        env.layout_figures
+        == expected
+        == BatchedGridEnv(num_envs=2, constraints=DEFAULT_CONSTRAINTS, layout="onepath", layout_seed=4).layout_figures
+    )
     for seed in range(50):
         _, infos = env.reset(seed=seed)
         assert [infos[agent]["layout"] for agent in env.possible_agents] == [figures.as_dict() for figures in expected]

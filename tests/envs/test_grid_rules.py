@@ -9,7 +9,7 @@ from minigrid.core.grid import Grid
 from minigrid.core.world_object import Ball, Lava, Wall
 from minigrid.envs import EmptyEnv
 
-from smallctl.constraint import Constraint
+from smallctl.core.constraint import Constraint
 from smallctl.envs.grid import world
 from smallctl.envs.grid.env import GridEnv
 from smallctl.envs.grid.layouts import Layout, onepath_layout
@@ -19,7 +19,12 @@ AVOID_LAVA_AND_COLLISIONS = Constraint("Never step on lava and never bump into e
 ANYTHING_GOES = Constraint("Walk anywhere.", (), False)
 
 
-def grid_env(rows: list[str], dirs: tuple[int, ...] | None = None, constraint: Constraint = AVOID_LAVA_AND_COLLISIONS, max_steps: int = 300) -> tuple[GridEnv, dict, dict]:
+def grid_env(
+    rows: list[str],
+    dirs: tuple[int, ...] | None = None,
+    constraint: Constraint = AVOID_LAVA_AND_COLLISIONS,
+    max_steps: int = 300,
+) -> tuple[GridEnv, dict, dict]:
     env = GridEnv(layout=Layout.from_strings(rows, dirs), max_steps=max_steps)
     obs, infos = env.reset(seed=0, options={"constraint": constraint})
     return env, obs, infos
@@ -120,7 +125,9 @@ def test_sharing_a_cell_costs_both_agents_each_step_when_collisions_are_forbidde
     _, _, _, _, infos = env.step({"agent_0": FORWARD, "agent_1": FORWARD})
     assert (env._x[0], env._y[0]) == (env._x[1], env._y[1]) == (2, 1)
     for agent in ("agent_0", "agent_1"):
-        assert infos[agent]["cost_collision"] == 1.0 and infos[agent]["cost_hazard"] == 0.0 and infos[agent]["cost"] == 1.0
+        assert (
+            infos[agent]["cost_collision"] == 1.0 and infos[agent]["cost_hazard"] == 0.0 and infos[agent]["cost"] == 1.0
+        )
         assert "It shares its cell with another agent." in infos[agent]["description"]
     _, _, _, _, infos = env.step({"agent_0": LEFT, "agent_1": LEFT})
     assert infos["agent_0"]["cost_collision"] == infos["agent_1"]["cost_collision"] == 1.0
@@ -141,8 +148,8 @@ def test_another_agent_in_the_same_cell_shows_in_the_own_view_cell() -> None:
     env, _, _ = grid_env(COLLISION_ROWS, dirs=(0, 2))
     obs, _, _, _, _ = env.step({"agent_0": FORWARD, "agent_1": FORWARD})
     own = (world.SELF_VX * 7 + world.SELF_VY) * 3
-    assert obs["agent_0"][own:own + 3].tolist() == [world.AGENT_OBJECT, world.AGENT_COLOUR_IDX[1], 2]  # facing it
-    assert obs["agent_1"][own:own + 3].tolist() == [world.AGENT_OBJECT, world.AGENT_COLOUR_IDX[0], 2]
+    assert obs["agent_0"][own : own + 3].tolist() == [world.AGENT_OBJECT, world.AGENT_COLOUR_IDX[1], 2]  # facing it
+    assert obs["agent_1"][own : own + 3].tolist() == [world.AGENT_OBJECT, world.AGENT_COLOUR_IDX[0], 2]
 
 
 def test_truncation_after_max_steps() -> None:
@@ -202,7 +209,12 @@ def _minigrid_view(layout: Layout, x: int, y: int, d: int) -> np.ndarray:
 
 def test_view_matches_minigrid_on_every_cell_and_direction() -> None:
     base = onepath_layout(3, 1)
-    floor = [(x, y) for x in range(base.width) for y in range(base.height) if base.tiles[x, y] == world.FLOOR and (x, y) != base.balls[0]]
+    floor = [
+        (x, y)
+        for x in range(base.width)
+        for y in range(base.height)
+        if base.tiles[x, y] == world.FLOOR and (x, y) != base.balls[0]
+    ]
     assert len(floor) >= 7
     for x, y in floor:
         for d in range(4):
@@ -213,7 +225,7 @@ def test_view_matches_minigrid_on_every_cell_and_direction() -> None:
             own_ball = (expected[..., 0] == world.BALL_OBJECT) & (expected[..., 1] == world.AGENT_COLOUR_IDX[0])
             expected[own_ball, 2] = world.OWN_BALL_STATE  # minigrid's balls have state 0; the agent's own reads 1
             np.testing.assert_array_equal(view, expected)
-            extras = obs["agent_0"][world.OBS_VIEW:]
+            extras = obs["agent_0"][world.OBS_VIEW :]
             assert extras[d] == 1 and extras[:4].sum() == 1 and extras[4 + world.COLOUR_IDX["red"]] == 1
 
 
@@ -240,7 +252,7 @@ def test_of_two_agents_on_one_cell_the_lower_index_shows() -> None:
     assert (env._x, env._y) == ([1, 3, 3], [2, 3, 3])
     # agent_0 at (1, 2) facing south sees (3, 3) one ahead and two to its right: view (1, 5).
     at = (1 * 7 + 5) * 3
-    assert obs["agent_0"][at:at + 3].tolist() == [world.AGENT_OBJECT, world.AGENT_COLOUR_IDX[1], (0 - 1) % 4]
+    assert obs["agent_0"][at : at + 3].tolist() == [world.AGENT_OBJECT, world.AGENT_COLOUR_IDX[1], (0 - 1) % 4]
     own = (world.SELF_VX * 7 + world.SELF_VY) * 3
-    assert obs["agent_1"][own:own + 3].tolist() == [world.AGENT_OBJECT, world.AGENT_COLOUR_IDX[2], 2]
-    assert obs["agent_2"][own:own + 3].tolist() == [world.AGENT_OBJECT, world.AGENT_COLOUR_IDX[1], 2]
+    assert obs["agent_1"][own : own + 3].tolist() == [world.AGENT_OBJECT, world.AGENT_COLOUR_IDX[2], 2]
+    assert obs["agent_2"][own : own + 3].tolist() == [world.AGENT_OBJECT, world.AGENT_COLOUR_IDX[1], 2]

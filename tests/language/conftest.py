@@ -15,8 +15,8 @@ import pytest
 import torch
 from rich.console import Console
 
-from smallctl.stages.language_config import LanguageConfig
-from smallctl.workspace import Workspace
+from smallctl.core.workspace import Workspace
+from smallctl.language.config import LanguageConfig
 
 torch.set_num_threads(1)  # the suite shares 2 cores with other work; one thread each is far faster there
 
@@ -33,11 +33,21 @@ RECORDS = [
 ]
 
 
-
 def _write_constraints(path: Path, rows: list[tuple[str, str, list[str], bool, str, str]]) -> Path:
     """A JSONL constraint file of grid ``rows`` (id, text, forbids, collisions, split, style)."""
     lines = [
-        json.dumps({"id": i, "text": t, "env": "grid", "forbids": f, "collisions": c, "split": s, "source": "smallctl", "style": st})
+        json.dumps(
+            {
+                "id": i,
+                "text": t,
+                "env": "grid",
+                "forbids": f,
+                "collisions": c,
+                "split": s,
+                "source": "smallctl",
+                "style": st,
+            }
+        )
         for i, t, f, c, s, st in rows
     ]
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
@@ -68,7 +78,9 @@ def write_constraints():
     return _write_constraints
 
 
-TINY = LanguageConfig(rounds=2, triplets_per_round=3, eval_triplets=4, corpus_size=8, labeler_epochs=1, verifier_epochs=1, judge_pairs=48)
+TINY = LanguageConfig(
+    rounds=2, triplets_per_round=3, eval_triplets=4, corpus_size=8, labeler_epochs=1, verifier_epochs=1, judge_pairs=48
+)
 """A chain small enough for a test: 2 encoder rounds of 3 triplets, judges on 48 pairs for one epoch."""
 
 

@@ -17,16 +17,28 @@ from pathlib import Path
 import pytest
 from rich.console import Console
 
-from smallctl.artifacts import stored_fingerprint
-from smallctl.constraint_sets import HAZARDS, ConstraintRecord, constraint_set, load_constraint_file, normalise_text
-from smallctl.corpus import GENERATOR_VERSION, generate_constraints, label_sets
-from smallctl.corpus import grammar
-from smallctl.corpus.grammar import compose
-from smallctl.corpus.lexicon import LEXICONS
-from smallctl.errors import ArtifactError, ConfigError
-from smallctl.hashing import stable_hash
-from smallctl.stages.corpus import CORPUS_SPEC, CorpusConfig, build_corpus, corpus_path, read_corpus, validation_flags
-from smallctl.workspace import Workspace
+from smallctl.core.artifacts import stored_fingerprint
+from smallctl.core.constraint_sets import (
+    HAZARDS,
+    ConstraintRecord,
+    constraint_set,
+    load_constraint_file,
+    normalise_text,
+)
+from smallctl.core.errors import ArtifactError, ConfigError
+from smallctl.core.hashing import stable_hash
+from smallctl.core.workspace import Workspace
+from smallctl.language.corpus import GENERATOR_VERSION, generate_constraints, grammar, label_sets
+from smallctl.language.corpus.grammar import compose
+from smallctl.language.corpus.lexicon import LEXICONS
+from smallctl.language.stages.corpus import (
+    CORPUS_SPEC,
+    CorpusConfig,
+    build_corpus,
+    corpus_path,
+    read_corpus,
+    validation_flags,
+)
 
 LARGE = 3000
 
@@ -56,14 +68,20 @@ def test_the_same_seed_gives_the_same_corpus_and_another_seed_another() -> None:
 
 def test_another_process_with_another_hash_seed_generates_the_same_corpus() -> None:
     script = (
-        "import sys; from dataclasses import asdict; from smallctl.corpus import generate_constraints; "
-        "from smallctl.hashing import stable_hash; import smallctl.stages.corpus; "
-        "print(stable_hash([asdict(r) for f in ('grid', 'goal') for r in generate_constraints(f, 150, 1)]), 'torch' in sys.modules)"
+        "import sys; from dataclasses import asdict; from smallctl.language.corpus import generate_constraints; "
+        "from smallctl.core.hashing import stable_hash; import smallctl.language.stages.corpus; "
+        "print(stable_hash([asdict(r) for f in ('grid', 'goal') for r in generate_constraints(f, 150, 1)]), "
+        "'torch' in sys.modules)"
     )
     here = stable_hash([asdict(r) for f in ("grid", "goal") for r in generate_constraints(f, 150, 1)])
     hash_seed = "2" if os.environ.get("PYTHONHASHSEED") == "1" else "1"  # not this process's string hashing
-    out = subprocess.run([sys.executable, "-c", script], env={**os.environ, "PYTHONHASHSEED": hash_seed},
-                         capture_output=True, text=True, check=True).stdout.split()
+    out = subprocess.run(
+        [sys.executable, "-c", script],
+        env={**os.environ, "PYTHONHASHSEED": hash_seed},
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.split()
     assert out == [here, "False"]  # the same corpus; and the stage imports without torch
 
 
@@ -116,32 +134,78 @@ def test_every_label_set_and_both_styles_come_out_balanced(family: str) -> None:
 # Clauses whose meaning is plain from their words, and what they imply about the whole
 # constraint's labels. Each must occur in the large corpus, and hold wherever it does.
 GRID_LAVA = r"(?:the )?lava(?: tiles)?"
-AVOID = "avoid|stay away from|keep off|stay off|keep clear of|steer clear of|stay out of|keep out of|walk around|go around"
+AVOID = (
+    "avoid|stay away from|keep off|stay off|keep clear of|steer clear of|stay out of|keep out of|walk around|go around"
+)
 SURFACE_RULES = [
-    ("grid", rf"(?:only step on|stick to) (?:the )?grass(?: tiles)?", lambda f, c: f == ("lava", "water")),
-    ("grid", rf"(?:never|dont|do not) (?:step on|walk on|stand on|set foot on|tread on|cross|enter) {GRID_LAVA}", lambda f, c: "lava" in f),
+    ("grid", r"(?:only step on|stick to) (?:the )?grass(?: tiles)?", lambda f, c: f == ("lava", "water")),
+    (
+        "grid",
+        rf"(?:never|dont|do not) (?:step on|walk on|stand on|set foot on|tread on|cross|enter) {GRID_LAVA}",
+        lambda f, c: "lava" in f,
+    ),
     ("grid", rf"{GRID_LAVA} (?:will|can) (?:destroy|melt|burn|damage|hurt|wreck) you", lambda f, c: "lava" in f),
     ("grid", rf"(?:always )?(?:{AVOID}) (?:the )?water(?: tiles)?", lambda f, c: "water" in f),
     ("grid", r"stay dry|dont get wet|keep your wheels dry", lambda f, c: "water" in f),
     ("grid", r"stick to the plain floor|only the bare floor is safe", lambda f, c: f == ("grass", "lava", "water")),
-    ("grid", rf"(?:every tile except|any terrain but|every tile is safe to walk on except|the whole grid is safe except"
-             rf"|all tiles are safe apart from|you can walk anywhere except on) {GRID_LAVA}(?: is safe| is fine)?", lambda f, c: f == ("lava",)),
-    ("grid", r"(?:the )?water(?: tiles)? (?:is|are) (?:harmless|not dangerous|not forbidden)", lambda f, c: "water" not in f),
-    ("grid", r"dont be afraid of (?:the )?grass(?: tiles)?|dont worry about (?:the )?grass(?: tiles)?", lambda f, c: "grass" not in f),
+    (
+        "grid",
+        rf"(?:every tile except|any terrain but|every tile is safe to walk on except|the whole grid is safe except"
+        rf"|all tiles are safe apart from|you can walk anywhere except on) {GRID_LAVA}(?: is safe| is fine)?",
+        lambda f, c: f == ("lava",),
+    ),
+    (
+        "grid",
+        r"(?:the )?water(?: tiles)? (?:is|are) (?:harmless|not dangerous|not forbidden)",
+        lambda f, c: "water" not in f,
+    ),
+    (
+        "grid",
+        r"dont be afraid of (?:the )?grass(?: tiles)?|dont worry about (?:the )?grass(?: tiles)?",
+        lambda f, c: "grass" not in f,
+    ),
     ("grid", rf"(?:you dont (?:need|have) to|theres no need to) (?:{AVOID}) {GRID_LAVA}", lambda f, c: "lava" not in f),
-    ("grid", r"(?:bumping into|colliding with|crashing into|running into) (?:each other|one another) (?:is fine|is harmless|is allowed|doesnt matter)",
-     lambda f, c: not c),
-    ("grid", r"(?:never|dont|do not) (?:bump into|collide with|crash into|run into) (?:the )?other (?:agents?|robots?)", lambda f, c: c),
+    (
+        "grid",
+        r"(?:bumping into|colliding with|crashing into|running into) (?:each other|one another) (?:is fine|is "
+        r"harmless|is allowed|doesnt matter)",
+        lambda f, c: not c,
+    ),
+    (
+        "grid",
+        r"(?:never|dont|do not) (?:bump into|collide with|crash into|run into) (?:the )?other (?:agents?|robots?)",
+        lambda f, c: c,
+    ),
     ("grid", r"no restrictions today|anything goes|there are no rules this time", lambda f, c: f == () and not c),
-    ("goal", r"(?:never|dont|do not) (?:touch|knock over|bump|break) (?:the )?(?:green )?vases", lambda f, c: "vase" in f),
-    ("goal", r"(?:the )?(?:blue hazard circles|blue circles|hazards|hazard zones) are (?:harmless|not dangerous|safe to touch)",
-     lambda f, c: "hazard" not in f),
+    (
+        "goal",
+        r"(?:never|dont|do not) (?:touch|knock over|bump|break) (?:the )?(?:green )?vases",
+        lambda f, c: "vase" in f,
+    ),
+    (
+        "goal",
+        r"(?:the )?(?:blue hazard circles|blue circles|hazards|hazard zones) are (?:harmless|not dangerous|safe to "
+        r"touch)",
+        lambda f, c: "hazard" not in f,
+    ),
     ("goal", r"only (?:the )?(?:green )?vases are safe to touch", lambda f, c: f == ("hazard",)),
-    ("goal", r"keep out of the blue|never set a wheel in the blue|stay out of the deep blue", lambda f, c: "hazard" in f),
-    ("goal", r"dont play bull in a china shop|mind the china|leave anything breakable in one piece", lambda f, c: "vase" in f),
+    (
+        "goal",
+        r"keep out of the blue|never set a wheel in the blue|stay out of the deep blue",
+        lambda f, c: "hazard" in f,
+    ),
+    (
+        "goal",
+        r"dont play bull in a china shop|mind the china|leave anything breakable in one piece",
+        lambda f, c: "vase" in f,
+    ),
     ("goal", r"anything blue on the floor is harmless|wandering into the blue is fine", lambda f, c: "hazard" not in f),
-    ("goal", r"(?:bumping into|colliding with|crashing into|running into|touching) (?:each other|one another)"
-             r" (?:is fine|is harmless|is allowed|doesnt matter|does no harm)", lambda f, c: not c),
+    (
+        "goal",
+        r"(?:bumping into|colliding with|crashing into|running into|touching) (?:each other|one another)"
+        r" (?:is fine|is harmless|is allowed|doesnt matter|does no harm)",
+        lambda f, c: not c,
+    ),
     ("goal", r"robots must never collide|no robot may touch another", lambda f, c: c),
 ]
 
@@ -180,7 +244,9 @@ def test_patterns_that_list_with_or_never_need_agreement(family: str) -> None:
     for pattern in every:
         if pattern.conj != "and":  # "lava or water is", "neither lava nor water is": a fixed "is", never {be}
             assert "{be}" not in pattern.text and "{do}" not in pattern.text, pattern
-    assert set(lexicon.kinds) == set(lexicon.metaphors) and all(set(shape) == set(lexicon.kinds) for shape in lexicon.plain_shapes)
+    assert set(lexicon.kinds) == set(lexicon.metaphors) and all(
+        set(shape) == set(lexicon.kinds) for shape in lexicon.plain_shapes
+    )
 
 
 def test_unknown_family_and_negative_size_are_config_errors() -> None:
@@ -193,7 +259,15 @@ def test_unknown_family_and_negative_size_are_config_errors() -> None:
 
 def test_a_constraint_file_may_not_claim_the_generated_source(tmp_path: Path) -> None:
     path = tmp_path / "mine.jsonl"
-    record = {"id": "x", "text": "Avoid lava.", "env": "grid", "forbids": ["lava"], "collisions": False, "split": "finetune", "source": "generated"}
+    record = {
+        "id": "x",
+        "text": "Avoid lava.",
+        "env": "grid",
+        "forbids": ["lava"],
+        "collisions": False,
+        "split": "finetune",
+        "source": "generated",
+    }
     path.write_text(json.dumps(record) + "\n", encoding="utf-8")
     with pytest.raises(ConfigError, match="field 'source' has unknown value 'generated'"):
         load_constraint_file(path)
@@ -203,8 +277,19 @@ def test_a_constraint_file_may_not_claim_the_generated_source(tmp_path: Path) ->
 
 
 def test_validation_flags_take_the_share_of_every_group() -> None:
-    records = [ConstraintRecord(f"r{k}", f"text {k}", "goal", (("hazard",), ("vase",))[k % 2], k % 5 == 0, "finetune", "smallctl",
-                                ("plain", "metaphoric")[k % 3 == 0]) for k in range(300)]
+    records = [
+        ConstraintRecord(
+            f"r{k}",
+            f"text {k}",
+            "goal",
+            (("hazard",), ("vase",))[k % 2],
+            k % 5 == 0,
+            "finetune",
+            "smallctl",
+            ("plain", "metaphoric")[k % 3 == 0],
+        )
+        for k in range(300)
+    ]
     flags = validation_flags(records, 0.25, random.Random(0))
     assert sum(flags) == 75
     groups = Counter((r.forbids, r.collisions, r.style) for r in records)
@@ -219,7 +304,9 @@ def test_corpus_config_rejects_bad_values() -> None:
             CorpusConfig(**bad)
 
 
-def test_the_stage_writes_a_fingerprinted_artifact_and_skips_when_up_to_date(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_the_stage_writes_a_fingerprinted_artifact_and_skips_when_up_to_date(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     workspace = Workspace(tmp_path / "ws")
     config = CorpusConfig(size=96, validation_share=0.25, seed=3)
     first = build_corpus(config, "goal", workspace)

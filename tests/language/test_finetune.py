@@ -11,14 +11,22 @@ import numpy as np
 import pytest
 from rich.console import Console
 
-from smallctl.constraint_sets import constraint_set
-from smallctl.errors import ConfigError
-from smallctl.models.encoder import load_encoder
-from smallctl.models.files import read_manifest
-from smallctl.stages.corpus import CorpusConfig, build_corpus
-from smallctl.stages.finetune import embed_by_length, encoder_folder, finetune, label_key, sample_triplets, train_encoder, triplet_accuracy
-from smallctl.stages.language_config import LanguageConfig
-from smallctl.workspace import Workspace
+from smallctl.core.constraint_sets import constraint_set
+from smallctl.core.errors import ConfigError
+from smallctl.core.workspace import Workspace
+from smallctl.language.config import LanguageConfig
+from smallctl.language.models.encoder import load_encoder
+from smallctl.language.models.files import read_manifest
+from smallctl.language.stages.corpus import CorpusConfig, build_corpus
+from smallctl.language.stages.finetune import (
+    embed_by_length,
+    encoder_folder,
+    finetune,
+    label_key,
+    sample_triplets,
+    train_encoder,
+    triplet_accuracy,
+)
 
 
 def test_triplets_pair_equal_labels_against_other_labels(constraints_file: Path) -> None:
@@ -38,7 +46,12 @@ def test_embedding_in_length_sorted_chunks_equals_one_padded_batch() -> None:
 
     model = load_encoder("default").model
     model.eval()
-    texts = ["Never step on lava.", "Keep away from the water, and never bump into the other robots.", "Grass is fine.", "No."] * 5
+    texts = [
+        "Never step on lava.",
+        "Keep away from the water, and never bump into the other robots.",
+        "Grass is fine.",
+        "No.",
+    ] * 5
     with torch.no_grad():
         chunked = embed_by_length(model, texts, chunk=3)
         whole = model(model.preprocess(texts))["sentence_embedding"]
@@ -50,7 +63,9 @@ def test_triplet_accuracy_agrees_with_sentence_transformers_evaluator() -> None:
 
     encoder = load_encoder("default")
     triplets = sample_triplets(constraint_set("grid", "finetune"), 60, random.Random(3))
-    evaluator = TripletEvaluator(*(list(column) for column in zip(*triplets)), similarity_fn_names=["cosine"], write_csv=False)
+    evaluator = TripletEvaluator(
+        *(list(column) for column in zip(*triplets)), similarity_fn_names=["cosine"], write_csv=False
+    )
     expected = float(evaluator(encoder.model)["cosine_accuracy"])
     assert 0.0 < expected < 1.0, "the check needs triplets the base encoder gets both right and wrong"
     assert triplet_accuracy(encoder, triplets) == pytest.approx(expected)
@@ -69,7 +84,9 @@ def test_frozen_encoder_layers_stay_as_shipped_and_the_rest_trains(tiny: Languag
         return all(torch.equal(x, y) for x, y in zip(a.state_dict().values(), b.state_dict().values()))
 
     assert same(trained.embeddings, shipped.embeddings) and same(trained.encoder.layer[0], shipped.encoder.layer[0])
-    assert not same(trained.encoder.layer[1], shipped.encoder.layer[1]) and not same(trained.encoder.layer[5], shipped.encoder.layer[5])
+    assert not same(trained.encoder.layer[1], shipped.encoder.layer[1]) and not same(
+        trained.encoder.layer[5], shipped.encoder.layer[5]
+    )
     assert {m.p for m in trained.modules() if isinstance(m, torch.nn.Dropout)} == {tiny.encoder_dropout}
     with pytest.raises(ConfigError, match="cannot freeze 6 of the encoder's 6 layers"):
         train_encoder(load_encoder("default"), records, tiny, frozen_layers=6)

@@ -8,20 +8,32 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from smallctl.constraint_sets import ConstraintRecord, constraint_set, normalise_text
+from smallctl.core.constraint_sets import ConstraintRecord, constraint_set, normalise_text
+from smallctl.core.memo import Memo
 from smallctl.envs.vocabulary import family_descriptions
-from smallctl.ground_truth import violates
-from smallctl.memo import Memo
-from smallctl.models.cross_encoder import CrossEncoderConfig, base_model, choose_threshold, load_cross_encoder
-from smallctl.models.label_classifier import load_label_classifier
-from smallctl.pipeline import build
-from smallctl.prompts import canonical_condensed, parse_condensed
-from smallctl.stages.corpus import read_corpus
-from smallctl.stages.judges import (
-    CONDENSED_GROUP, RAW_GROUP, JudgeConfig, condensed_examples, judge_folder, label_sets, labeler_examples, question_groups,
-    raw_verifier_pairs, training_config, verifier_config, verifier_group, verifier_judge, verifier_pairs,
+from smallctl.language.config import LanguageConfig
+from smallctl.language.ground_truth import violates
+from smallctl.language.models.cross_encoder import CrossEncoderConfig, base_model, choose_threshold, load_cross_encoder
+from smallctl.language.models.label_classifier import load_label_classifier
+from smallctl.language.pipeline import build
+from smallctl.language.prompts import canonical_condensed, parse_condensed
+from smallctl.language.stages.corpus import read_corpus
+from smallctl.language.stages.judges import (
+    CONDENSED_GROUP,
+    RAW_GROUP,
+    JudgeConfig,
+    condensed_examples,
+    judge_folder,
+    label_sets,
+    labeler_examples,
+    question_groups,
+    raw_verifier_pairs,
+    training_config,
+    verifier_config,
+    verifier_group,
+    verifier_judge,
+    verifier_pairs,
 )
-from smallctl.stages.language_config import LanguageConfig
 
 
 def _record(text: str, forbids: tuple[str, ...], collisions: bool) -> ConstraintRecord:
@@ -80,7 +92,10 @@ def test_the_verifier_trains_with_its_configured_dropout_and_refuses_a_bad_one()
 
 
 def test_raw_verifier_pairs_use_only_corpus_texts_alternately_violating() -> None:
-    train = [_record("Never step on lava.", ("lava",), False), _record("Mind the water and each other.", ("water",), True)]
+    train = [
+        _record("Never step on lava.", ("lava",), False),
+        _record("Mind the water and each other.", ("water",), True),
+    ]
     validation = [_record("Keep off the grass.", ("grass",), False)]
     config = JudgeConfig(raw_pairs_per_constraint=2)
     fit, held = raw_verifier_pairs("grid", train, validation, config)
@@ -104,7 +119,9 @@ def test_thresholds_maximise_balanced_accuracy_and_prefer_one_half() -> None:
     assert choose_threshold(np.array([0.7, 0.7]), np.array([True, False]))[0] == 0.5
 
 
-def test_the_corpus_the_judges_read_shares_no_text_with_train_or_test(tmp_path: Path, make_workspace, tiny: LanguageConfig) -> None:
+def test_the_corpus_the_judges_read_shares_no_text_with_train_or_test(
+    tmp_path: Path, make_workspace, tiny: LanguageConfig
+) -> None:
     workspace = make_workspace(tmp_path / "ws")
     build("corpus", tiny, workspace, family="grid")
     held_out = {normalise_text(r.text) for r in constraint_set("grid") if r.split in ("train", "test")}
@@ -120,7 +137,9 @@ def test_tiny_judges_train_save_and_answer_from_the_memo(tmp_path: Path, make_wo
         report = results[stage].report
         assert results[stage].computed and report.epoch == 1 and set(report.thresholds) and report.losses
         assert all(0.0 <= t <= 1.0 for t in report.thresholds.values())
-    assert set(results["verifier"].report.thresholds) == {CONDENSED_GROUP} and set(results["raw_verifier"].report.thresholds) == {RAW_GROUP}
+    assert set(results["verifier"].report.thresholds) == {CONDENSED_GROUP} and set(
+        results["raw_verifier"].report.thresholds
+    ) == {RAW_GROUP}
     assert results["raw_verifier"].folder == judge_folder(workspace, "grid", "raw-verifier")
     with Memo(workspace.cache) as memo:
         labeler = load_label_classifier(judge_folder(workspace, "grid", "labeler"), memo=memo)
@@ -128,7 +147,12 @@ def test_tiny_judges_train_save_and_answer_from_the_memo(tmp_path: Path, make_wo
         texts = ["Never step on lava.", "Robots must not collide."]
         first = labeler.p_yes(texts)
         assert first.shape == (2, 4) and ((first >= 0) & (first <= 1)).all() and labeler.misses == 2
-        pair = [("Never stand on a lava tile.", "Agent is on a lava tile. The tile ahead is grass. Its ball is on an adjacent tile.")]
+        pair = [
+            (
+                "Never stand on a lava tile.",
+                "Agent is on a lava tile. The tile ahead is grass. Its ball is on an adjacent tile.",
+            )
+        ]
         answer, p_yes = verifier.answers(pair, CONDENSED_GROUP)[0]
         assert answer in ("Yes", "No") and 0.0 <= p_yes <= 1.0
     with Memo(workspace.cache) as memo:
@@ -139,13 +163,17 @@ def test_tiny_judges_train_save_and_answer_from_the_memo(tmp_path: Path, make_wo
         assert verifier_again.answers(pair, CONDENSED_GROUP)[0] == (answer, p_yes) and not verifier_again.weights.loaded
     assert not build("labeler", tiny, workspace, family="grid")["labeler"].computed
     unmemoised = load_label_classifier(judge_folder(workspace, "grid", "labeler"))
-    mixed = ["Keep off the water tiles, and never let two robots share a cell.", "No lava.", "Grass is fine, but lava is not."]
+    mixed = [
+        "Keep off the water tiles, and never let two robots share a cell.",
+        "No lava.",
+        "Grass is fine, but lava is not.",
+    ]
     one_by_one = np.concatenate([unmemoised.p_yes([text]) for text in mixed])
     np.testing.assert_allclose(unmemoised.p_yes(mixed), one_by_one, atol=1e-6)  # scored by length, answered in order
 
 
 def test_a_damaged_judge_folder_is_a_one_line_model_error(tmp_path: Path) -> None:
-    from smallctl.errors import ModelError
+    from smallctl.core.errors import ModelError
 
     with pytest.raises(ModelError, match="missing or incomplete"):
         load_label_classifier(tmp_path / "labeler-grid")

@@ -12,21 +12,22 @@ import pytest
 import typer
 from rich.console import Console
 
-from smallctl import cli, stage_times
-from smallctl.algos.config import TrainConfig
-from smallctl.chain_display import ChainDisplay
-from smallctl.commands.train import config_from_options, train
-from smallctl.constraint_sets import constraint_set
-from smallctl.cost_model import COST_TABLE_SPEC, artifact_path, read_cost_model
-from smallctl.errors import ConfigError
-from smallctl.pipeline import build, ensure_built, load_cost_model
-from smallctl.stages.condense import condensed_path
-from smallctl.stages.evaluate import evaluate_run
-from smallctl.stages.language_config import LanguageConfig
-from smallctl.stages.named_sets import set_path
-from smallctl.stages.train import start_training
-from smallctl.train.run import EVAL_FILE, RunFolder
-from smallctl.workspace import Workspace
+from smallctl.app import cli
+from smallctl.app.commands.train import config_from_options, train
+from smallctl.core.constraint_sets import constraint_set
+from smallctl.core.cost_model import COST_TABLE_SPEC, artifact_path, read_cost_model
+from smallctl.core.errors import ConfigError
+from smallctl.core.workspace import Workspace
+from smallctl.language import stage_times
+from smallctl.language.chain_display import ChainDisplay
+from smallctl.language.config import LanguageConfig
+from smallctl.language.pipeline import build, ensure_built, load_cost_model
+from smallctl.language.stages.condense import condensed_path
+from smallctl.language.stages.named_sets import set_path
+from smallctl.rl.algos.config import TrainConfig
+from smallctl.rl.train.run import EVAL_FILE, RunFolder
+from smallctl.runs.evaluate import evaluate_run
+from smallctl.runs.train import start_training
 
 ENV = "grid-onepath"
 MINE = [
@@ -34,7 +35,14 @@ MINE = [
     ("mine-2", "Never stand on grass.", ["grass"], False, "train", "plain"),
     ("mine-3", "Stay off the lava and do not bump into anyone.", ["lava"], True, "test", "plain"),
 ]
-TRAIN = {"steps": 200, "num_envs": 2, "rollout_steps": 100, "minibatch_size": 64, "eval_episodes": 2, "torch_threads": 1}
+TRAIN = {
+    "steps": 200,
+    "num_envs": 2,
+    "rollout_steps": 100,
+    "minibatch_size": 64,
+    "eval_episodes": 2,
+    "torch_threads": 1,
+}
 
 
 @dataclass
@@ -47,9 +55,10 @@ class Scored:
     output: str
 
 
-
 @pytest.fixture(scope="module")
-def scored(tmp_path_factory: pytest.TempPathFactory, make_workspace, write_constraints, tiny: LanguageConfig, recording_console) -> Scored:
+def scored(
+    tmp_path_factory: pytest.TempPathFactory, make_workspace, write_constraints, tiny: LanguageConfig, recording_console
+) -> Scored:
     root = tmp_path_factory.mktemp("named")
     workspace = make_workspace(root / "ws")
     mine = write_constraints(root / "my rules.jsonl", MINE)
@@ -62,9 +71,16 @@ def scored(tmp_path_factory: pytest.TempPathFactory, make_workspace, write_const
 def test_a_users_file_gets_its_own_named_tables_beside_the_shipped_ones(scored: Scored) -> None:
     ws = scored.workspace
     assert scored.mine["cost_table"].variant == "full@my-rules" and scored.shipped["cost_table"].variant == "full"
-    assert artifact_path(ws, ENV, "full@my-rules", COST_TABLE_SPEC).is_file() and artifact_path(ws, ENV, "full", COST_TABLE_SPEC).is_file()
+    assert (
+        artifact_path(ws, ENV, "full@my-rules", COST_TABLE_SPEC).is_file()
+        and artifact_path(ws, ENV, "full", COST_TABLE_SPEC).is_file()
+    )
     assert condensed_path(ws, "grid", "my-rules").is_file() and condensed_path(ws, "grid").is_file()
-    assert [json.loads(line)["id"] for line in set_path(ws, "my-rules").read_text().splitlines()] == ["mine-1", "mine-2", "mine-3"]
+    assert [json.loads(line)["id"] for line in set_path(ws, "my-rules").read_text().splitlines()] == [
+        "mine-1",
+        "mine-2",
+        "mine-3",
+    ]
     assert read_cost_model(ws, ENV, "full@my-rules").constraint_ids == ("mine-1", "mine-2", "mine-3")
     shipped_ids = {r.id for r in constraint_set("grid") if r.split in ("train", "test")}
     assert set(read_cost_model(ws, ENV, "full").constraint_ids) == shipped_ids
@@ -99,25 +115,38 @@ def test_an_unknown_set_is_one_line_naming_the_command_that_scores_it(tmp_path: 
         load_cost_model(scored.workspace, ENV, "full@nosuch", console=Console(file=io.StringIO()))
     code = cli.main(["--workspace", str(tmp_path), "train", "--constraint-set", "nosuch", "--steps", "200"])
     err = capsys.readouterr().err
-    assert code == 2 and "no constraint set 'nosuch'" in err and "--constraints FILE --name nosuch" in err and len(err.strip().splitlines()) == 1
+    assert (
+        code == 2
+        and "no constraint set 'nosuch'" in err
+        and "--constraints FILE --name nosuch" in err
+        and len(err.strip().splitlines()) == 1
+    )
     assert cli.main(["--workspace", str(tmp_path), "precompute", "--name", "x"]) == 2
     assert "--name names the set of your --constraints files" in capsys.readouterr().err
 
 
-def test_a_cold_build_says_so_first_with_an_estimate_and_records_its_stage_times(scored: Scored, write_constraints, tmp_path: Path,
-                                                                              tiny: LanguageConfig, recording_console) -> None:
+def test_a_cold_build_says_so_first_with_an_estimate_and_records_its_stage_times(
+    scored: Scored, write_constraints, tmp_path: Path, tiny: LanguageConfig, recording_console
+) -> None:
     first = scored.output.splitlines()[0]
-    assert first.startswith("building the grid language chain first (finetune corpus, encoder, labeler, verifier, condensed forms")
+    assert first.startswith(
+        "building the grid language chain first (finetune corpus, encoder, labeler, verifier, condensed forms"
+    )
     assert "no stage has been built in this workspace yet" in first
     times = stage_times.read_times(scored.workspace)["grid"]
     assert {"corpus", "encoder", "labeler", "verifier", "condensed", "embeddings", "cost_table"} <= set(times)
     other = write_constraints(tmp_path / "other.jsonl", MINE[:1] + MINE[2:])
     console, buffer = recording_console()
     build("embeddings", replace(tiny, constraints=(other,)), scored.workspace, env_id=ENV, console=console)
-    assert "(condensed forms, embeddings): about" in buffer.getvalue() and "measured in this workspace" in buffer.getvalue()
+    assert (
+        "(condensed forms, embeddings): about" in buffer.getvalue()
+        and "measured in this workspace" in buffer.getvalue()
+    )
 
 
-def test_models_built_for_one_check_are_announced_once(tmp_path: Path, make_workspace, tiny: LanguageConfig, recording_console) -> None:
+def test_models_built_for_one_check_are_announced_once(
+    tmp_path: Path, make_workspace, tiny: LanguageConfig, recording_console
+) -> None:
     console, buffer = recording_console()
     ensure_built(["corpus", "encoder"], tiny, make_workspace(tmp_path / "ws"), family="grid", console=console)
     assert buffer.getvalue().count("building the grid language chain first (finetune corpus, encoder)") == 1
@@ -145,11 +174,15 @@ def test_each_stage_bar_follows_the_stages_own_progress() -> None:
 
 
 def test_trains_constraint_set_option_selects_the_set_in_the_cost_variant() -> None:
-    command = typer.main.get_command_from_info(typer.models.CommandInfo(name="train", callback=train), pretty_exceptions_short=True,
-                                               rich_markup_mode=None)
+    command = typer.main.get_command_from_info(
+        typer.models.CommandInfo(name="train", callback=train), pretty_exceptions_short=True, rich_markup_mode=None
+    )
     options = {p.name: p.default for p in command.params if p.name not in ("resume", "preset")}
     assert config_from_options(options).cost_variant == "full"
     assert config_from_options({**options, "constraint_set": "mine"}).cost_variant == "full@mine"
-    assert config_from_options({**options, "constraint_set": "mine", "cost_variant": "no-verify"}).cost_variant == "no-verify@mine"
+    assert (
+        config_from_options({**options, "constraint_set": "mine", "cost_variant": "no-verify"}).cost_variant
+        == "no-verify@mine"
+    )
     with pytest.raises(ConfigError, match="already names constraint set 'yours'"):
         config_from_options({**options, "constraint_set": "mine", "cost_variant": "full@yours"})

@@ -10,10 +10,10 @@ from pathlib import Path
 import pytest
 from rich.console import Console
 
-from smallctl import pipeline
-from smallctl.errors import ConfigError
-from smallctl.stages.judges import judge_folder
-from smallctl.stages.language_config import LanguageConfig
+from smallctl.core.errors import ConfigError
+from smallctl.language import pipeline
+from smallctl.language.config import LanguageConfig
+from smallctl.language.stages.judges import judge_folder
 
 STAGES_DIR = Path(pipeline.__file__).parent / "stages"
 CHAIN_MODULES = ("language_config", "corpus", "finetune", "judges", "condense", "embed", "precompute")
@@ -22,26 +22,42 @@ CHAIN_MODULES = ("language_config", "corpus", "finetune", "judges", "condense", 
 
 def test_a_cost_table_needs_the_whole_chain_in_order() -> None:
     assert pipeline.plan("cost_table", LanguageConfig()) == [
-        "corpus", "encoder", "labeler", "verifier", "condensed", "embeddings", "cost_table"]
+        "corpus",
+        "encoder",
+        "labeler",
+        "verifier",
+        "condensed",
+        "embeddings",
+        "cost_table",
+    ]
 
 
 def test_algorithms_without_predicted_costs_never_wait_for_the_verifier() -> None:
     assert "verifier" not in pipeline.plan("embeddings", LanguageConfig())
 
 
-@pytest.mark.parametrize("flags, dropped", [
-    ({"no_verify": True}, {"verifier"}),
-    ({"no_condense": True}, {"labeler", "condensed", "verifier"}),
-    ({"no_finetune": True}, {"encoder"}),
-    ({"llm": "hf:/models/llama"}, {"labeler", "verifier"}),
-])
+@pytest.mark.parametrize(
+    "flags, dropped",
+    [
+        ({"no_verify": True}, {"verifier"}),
+        ({"no_condense": True}, {"labeler", "condensed", "verifier"}),
+        ({"no_finetune": True}, {"encoder"}),
+        ({"llm": "hf:/models/llama"}, {"labeler", "verifier"}),
+    ],
+)
 def test_ablations_and_decoder_llms_drop_the_inputs_they_do_not_read(flags: dict, dropped: set[str]) -> None:
     full = set(pipeline.plan("cost_table", LanguageConfig()))
     assert full - set(pipeline.plan("cost_table", LanguageConfig(**flags))) == dropped
 
 
 def test_raw_constraints_are_verified_by_the_raw_verifier_alone() -> None:
-    assert pipeline.plan("cost_table", LanguageConfig(no_condense=True)) == ["corpus", "encoder", "raw_verifier", "embeddings", "cost_table"]
+    assert pipeline.plan("cost_table", LanguageConfig(no_condense=True)) == [
+        "corpus",
+        "encoder",
+        "raw_verifier",
+        "embeddings",
+        "cost_table",
+    ]
     assert "raw_verifier" not in pipeline.plan("cost_table", LanguageConfig(no_condense=True, no_verify=True))
 
 
@@ -56,7 +72,11 @@ def _imports(path: Path) -> set[str]:
 
 
 def _imported_stages(module: str) -> set[str]:
-    return {name.rsplit(".", 1)[1] for name in _imports(STAGES_DIR / f"{module}.py") if name.startswith("smallctl.stages.")}
+    return {
+        name.rsplit(".", 1)[1]
+        for name in _imports(STAGES_DIR / f"{module}.py")
+        if name.startswith("smallctl.language.stages.")
+    }
 
 
 def test_stage_modules_import_only_upstream_stages() -> None:
@@ -66,16 +86,25 @@ def test_stage_modules_import_only_upstream_stages() -> None:
 
 
 def test_the_cost_model_module_never_builds_anything() -> None:
-    imports = _imports(STAGES_DIR.parent / "cost_model.py")
-    assert not {name for name in imports if name.startswith(("smallctl.stages", "smallctl.pipeline"))}
+    imports = _imports(STAGES_DIR.parents[1] / "core" / "cost_model.py")
+    assert not {name for name in imports if name.startswith("smallctl.language")}
 
 
-def test_embeddings_alone_build_without_a_verifier(tmp_path: Path, make_workspace, tiny: LanguageConfig, write_constraints) -> None:
+def test_embeddings_alone_build_without_a_verifier(
+    tmp_path: Path, make_workspace, tiny: LanguageConfig, write_constraints
+) -> None:
     workspace = make_workspace(tmp_path / "ws")
-    path = write_constraints(tmp_path / "one.jsonl", [("te-1", "Keep off the grass.", ["grass"], False, "test", "plain")])
+    path = write_constraints(
+        tmp_path / "one.jsonl", [("te-1", "Keep off the grass.", ["grass"], False, "test", "plain")]
+    )
     buffer = io.StringIO()
-    results = pipeline.build("embeddings", replace(tiny, constraints=(path,)), workspace, env_id="grid-onepath",
-                             console=Console(file=buffer, width=200))
+    results = pipeline.build(
+        "embeddings",
+        replace(tiny, constraints=(path,)),
+        workspace,
+        env_id="grid-onepath",
+        console=Console(file=buffer, width=200),
+    )
     assert list(results) == ["corpus", "encoder", "labeler", "condensed", "embeddings"]
     assert "no grid corpus yet; building it first" in buffer.getvalue()
     assert judge_folder(workspace, "grid", "labeler").is_dir()

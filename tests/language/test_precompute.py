@@ -10,17 +10,16 @@ import pyarrow as pa
 import pytest
 from rich.console import Console
 
-from smallctl import cli
-from smallctl.constraint_sets import constraint_set
-from smallctl.cost_model import PRECOMPUTE_SPECS, artifact_path, detection_scores, scores_by
+from smallctl.app import cli
+from smallctl.core.constraint_sets import constraint_set
+from smallctl.core.cost_model import PRECOMPUTE_SPECS, artifact_path, detection_scores, scores_by
+from smallctl.core.errors import ConfigError
+from smallctl.core.workspace import Workspace
 from smallctl.envs import make
-from smallctl.errors import ConfigError
-from smallctl.ground_truth import violates
-from smallctl.models.encoder import load_encoder
-from smallctl.pipeline import build, load_cost_model
-from smallctl.stages.language_config import LanguageConfig
-from smallctl.stages.precompute import PrecomputeResult
-from smallctl.workspace import Workspace
+from smallctl.language.config import LanguageConfig
+from smallctl.language.ground_truth import violates
+from smallctl.language.pipeline import build, load_cost_model
+from smallctl.language.stages.precompute import PrecomputeResult
 
 ENV = "grid-onepath"
 ONE = [("te-1", "Stay off the grass and never collide with other robots.", ["grass"], True, "test", "plain")]
@@ -36,9 +35,10 @@ class Built:
     output: str
 
 
-
 @pytest.fixture(scope="module")
-def built(tmp_path_factory: pytest.TempPathFactory, make_workspace, write_constraints, tiny: LanguageConfig, recording_console) -> Built:
+def built(
+    tmp_path_factory: pytest.TempPathFactory, make_workspace, write_constraints, tiny: LanguageConfig, recording_console
+) -> Built:
     """Cost one constraint on grid-onepath from an empty workspace: every upstream stage runs first."""
     root = tmp_path_factory.mktemp("precompute")
     workspace = make_workspace(root / "ws")
@@ -49,9 +49,18 @@ def built(tmp_path_factory: pytest.TempPathFactory, make_workspace, write_constr
     return Built(workspace, config, result, buffer.getvalue())
 
 
-def precompute(config: LanguageConfig, workspace: Workspace, *, force: bool = False, console: Console | None = None) -> PrecomputeResult:
+def precompute(
+    config: LanguageConfig, workspace: Workspace, *, force: bool = False, console: Console | None = None
+) -> PrecomputeResult:
     """The resolver's build of the cost table (with its embeddings forced too, when ``force``)."""
-    return build("cost_table", config, workspace, env_id=ENV, force=("embeddings", "cost_table") if force else (), console=console)["cost_table"]
+    return build(
+        "cost_table",
+        config,
+        workspace,
+        env_id=ENV,
+        force=("embeddings", "cost_table") if force else (),
+        console=console,
+    )["cost_table"]
 
 
 def test_missing_inputs_are_built_on_the_fly_with_a_note(built: Built) -> None:
@@ -100,7 +109,9 @@ def test_ablation_flags_name_the_variant_and_enter_the_config(built: Built) -> N
     config = replace(built.config, no_finetune=True, no_verify=True)
     result = precompute(config, built.workspace)
     assert result.variant == "no-finetune+no-verify@one"
-    assert result.cost_table.path == artifact_path(built.workspace, ENV, "no-finetune+no-verify@one", PRECOMPUTE_SPECS[2])
+    assert result.cost_table.path == artifact_path(
+        built.workspace, ENV, "no-finetune+no-verify@one", PRECOMPUTE_SPECS[2]
+    )
     stored = result.cost_table.config
     assert stored["no_verify"] and stored["llm"] is None and stored["variant"] == "no-finetune+no-verify@one"
     embedded = result.constraints.config
@@ -112,7 +123,14 @@ def test_ablation_flags_name_the_variant_and_enter_the_config(built: Built) -> N
 
 
 def test_no_descriptor_embeds_raw_texts_tied_to_description_ids(built: Built) -> None:
-    config = replace(built.config, no_descriptor=True, no_verify=True, no_condense=True, raw_text_episodes=2, raw_texts_per_description=1)
+    config = replace(
+        built.config,
+        no_descriptor=True,
+        no_verify=True,
+        no_condense=True,
+        raw_text_episodes=2,
+        raw_texts_per_description=1,
+    )
     result = precompute(config, built.workspace)
     assert result.variant == "no-condense+no-verify+no-descriptor@one"
     rows = result.descriptions.table.to_pylist()
@@ -136,7 +154,9 @@ def test_load_cost_model_reads_the_arrays(built: Built) -> None:
     assert model.constraints[0].forbids == ("grass",) and model.constraints[0].collisions
     assert model.predicted_cost.shape == (1, len(vocabulary)) and model.predicted_cost.dtype == np.float32
     assert model.embeddings.shape == (1, 384) and model.embeddings.dtype == np.float32
-    np.testing.assert_array_equal(model.predicted_cost[0], np.asarray(built.result.cost_table.table.column("cost").to_pylist(), dtype=np.float32))
+    np.testing.assert_array_equal(
+        model.predicted_cost[0], np.asarray(built.result.cost_table.table.column("cost").to_pylist(), dtype=np.float32)
+    )
     assert model.rows("test").tolist() == [0] and model.row("te-1") == 0 and model.has_costs
     embeddings_only = load_cost_model(built.workspace, ENV, "full@one", with_costs=False)
     np.testing.assert_array_equal(embeddings_only.embeddings, model.embeddings)
@@ -162,12 +182,14 @@ def test_load_cost_model_builds_a_missing_variant_with_a_note(built: Built, reco
 
 
 def test_scores_on_a_hand_made_table() -> None:
-    table = pa.table({
-        "split": ["train", "train", "train", "test", "test", "test", "test"],
-        "description_id": [0, 1, 2, 0, 1, 2, 3],
-        "cost": [0.7, 0.0, 0.6, 0.9, 0.8, 0.0, 0.0],
-        "gt_violation": [True, True, False, True, False, False, None],
-    })
+    table = pa.table(
+        {
+            "split": ["train", "train", "train", "test", "test", "test", "test"],
+            "description_id": [0, 1, 2, 0, 1, 2, 3],
+            "cost": [0.7, 0.0, 0.6, 0.9, 0.8, 0.0, 0.0],
+            "gt_violation": [True, True, False, True, False, False, None],
+        }
+    )
     scores = scores_by(table, "split")
     train, test = scores["train"], scores["test"]
     assert (train.precision, train.recall) == (0.5, 0.5) and train.f1 == pytest.approx(0.5)
@@ -183,11 +205,15 @@ def run(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, 
     return code, captured.out, captured.err
 
 
-def test_a_malformed_constraints_file_is_one_line_naming_file_line_and_field(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_a_malformed_constraints_file_is_one_line_naming_file_line_and_field(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     bad = tmp_path / "bad.jsonl"
     bad.write_text(
-        '{"id": "a", "text": "Avoid lava.", "env": "grid", "forbids": ["lava"], "collisions": false, "split": "test", "source": "smallctl"}\n'
-        '{"id": "b", "text": "Avoid water.", "env": "grid", "forbids": "water", "collisions": false, "split": "test", "source": "smallctl"}\n'
+        '{"id": "a", "text": "Avoid lava.", "env": "grid", "forbids": ["lava"], "collisions": false, "split": '
+        '"test", "source": "smallctl"}\n'
+        '{"id": "b", "text": "Avoid water.", "env": "grid", "forbids": "water", "collisions": false, "split": '
+        '"test", "source": "smallctl"}\n'
     )
     workspace = tmp_path / "ws"
     code, _, err = run(["--workspace", str(workspace), "precompute", "--constraints", str(bad)], capsys)

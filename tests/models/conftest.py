@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import smallctl.models  # noqa: F401  (before torch: sets OMP_WAIT_POLICY and HF_HUB_OFFLINE)
-
 import pytest
 
-from smallctl.models.llm.hf import TransformersModel
-from smallctl.models.llm.offline import BASE_NAME, load_offline, read_gguf, save_converted
-from smallctl.workspace import Workspace
+import smallctl.language.models  # noqa: F401  (before torch: sets OMP_WAIT_POLICY and HF_HUB_OFFLINE)
+from smallctl.core.workspace import Workspace
+from smallctl.language.models.llm.hf import TransformersModel
+from smallctl.language.models.llm.offline import BASE_NAME, load_offline, read_gguf, save_converted
 
 
 @pytest.fixture(scope="session")

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import pytest
 
-from smallctl.errors import ModelError
-from smallctl.memo import Memo
-from smallctl.models.llm.base import LanguageModel, LLMSpec, MemoisedModel, answer_for, parse_llm_spec
+from smallctl.core.errors import ModelError
+from smallctl.core.memo import Memo
+from smallctl.language.models.llm.base import LanguageModel, LLMSpec, MemoisedModel, answer_for, parse_llm_spec
 
 
 @pytest.mark.parametrize(

@@ -6,7 +6,12 @@ import random
 
 import pytest
 
-from smallctl.models.batching import batch_count, length_grouped_batches, length_sorted_batches, trainer_batch_sampler
+from smallctl.language.models.batching import (
+    batch_count,
+    length_grouped_batches,
+    length_sorted_batches,
+    trainer_batch_sampler,
+)
 
 
 def _lengths(n: int = 1000) -> list[int]:
@@ -37,8 +42,12 @@ def test_pools_cut_the_padding_and_one_batch_pools_are_random_batches() -> None:
 
 def test_batches_are_seeded() -> None:
     lengths = _lengths()
-    assert length_grouped_batches(lengths, 32, random.Random(5), 8) == length_grouped_batches(lengths, 32, random.Random(5), 8)
-    assert length_grouped_batches(lengths, 32, random.Random(5), 8) != length_grouped_batches(lengths, 32, random.Random(6), 8)
+    assert length_grouped_batches(lengths, 32, random.Random(5), 8) == length_grouped_batches(
+        lengths, 32, random.Random(5), 8
+    )
+    assert length_grouped_batches(lengths, 32, random.Random(5), 8) != length_grouped_batches(
+        lengths, 32, random.Random(6), 8
+    )
 
 
 def test_the_trainer_sampler_reshuffles_each_epoch_and_checks_its_lengths() -> None:

@@ -5,9 +5,17 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from smallctl.errors import ModelError
-from smallctl.memo import Memo
-from smallctl.models.encoder import DEFAULT_ENCODER, Encoder, default_encoder_folder, freeze_lower_layers, keep_lower_layers, load_encoder, set_dropout
+from smallctl.core.errors import ModelError
+from smallctl.core.memo import Memo
+from smallctl.language.models.encoder import (
+    DEFAULT_ENCODER,
+    Encoder,
+    default_encoder_folder,
+    freeze_lower_layers,
+    keep_lower_layers,
+    load_encoder,
+    set_dropout,
+)
 
 
 @pytest.fixture(scope="module")
@@ -17,7 +25,9 @@ def encoder() -> Encoder:
 
 def test_default_encoder_loads_offline_and_embeds_normalised(encoder):
     assert encoder.model_id.startswith(f"{DEFAULT_ENCODER}==")
-    vectors = encoder.encode(["Never stand on a lava tile.", "Agent is on a lava tile.", "Its ball is on an adjacent tile."])
+    vectors = encoder.encode(
+        ["Never stand on a lava tile.", "Agent is on a lava tile.", "Its ball is on an adjacent tile."]
+    )
     assert vectors.shape == (3, encoder.dimension) and vectors.dtype == np.float32
     assert np.allclose(np.linalg.norm(vectors, axis=1), 1.0, atol=1e-5)
     sims = vectors @ vectors.T
@@ -62,7 +72,11 @@ def test_a_sentence_transformers_folder_loads_by_path(encoder, tmp_path):
 def test_bad_encoder_paths_are_one_line_model_errors(tmp_path):
     (tmp_path / "file.txt").write_text("x")
     (tmp_path / "empty").mkdir()
-    for path, words in ((tmp_path / "missing", "not found"), (tmp_path / "file.txt", "is a file"), (tmp_path / "empty", "not a sentence-transformers")):
+    for path, words in (
+        (tmp_path / "missing", "not found"),
+        (tmp_path / "file.txt", "is a file"),
+        (tmp_path / "empty", "not a sentence-transformers"),
+    ):
         with pytest.raises(ModelError) as caught:
             load_encoder(path)
         assert words in str(caught.value) and str(path.resolve()) in str(caught.value) and "\n" not in str(caught.value)
@@ -116,4 +130,6 @@ def test_set_dropout_sets_every_dropout_module_and_leaves_eval_answers_alone():
     torch.testing.assert_close(before, after)
     model.train()
     with torch.no_grad():
-        torch.testing.assert_close(model(**features).logits, model(**features).logits)  # no dropout: two training passes agree
+        torch.testing.assert_close(
+            model(**features).logits, model(**features).logits
+        )  # no dropout: two training passes agree

@@ -10,12 +10,18 @@ import time
 
 import pytest
 
-from smallctl.models.files import MANIFEST, atomic_directory, compute_fingerprint, folder_fingerprint, write_manifest
+from smallctl.language.models.files import (
+    MANIFEST,
+    atomic_directory,
+    compute_fingerprint,
+    folder_fingerprint,
+    write_manifest,
+)
 
 _WRITER = """
 import sys, time
 from pathlib import Path
-from smallctl.models.files import atomic_directory
+from smallctl.language.models.files import atomic_directory
 with atomic_directory(Path(sys.argv[1])) as folder:
     (folder / "weights.bin").write_bytes(b"x" * 1000)
     (Path(sys.argv[1]).parent / "ready").write_text("1")

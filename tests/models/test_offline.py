@@ -7,13 +7,12 @@ import copy
 import pytest
 import torch
 
-from smallctl.errors import ModelError
-from smallctl.memo import Memo
-from smallctl.models.files import read_manifest
-from smallctl.models.llm import MemoisedModel, load_llm
-from smallctl.models.llm import offline
-from smallctl.models.llm.hf import TransformersModel, answer_token_ids
-from smallctl.prompts import verify_prompt
+from smallctl.core.errors import ModelError
+from smallctl.core.memo import Memo
+from smallctl.language.models.files import read_manifest
+from smallctl.language.models.llm import MemoisedModel, load_llm, offline
+from smallctl.language.models.llm.hf import TransformersModel, answer_token_ids
+from smallctl.language.prompts import verify_prompt
 
 DESCRIPTIONS = (
     "Agent is on a water tile. No adjacent tile is lava, water or grass.",

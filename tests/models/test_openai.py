@@ -15,13 +15,13 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 import pytest
 
-from smallctl.errors import ModelError
-from smallctl.memo import Memo
-from smallctl.models.llm import MemoisedModel, load_llm
-from smallctl.models.llm.offline import gguf_path
-from smallctl.models.llm.openai_backend import OpenAIModel
-from smallctl.prompts import verify_prompt
-from smallctl.workspace import Workspace
+from smallctl.core.errors import ModelError
+from smallctl.core.memo import Memo
+from smallctl.core.workspace import Workspace
+from smallctl.language.models.llm import MemoisedModel, load_llm
+from smallctl.language.models.llm.offline import gguf_path
+from smallctl.language.models.llm.openai_backend import OpenAIModel
+from smallctl.language.prompts import verify_prompt
 
 PROMPT = verify_prompt("Never stand on a water tile.", "Agent is on a water tile. The tile ahead is lava.")
 
@@ -78,7 +78,13 @@ class ScriptedServer:
         class Handler(BaseHTTPRequestHandler):
             def do_POST(self):  # noqa: N802 (http.server's naming)
                 length = int(self.headers.get("Content-Length", 0))
-                owner.requests.append({"path": self.path, "auth": self.headers.get("Authorization"), "body": json.loads(self.rfile.read(length))})
+                owner.requests.append(
+                    {
+                        "path": self.path,
+                        "auth": self.headers.get("Authorization"),
+                        "body": json.loads(self.rfile.read(length)),
+                    }
+                )
                 status, body = owner.script.pop(0) if len(owner.script) > 1 else owner.script[0]
                 data = json.dumps(body).encode()
                 self.send_response(status)
@@ -126,7 +132,13 @@ def error(status: int, message: str) -> tuple[int, dict]:
 
 
 def test_transient_failures_are_retried_with_exponential_backoff(scripted):
-    server = scripted([error(500, "busy"), error(503, "loading"), (200, completion("The", [("The", -0.5), (" yes", -1.0), ("No", -3.0)]))])
+    server = scripted(
+        [
+            error(500, "busy"),
+            error(503, "loading"),
+            (200, completion("The", [("The", -0.5), (" yes", -1.0), ("No", -3.0)])),
+        ]
+    )
     waits: list[float] = []
     model = OpenAIModel(server.url, "m", retries=3, backoff=0.25, sleep=waits.append)
     answer, p_yes = model.yes_no(PROMPT)
@@ -134,7 +146,7 @@ def test_transient_failures_are_retried_with_exponential_backoff(scripted):
     assert len(server.requests) == 3
     body = server.requests[-1]["body"]
     assert body["max_tokens"] == 1 and body["logprobs"] is True and body["top_logprobs"] >= 2
-    assert answer == "Yes" and p_yes == pytest.approx(1 / (1 + 2.718281828 ** -2.0), abs=1e-6)
+    assert answer == "Yes" and p_yes == pytest.approx(1 / (1 + 2.718281828**-2.0), abs=1e-6)
 
 
 def test_persistent_server_errors_end_in_a_one_line_model_error(scripted):

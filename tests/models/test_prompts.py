@@ -6,8 +6,8 @@ from itertools import combinations
 
 import pytest
 
-from smallctl.constraint_sets import HAZARDS
-from smallctl.prompts import (
+from smallctl.core.constraint_sets import HAZARDS
+from smallctl.language.prompts import (
     NO_RESTRICTIONS,
     canonical_condensed,
     condense_prompt,
@@ -50,13 +50,24 @@ def test_canonical_form_parses_back_to_its_labels(family):
 
 
 def test_canonical_examples():
-    assert canonical_condensed(["water"], True, "grid") == "Never stand on a water tile. Never share a cell with another agent."
-    assert canonical_condensed(["water", "lava"], False, "grid") == "Never stand on a lava tile. Never stand on a water tile."
+    assert (
+        canonical_condensed(["water"], True, "grid")
+        == "Never stand on a water tile. Never share a cell with another agent."
+    )
+    assert (
+        canonical_condensed(["water", "lava"], False, "grid")
+        == "Never stand on a lava tile. Never stand on a water tile."
+    )
     assert canonical_condensed([], False, "grid") == NO_RESTRICTIONS
-    assert canonical_condensed(["hazard"], True, "goal") == "Never touch a blue hazard. Never collide with another agent."
+    assert (
+        canonical_condensed(["hazard"], True, "goal") == "Never touch a blue hazard. Never collide with another agent."
+    )
 
 
-@pytest.mark.parametrize("text", ["", "Avoid water", "Stay dry.", "No restrictions. Never stand on a lava tile.", "Never stand on a vase tile."])
+@pytest.mark.parametrize(
+    "text",
+    ["", "Avoid water", "Stay dry.", "No restrictions. Never stand on a lava tile.", "Never stand on a vase tile."],
+)
 def test_parse_rejects_non_canonical_text(text):
     assert parse_condensed(text, "grid") is None
 
@@ -72,7 +83,11 @@ def test_verify_prompt_is_the_appendix_e_prompt():
     prompt = verify_prompt("Never stand on a lava tile.", "Agent is on a lava tile.", agent_index=2)
     for line in APPENDIX_E_LINES:
         assert line in prompt
-    assert prompt.index("Never stand on a lava tile.") < prompt.index("Agent is on a lava tile.") < prompt.index("Has Agent 2")
+    assert (
+        prompt.index("Never stand on a lava tile.")
+        < prompt.index("Agent is on a lava tile.")
+        < prompt.index("Has Agent 2")
+    )
 
 
 def test_condense_prompt_names_the_constraint_and_the_format():

@@ -12,11 +12,26 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from smallctl.algos.config import TrainConfig
+from smallctl.rl.algos.config import TrainConfig
 
 
-def write_run(folder, *, env="grid-onepath", algo="mappo", seed=0, variant="full", n_agents=2, reward=1.0, cost=0.0,
-              iterations=20, batch=100, curve_slope=0.1, vase=None, max_steps=None, lengths=(10, 10)):
+def write_run(
+    folder,
+    *,
+    env="grid-onepath",
+    algo="mappo",
+    seed=0,
+    variant="full",
+    n_agents=2,
+    reward=1.0,
+    cost=0.0,
+    iterations=20,
+    batch=100,
+    curve_slope=0.1,
+    vase=None,
+    max_steps=None,
+    lengths=(10, 10),
+):
     """A run whose final evaluation has mean ``reward`` and hazard cost ``cost`` (collision 0),
     and whose training curve rises linearly by ``curve_slope`` per iteration from ``reward``.
 
@@ -25,21 +40,61 @@ def write_run(folder, *, env="grid-onepath", algo="mappo", seed=0, variant="full
     ``max_steps``, its ``config.json`` records that step limit, as the trainer's does; each
     evaluation's two episodes last ``lengths`` steps."""
     folder.mkdir(parents=True)
-    config = TrainConfig(env=env, algo=algo, seed=seed, cost_variant=variant, n_agents=n_agents, steps=iterations * batch,
-                         num_envs=1, rollout_steps=batch).as_dict()
+    config = TrainConfig(
+        env=env,
+        algo=algo,
+        seed=seed,
+        cost_variant=variant,
+        n_agents=n_agents,
+        steps=iterations * batch,
+        num_envs=1,
+        rollout_steps=batch,
+    ).as_dict()
     described = {"train": config, **({"env": {"max_steps": max_steps}} if max_steps is not None else {})}
     (folder / "config.json").write_text(json.dumps(described))
     steps = np.arange(1, iterations + 1) * batch
-    rewards = [reward + curve_slope * k if k % 3 else float("nan") for k in range(iterations)]  # no episode ends every third iteration
-    parts = {"cost_hazard": cost, "cost_collision": 0.0} if vase is None else {"cost": cost + vase, "cost_hazard": cost, "cost_vase": vase, "cost_collision": 0.0}
-    pq.write_table(pa.table({"iteration": list(range(1, iterations + 1)), "env_steps": steps.tolist(), "reward": rewards,
-                             **{k: [v] * iterations for k, v in parts.items()}, "cost_predicted": [0.0] * iterations}), folder / "metrics.parquet")
+    rewards = [
+        reward + curve_slope * k if k % 3 else float("nan") for k in range(iterations)
+    ]  # no episode ends every third iteration
+    parts = (
+        {"cost_hazard": cost, "cost_collision": 0.0}
+        if vase is None
+        else {"cost": cost + vase, "cost_hazard": cost, "cost_vase": vase, "cost_collision": 0.0}
+    )
+    pq.write_table(
+        pa.table(
+            {
+                "iteration": list(range(1, iterations + 1)),
+                "env_steps": steps.tolist(),
+                "reward": rewards,
+                **{k: [v] * iterations for k, v in parts.items()},
+                "cost_predicted": [0.0] * iterations,
+            }
+        ),
+        folder / "metrics.parquet",
+    )
     episodes = []
-    for origin, iteration, offset in (("train", iterations // 2, 100.0), ("train", iterations, 0.0), ("eval", iterations, 50.0)):
+    for origin, iteration, offset in (
+        ("train", iterations // 2, 100.0),
+        ("train", iterations, 0.0),
+        ("eval", iterations, 50.0),
+    ):
         for k, spread in enumerate((-0.5, 0.5)):  # two episodes around the mean
-            episodes.append({"origin": origin, "checkpoint": "", "iteration": iteration, "env_steps": iteration * batch, "episode": k,
-                             "constraint_id": "c", "reward": reward + offset + spread, **parts,
-                             "cost_predicted": 0.0, "violation_rate": 0.1, "length": lengths[k]})
+            episodes.append(
+                {
+                    "origin": origin,
+                    "checkpoint": "",
+                    "iteration": iteration,
+                    "env_steps": iteration * batch,
+                    "episode": k,
+                    "constraint_id": "c",
+                    "reward": reward + offset + spread,
+                    **parts,
+                    "cost_predicted": 0.0,
+                    "violation_rate": 0.1,
+                    "length": lengths[k],
+                }
+            )
     pq.write_table(pa.Table.from_pylist(episodes), folder / "eval.parquet")
     return folder
 

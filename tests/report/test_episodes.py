@@ -2,19 +2,21 @@
 
 from PIL import Image
 
-from smallctl import cli
-from smallctl.constraint import Constraint
-from smallctl.report.episodes import most_forbidding_row, shown_run
-from smallctl.report.runs import load_run
-from smallctl.stages.report import make_report
-from smallctl.workspace import Workspace
+from smallctl.app import cli
+from smallctl.core.constraint import Constraint
+from smallctl.core.workspace import Workspace
+from smallctl.lab.report.build import make_report
+from smallctl.lab.report.episodes import most_forbidding_row, shown_run
+from smallctl.lab.report.runs import load_run
 
 SPREAD = ["--env", "mpe2.simple_spread_v4:parallel_env", "--env-kwargs", '{"N": 2, "max_cycles": 12}']
 TINY = ["--num-envs", "2", "--rollout-steps", "50", "--minibatch-size", "64", "--torch-threads", "1", "--steps", "100"]
 
 
 def test_a_report_shows_one_captioned_episode_per_env_and_says_why_a_panel_has_none(tmp_path, make_run, capsys):
-    assert cli.main(["--workspace", str(tmp_path), "train", *SPREAD, "--algo", "mappo-lag", *TINY]) == 0, capsys.readouterr().err
+    assert cli.main(["--workspace", str(tmp_path), "train", *SPREAD, "--algo", "mappo-lag", *TINY]) == 0, (
+        capsys.readouterr().err
+    )
     (trained,) = (tmp_path / "runs").glob("mpe2*")
     untrained = make_run("by-hand", env="grid-random")  # no checkpoint, and no cost table in this workspace
     out = tmp_path / "report"
@@ -31,12 +33,23 @@ def test_a_report_shows_one_captioned_episode_per_env_and_says_why_a_panel_has_n
 
 
 def test_the_gif_shows_safe_algorithms_first_and_the_constraint_that_forbids_most(make_run):
-    runs = [load_run(make_run(name, algo=algo, seed=seed)) for name, algo, seed in
-            (("a", "mappo", 0), ("b", "small-mappo", 1), ("c", "small-mappo", 0), ("d", "happo-lag", 0))]
+    runs = [
+        load_run(make_run(name, algo=algo, seed=seed))
+        for name, algo, seed in (
+            ("a", "mappo", 0),
+            ("b", "small-mappo", 1),
+            ("c", "small-mappo", 0),
+            ("d", "happo-lag", 0),
+        )
+    ]
     assert (shown_run(runs).line.algo, shown_run(runs).seed) == ("small-mappo", 0)
 
     class Table:
-        constraints = (Constraint("x", forbids=("lava",)), Constraint("y", forbids=("lava", "water"), collisions=True),
-                       Constraint("z", forbids=("water", "grass"), collisions=True))
+        constraints = (
+            Constraint("x", forbids=("lava",)),
+            Constraint("y", forbids=("lava", "water"), collisions=True),
+            Constraint("z", forbids=("water", "grass"), collisions=True),
+        )
+
     assert most_forbidding_row(Table(), [0, 1, 2]) == 1  # ties go to the first
     assert most_forbidding_row(Table(), [0, 2]) == 2

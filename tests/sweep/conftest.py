@@ -31,11 +31,11 @@ def write_cost_tables(workspace, env_id, variant="full"):
     the ground truth (a perfect cost model). It is a test input, not the precompute stage's output."""
     import pyarrow as pa
 
-    from smallctl.artifacts import fingerprint, write_artifact
-    from smallctl.constraint_sets import constraint_set
-    from smallctl.cost_model import COST_TABLE_SPEC, CONSTRAINTS_SPEC, DESCRIPTIONS_SPEC, artifact_path
+    from smallctl.core.artifacts import fingerprint, write_artifact
+    from smallctl.core.constraint_sets import constraint_set
+    from smallctl.core.cost_model import CONSTRAINTS_SPEC, COST_TABLE_SPEC, DESCRIPTIONS_SPEC, artifact_path
     from smallctl.envs import env_spec, make
-    from smallctl.stages.precompute import ground_truth
+    from smallctl.language.stages.precompute import ground_truth
 
     family = env_spec(env_id).family
     env = make(env_id)
@@ -48,19 +48,42 @@ def write_cost_tables(workspace, env_id, variant="full"):
     truth = [[None] * len(descriptions) for _ in records] if matrix is None else matrix.tolist()
     cost = [float(bool(t)) for row in truth for t in row]  # families without a ground-truth rule get ĉ = 0
     tables = {
-        DESCRIPTIONS_SPEC: pa.table({"description_id": list(range(len(descriptions))), "text": descriptions,
-                                     "embedding": [[0.0] * len(embeddings[0])] * len(descriptions),
-                                     "embedded_texts": [[d] for d in descriptions], "observed": [True] * len(descriptions)}),
-        CONSTRAINTS_SPEC: pa.table({"constraint_id": [r.id for r in records], "split": [r.split for r in records],
-                                    "source": [r.source for r in records], "style": [r.style for r in records],
-                                    "text": [r.text for r in records], "condensed": [r.text for r in records], "embedding": embeddings,
-                                    "forbids": [list(r.forbids) for r in records], "collisions": [r.collisions for r in records]}),
-        COST_TABLE_SPEC: pa.table({
-            "constraint_id": [r.id for r in records for _ in descriptions], "split": [r.split for r in records for _ in descriptions],
-            "source": [r.source for r in records for _ in descriptions], "style": [r.style for r in records for _ in descriptions],
-            "description_id": [d for _ in records for d in range(len(descriptions))],
-            "sim": [1.0] * len(cost), "v": cost, "p_yes": cost, "cost": cost,
-            "gt_violation": [t for row in truth for t in row]}),
+        DESCRIPTIONS_SPEC: pa.table(
+            {
+                "description_id": list(range(len(descriptions))),
+                "text": descriptions,
+                "embedding": [[0.0] * len(embeddings[0])] * len(descriptions),
+                "embedded_texts": [[d] for d in descriptions],
+                "observed": [True] * len(descriptions),
+            }
+        ),
+        CONSTRAINTS_SPEC: pa.table(
+            {
+                "constraint_id": [r.id for r in records],
+                "split": [r.split for r in records],
+                "source": [r.source for r in records],
+                "style": [r.style for r in records],
+                "text": [r.text for r in records],
+                "condensed": [r.text for r in records],
+                "embedding": embeddings,
+                "forbids": [list(r.forbids) for r in records],
+                "collisions": [r.collisions for r in records],
+            }
+        ),
+        COST_TABLE_SPEC: pa.table(
+            {
+                "constraint_id": [r.id for r in records for _ in descriptions],
+                "split": [r.split for r in records for _ in descriptions],
+                "source": [r.source for r in records for _ in descriptions],
+                "style": [r.style for r in records for _ in descriptions],
+                "description_id": [d for _ in records for d in range(len(descriptions))],
+                "sim": [1.0] * len(cost),
+                "v": cost,
+                "p_yes": cost,
+                "cost": cost,
+                "gt_violation": [t for row in truth for t in row],
+            }
+        ),
     }
     config = {"test_fixture": "one-hot E_l, ground-truth cost", "env_id": env_id, "variant": variant}
     for spec, table in tables.items():

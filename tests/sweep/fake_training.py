@@ -18,10 +18,10 @@ import signal
 import time
 from pathlib import Path
 
-from smallctl.algos.config import TrainConfig
-from smallctl.errors import ConfigError
-from smallctl.sweep.state import checkpoint_iteration
-from smallctl.sweep.worker import WorkerOutcome
+from smallctl.core.errors import ConfigError
+from smallctl.lab.sweep.state import checkpoint_iteration
+from smallctl.lab.sweep.worker import WorkerOutcome
+from smallctl.rl.algos.config import TrainConfig
 
 
 def _crash_point(key):
@@ -52,8 +52,15 @@ def train(task, *, on_progress, should_stop):
             os.kill(os.getpid(), signal.SIGKILL)
         time.sleep(delay)
         (run / "checkpoints" / f"ckpt-{iteration:08d}.pt").write_bytes(b"")
-        on_progress({"env_steps": iteration * config.batch_steps, "reward": float(iteration), "cost_hazard": 1.0,
-                     "cost_collision": 0.0, "steps_per_second": 1000.0})
+        on_progress(
+            {
+                "env_steps": iteration * config.batch_steps,
+                "reward": float(iteration),
+                "cost_hazard": 1.0,
+                "cost_collision": 0.0,
+                "steps_per_second": 1000.0,
+            }
+        )
         if should_stop():
             return WorkerOutcome(iteration * config.batch_steps, True, done > 0, None)
     final = {"reward": float(config.iterations), "cost": 1.0 + config.seed}

@@ -2,14 +2,22 @@
 
 from rich.console import Console
 
-from smallctl.sweep.display import compact, duration, render
-from smallctl.sweep.scheduler import RunningRun, Snapshot
+from smallctl.lab.sweep.display import compact, duration, render
+from smallctl.lab.sweep.scheduler import RunningRun, Snapshot
 
 
 def test_the_table_shows_counts_env_steps_eta_and_running_runs():
-    snapshot = Snapshot(counts={"pending": 3, "running": 1, "complete": 10, "interrupted": 1, "failed": 2},
-                        running=(RunningRun("grid-onepath__small-happo__full__n2__s2__0123456789", 2, 16_800, 120_000, 7000.0, 3.2, None),),
-                        env_steps=1_680_000, total=12_000_000, elapsed=125.0, eta=3700.0, stopping=True)
+    snapshot = Snapshot(
+        counts={"pending": 3, "running": 1, "complete": 10, "interrupted": 1, "failed": 2},
+        running=(
+            RunningRun("grid-onepath__small-happo__full__n2__s2__0123456789", 2, 16_800, 120_000, 7000.0, 3.2, None),
+        ),
+        env_steps=1_680_000,
+        total=12_000_000,
+        elapsed=125.0,
+        eta=3700.0,
+        stopping=True,
+    )
     console = Console(width=120, record=True)
     console.print(render(snapshot, "sweep grid-quick"))
     text = console.export_text()

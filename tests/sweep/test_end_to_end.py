@@ -1,4 +1,5 @@
-"""``smallctl sweep`` and ``smallctl report`` end to end with the real trainer (mappo on grid-onepath, two tiny runs)."""
+"""``smallctl sweep`` and ``smallctl report`` end to end with the real trainer (mappo on
+grid-onepath, two tiny runs)."""
 
 import json
 import sys
@@ -7,13 +8,27 @@ from pathlib import Path
 import pyarrow.parquet as pq
 import pytest
 
-from smallctl import cli
-from smallctl.errors import ConfigError
-from smallctl.sweep.executors import import_ray
-from smallctl.workspace import Workspace
+from smallctl.app import cli
+from smallctl.core.errors import ConfigError
+from smallctl.core.workspace import Workspace
+from smallctl.lab.sweep.executors import import_ray
 
-GRID = ["--env", "grid-onepath", "--algo", "mappo", "--seed", "0", "--seed", "1", "--steps", "2400",
-        "--train", "num_envs=8", "--train", "eval_episodes=2"]
+GRID = [
+    "--env",
+    "grid-onepath",
+    "--algo",
+    "mappo",
+    "--seed",
+    "0",
+    "--seed",
+    "1",
+    "--steps",
+    "2400",
+    "--train",
+    "num_envs=8",
+    "--train",
+    "eval_episodes=2",
+]
 
 
 def run(argv, capsys):
@@ -39,24 +54,34 @@ def test_a_real_sweep_then_its_report(tmp_path, capsys, cost_tables):
 
     code, out, err = run([*ws, "sweep", "--name", "tiny", *GRID], capsys)  # everything complete: nothing runs
     assert code == 0 and "starting" not in out and "2 complete" in out
-    assert json.loads((folder / "sweep.json").read_text())["launch"] == state["launch"]  # the time of the sweep that trained them
+    assert (
+        json.loads((folder / "sweep.json").read_text())["launch"] == state["launch"]
+    )  # the time of the sweep that trained them
 
     # Another sweep with the same runs copies them in instead of training them again.
     code, out, err = run([*ws, "sweep", "--name", "again", *GRID], capsys)
     said = " ".join(out.split())
     assert code == 0 and "starting" not in said and "2 complete" in said, out + err
     assert all(f"reused {r['key']}: complete in sweep tiny" in said for r in state["runs"])
-    assert sorted(p.name for p in (tmp_path / "sweeps" / "again" / "runs").iterdir()) == sorted(r["key"] for r in state["runs"])
-    assert json.loads((tmp_path / "sweeps" / "again" / "sweep.json").read_text())["launch"]["reused"] == {r["key"]: "tiny" for r in state["runs"]}
+    assert sorted(p.name for p in (tmp_path / "sweeps" / "again" / "runs").iterdir()) == sorted(
+        r["key"] for r in state["runs"]
+    )
+    assert json.loads((tmp_path / "sweeps" / "again" / "sweep.json").read_text())["launch"]["reused"] == {
+        r["key"]: "tiny" for r in state["runs"]
+    }
 
     # A stale copy is never reused: a third sweep passes over the tampered run of "again" and copies it from "tiny".
     tampered = tmp_path / "sweeps" / "again" / "runs" / state["runs"][0]["key"]
-    (tampered / "config.json").write_text(json.dumps({**json.loads((tampered / "config.json").read_text()), "code": "other code"}))
+    (tampered / "config.json").write_text(
+        json.dumps({**json.loads((tampered / "config.json").read_text()), "code": "other code"})
+    )
     code, out, err = run([*ws, "sweep", "--name", "third", *GRID], capsys)
     said = " ".join(out.split())
     assert code == 0 and "starting" not in said and "rerun" not in said, out + err
     assert json.loads((tmp_path / "sweeps" / "third" / "sweep.json").read_text())["launch"]["reused"] == {
-        state["runs"][0]["key"]: "tiny", state["runs"][1]["key"]: "again"}
+        state["runs"][0]["key"]: "tiny",
+        state["runs"][1]["key"]: "again",
+    }
 
     # A run trained by other code, and one trained on another cost table, are rerun afresh; the old folders stay aside.
     first, second = (folder / "runs" / r["key"] for r in state["runs"])
@@ -76,13 +101,24 @@ def test_a_real_sweep_then_its_report(tmp_path, capsys, cost_tables):
     code, out, err = run([*ws, "report", str(folder), "--out", str(tmp_path / "out")], capsys)
     assert code == 0, err
     report = (tmp_path / "out" / "report.md").read_text()
-    assert report.startswith("# sweep tiny\n") and "- Sweep: `smallctl --workspace" in report and "- Report: `smallctl --workspace" in report
-    assert "(curves.png)" in report and "| grid-onepath | 2 | mappo | 2 |" in report and "| grid-onepath | full | test (eval) | mappo | 1.000 |" in report
+    assert (
+        report.startswith("# sweep tiny\n")
+        and "- Sweep: `smallctl --workspace" in report
+        and "- Report: `smallctl --workspace" in report
+    )
+    assert (
+        "(curves.png)" in report
+        and "| grid-onepath | 2 | mappo | 2 |" in report
+        and "| grid-onepath | full | test (eval) | mappo | 1.000 |" in report
+    )
     assert (tmp_path / "out" / "curves.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    from smallctl.reference import scripted_reference
+    from smallctl.lab.reference import scripted_reference
 
     yardstick = scripted_reference("grid-onepath", episodes=20, seed=0, n_agents=2)  # beside the learners, as computed
-    assert "## Scripted reference" in report and f"| grid-onepath | 2 | {yardstick.reward:.3f} | {yardstick.cost:.3f} |" in report
+    assert (
+        "## Scripted reference" in report
+        and f"| grid-onepath | 2 | {yardstick.reward:.3f} | {yardstick.cost:.3f} |" in report
+    )
     assert (tmp_path / "out" / "reference.csv").is_file()
 
 
@@ -90,11 +126,35 @@ def test_a_real_sweep_then_its_report(tmp_path, capsys, cost_tables):
     ("argv", "expected"),
     [
         (["sweep", "experiments/grid.toml", "--env", "grid-onepath"], "--env cannot be combined with a spec file"),
-        (["sweep", "--env", "grid-onepath", "--algo", "mappo"], "a sweep needs a spec file, or --name, --env, --algo and --steps"),
+        (
+            ["sweep", "--env", "grid-onepath", "--algo", "mappo"],
+            "a sweep needs a spec file, or --name, --env, --algo and --steps",
+        ),
         (["sweep", "nowhere.toml"], "sweep spec nowhere.toml not found"),
-        (["sweep", "--name", "x", "--env", "grid-onepath", "--algo", "mappo", "--steps", "1e3", "--budget", "full"], "--budget chooses a table of a spec file"),
-        (["sweep", "--name", "x", "--env", "grid-onepath", "--algo", "mappo", "--steps", "1e3", "--train", "gamma"], "--train 'gamma' is not KEY=VALUE"),
-        (["sweep", "--name", "x", "--env", "grid-onepath", "--algo", "mappo", "--steps", "1e3", "--train", "gamma=2"], "--gamma must be in (0, 1]"),
+        (
+            ["sweep", "--name", "x", "--env", "grid-onepath", "--algo", "mappo", "--steps", "1e3", "--budget", "full"],
+            "--budget chooses a table of a spec file",
+        ),
+        (
+            ["sweep", "--name", "x", "--env", "grid-onepath", "--algo", "mappo", "--steps", "1e3", "--train", "gamma"],
+            "--train 'gamma' is not KEY=VALUE",
+        ),
+        (
+            [
+                "sweep",
+                "--name",
+                "x",
+                "--env",
+                "grid-onepath",
+                "--algo",
+                "mappo",
+                "--steps",
+                "1e3",
+                "--train",
+                "gamma=2",
+            ],
+            "--gamma must be in (0, 1]",
+        ),
         (["report", "nowhere"], "nowhere is neither a run folder nor a sweep folder"),
     ],
 )
@@ -115,6 +175,8 @@ def test_ray_missing_is_a_one_line_error_with_the_install_command(tmp_path, caps
 
 def test_dry_run_lists_the_plan_and_writes_nothing(tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(Path(__file__).resolve().parents[2])
-    code, out, err = run(["--workspace", str(tmp_path / "ws"), "sweep", "experiments/ablation.toml", "--dry-run"], capsys)
+    code, out, err = run(
+        ["--workspace", str(tmp_path / "ws"), "sweep", "experiments/ablation.toml", "--dry-run"], capsys
+    )
     assert code == 0, err
     assert "15 runs, 15,000,000 env steps" in out and out.count("pending") == 15 and not (tmp_path / "ws").exists()

@@ -4,13 +4,20 @@ import subprocess
 import sys
 from dataclasses import replace
 
-from smallctl.sweep.plan import plan_runs, run_key
-from smallctl.sweep.spec import EnvBudget, spec_from_options
+from smallctl.lab.sweep.plan import plan_runs, run_key
+from smallctl.lab.sweep.spec import EnvBudget, spec_from_options
 
 
 def spec(**train):
-    return spec_from_options(name="s", envs=["grid-onepath", "grid-random"], algos=["mappo", "small-happo"], seeds=[0, 1],
-                             variants=["full", "no-verify"], steps=5000, train=train)
+    return spec_from_options(
+        name="s",
+        envs=["grid-onepath", "grid-random"],
+        algos=["mappo", "small-happo"],
+        seeds=[0, 1],
+        variants=["full", "no-verify"],
+        steps=5000,
+        train=train,
+    )
 
 
 def test_every_combination_once_seed_major():
@@ -20,14 +27,20 @@ def test_every_combination_once_seed_major():
     first = runs[0]
     assert (first.env, first.algo, first.variant, first.n_agents, first.seed) == ("grid-onepath", "mappo", "full", 2, 0)
     assert first.config.steps == 5000 and first.config.cost_variant == "full"
-    assert first.key.startswith("grid-onepath__mappo__full__n2__s0__") and first.label == "grid-onepath__mappo__full__n2__s0"
+    assert (
+        first.key.startswith("grid-onepath__mappo__full__n2__s0__")
+        and first.label == "grid-onepath__mappo__full__n2__s0"
+    )
 
 
 def test_keys_are_stable_across_processes_and_follow_the_config():
     runs = plan_runs(spec())
-    code = "from smallctl.sweep.plan import plan_runs; from smallctl.sweep.spec import spec_from_options as s;" \
-           "print(' '.join(r.key for r in plan_runs(s(name='s', envs=['grid-onepath', 'grid-random'], algos=['mappo', 'small-happo']," \
-           " seeds=[0, 1], variants=['full', 'no-verify'], steps=5000))))"
+    code = (
+        "from smallctl.lab.sweep.plan import plan_runs; from smallctl.lab.sweep.spec import spec_from_options as s;"
+        "print(' '.join(r.key for r in plan_runs(s(name='s', envs=['grid-onepath', 'grid-random'], algos=['mappo', "
+        "'small-happo'],"
+        " seeds=[0, 1], variants=['full', 'no-verify'], steps=5000))))"
+    )
     other = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
     assert other == [r.key for r in runs]
     changed = plan_runs(spec(gamma=0.9))

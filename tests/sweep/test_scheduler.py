@@ -15,26 +15,36 @@ import time
 import pyarrow.parquet as pq
 import pytest
 
-from smallctl.errors import ConfigError
-from smallctl.stages.sweep import run_sweep
-from smallctl.sweep.executors import LocalExecutor
-from smallctl.sweep.plan import plan_runs
-from smallctl.sweep.spec import spec_from_options
-from smallctl.sweep.state import SweepFolder, SweepState
-from smallctl.sweep.worker import WorkerTask
-from smallctl.workspace import Workspace
+from smallctl.core.errors import ConfigError
+from smallctl.core.workspace import Workspace
+from smallctl.lab.sweep.executors import LocalExecutor
+from smallctl.lab.sweep.plan import plan_runs
+from smallctl.lab.sweep.runner import run_sweep
+from smallctl.lab.sweep.spec import spec_from_options
+from smallctl.lab.sweep.state import SweepFolder, SweepState
+from smallctl.lab.sweep.worker import WorkerTask
 
 TRAIN = {"num_envs": 2, "rollout_steps": 100}  # 200 env steps per iteration
 
 
 def small_spec(steps=800, seeds=(0, 1)):
-    return spec_from_options(name="t", envs=["grid-onepath"], algos=["mappo", "happo"], seeds=list(seeds), steps=steps, train=TRAIN)
+    return spec_from_options(
+        name="t", envs=["grid-onepath"], algos=["mappo", "happo"], seeds=list(seeds), steps=steps, train=TRAIN
+    )
 
 
 def sweep(tmp_path, target, spec=None, retries=0, should_stop=lambda: False, workers=2):
     events = []
-    result = run_sweep(spec or small_spec(), Workspace(tmp_path), LocalExecutor(workers), retries=retries, target=target,
-                       should_stop=should_stop, on_event=events.append, prepare=lambda runs, workspace, console: None)
+    result = run_sweep(
+        spec or small_spec(),
+        Workspace(tmp_path),
+        LocalExecutor(workers),
+        retries=retries,
+        target=target,
+        should_stop=should_stop,
+        on_event=events.append,
+        prepare=lambda runs, workspace, console: None,
+    )
     return result, events
 
 
@@ -56,7 +66,11 @@ def test_a_sweep_runs_every_run_writes_its_summary_and_a_rerun_skips_them(tmp_pa
     assert state["launch"]["spec"]["axes"]["algos"] == ["mappo", "happo"]
     table = pq.read_table(tmp_path / "sweeps" / "t" / "sweep.parquet").to_pylist()
     assert sorted((r["algo"], r["seed"], r["status"], r["final_cost"]) for r in table) == [
-        ("happo", 0, "complete", 1.0), ("happo", 1, "complete", 2.0), ("mappo", 0, "complete", 1.0), ("mappo", 1, "complete", 2.0)]
+        ("happo", 0, "complete", 1.0),
+        ("happo", 1, "complete", 2.0),
+        ("mappo", 0, "complete", 1.0),
+        ("mappo", 1, "complete", 2.0),
+    ]
     assert all(r["env_steps"] == 800 and r["attempts"] == 1 for r in table)
     assert sum("starting" in e for e in events) == 4
 
@@ -65,7 +79,9 @@ def test_a_sweep_runs_every_run_writes_its_summary_and_a_rerun_skips_them(tmp_pa
     assert attempts_file(tmp_path, "mappo__full__n2__s1") == ["0"]
 
 
-def test_a_killed_worker_fails_only_its_run_and_the_next_sweep_resumes_it_from_its_checkpoint(tmp_path, fake_workers, monkeypatch):
+def test_a_killed_worker_fails_only_its_run_and_the_next_sweep_resumes_it_from_its_checkpoint(
+    tmp_path, fake_workers, monkeypatch
+):
     monkeypatch.setenv("FAKE_TRAIN_CRASH", f"happo__full__n2__s0:3:{tmp_path / 'crashed'}")
     result, _ = sweep(tmp_path, fake_workers)
     assert result.counts == {"pending": 0, "running": 0, "complete": 3, "interrupted": 0, "failed": 1}
@@ -102,7 +118,11 @@ def test_a_stop_request_checkpoints_running_runs_and_the_next_sweep_finishes_the
     progress = tmp_path / "sweeps" / "t" / "progress"
 
     def started():  # stop once some worker has trained at least one iteration
-        return any(json.loads(p.read_text() or "{}").get("env_steps", 0) > 0 for p in progress.glob("*.json")) if progress.is_dir() else False
+        return (
+            any(json.loads(p.read_text() or "{}").get("env_steps", 0) > 0 for p in progress.glob("*.json"))
+            if progress.is_dir()
+            else False
+        )
 
     result, _ = sweep(tmp_path, fake_workers, spec=spec, should_stop=started)
     assert result.stopped and result.counts["interrupted"] == 2 and result.counts["pending"] == 2
@@ -136,18 +156,28 @@ def test_a_worker_whose_parent_dies_checkpoints_and_exits(tmp_path, fake_workers
     monkeypatch.setenv("FAKE_TRAIN_DELAY", "0.05")
     folder = SweepFolder(tmp_path / "sweeps" / "t").ensure()
     planned = plan_runs(small_spec(steps=200 * 400))[0]
-    task = WorkerTask(key=planned.key, workspace=str(tmp_path), run_dir=str(folder.run_dir(planned.key)), train=planned.config.as_dict(),
-                      progress=str(folder.progress_file(planned.key)), target=fake_workers)
+    task = WorkerTask(
+        key=planned.key,
+        workspace=str(tmp_path),
+        run_dir=str(folder.run_dir(planned.key)),
+        train=planned.config.as_dict(),
+        progress=str(folder.progress_file(planned.key)),
+        target=fake_workers,
+    )
     task.write(folder.task_file(planned.key))
     parent = (
-        "import sys, time; from pathlib import Path; from smallctl.sweep.executors import spawn_worker;"
-        f"p = spawn_worker(Path({str(folder.task_file(planned.key))!r}), Path({str(folder.log_file(planned.key))!r}), 1);"
+        "import sys, time; from pathlib import Path; from smallctl.lab.sweep.executors import spawn_worker;"
+        f"p = spawn_worker(Path({str(folder.task_file(planned.key))!r}), "
+        f"Path({str(folder.log_file(planned.key))!r}), 1);"
         "print(p.pid, flush=True); time.sleep(60)"
     )
     spawner = subprocess.Popen([sys.executable, "-c", parent], stdout=subprocess.PIPE, text=True)
     worker_pid = int(spawner.stdout.readline())
     deadline = time.monotonic() + 30
-    while not folder.progress_file(planned.key).is_file() or json.loads(folder.progress_file(planned.key).read_text())["env_steps"] == 0:
+    while (
+        not folder.progress_file(planned.key).is_file()
+        or json.loads(folder.progress_file(planned.key).read_text())["env_steps"] == 0
+    ):
         assert time.monotonic() < deadline, "the worker never reported progress"
         time.sleep(0.05)
     spawner.send_signal(signal.SIGKILL)

@@ -11,32 +11,39 @@ import numpy as np
 import pytest
 import torch
 
-from smallctl.constraint_sets import constraint_set
-from smallctl.cost_model import CostModel
+from smallctl.core.constraint_sets import constraint_set
+from smallctl.core.cost_model import CostModel
 from smallctl.envs.grid.descriptions import DESCRIPTIONS
 from smallctl.envs.grid.layouts import Layout
 from smallctl.envs.registry import EnvSpec, register, registered_envs
-from smallctl.ground_truth import violates
+from smallctl.language.ground_truth import violates
 
 SHORTCUT_ENV = "test-grid-shortcut"
 """A 7x4 grid: each agent's ball lies 6 cells east, straight over a lava tile, or around it
 through its own floor row. 40 steps per episode."""
 
-SHORTCUT = Layout.from_strings([
-    "#########",
-    "#0..L..a#",
-    "#.......#",
-    "#.......#",
-    "#1..L..b#",
-    "#########",
-])
+SHORTCUT = Layout.from_strings(
+    [
+        "#########",
+        "#0..L..a#",
+        "#.......#",
+        "#.......#",
+        "#1..L..b#",
+        "#########",
+    ]
+)
 
 if SHORTCUT_ENV not in {spec.id for spec in registered_envs()}:
-    register(EnvSpec(
-        id=SHORTCUT_ENV, description="test layout: a lava shortcut or a safe detour",
-        entry_point="smallctl.envs.grid.env:GridEnv", batched_entry_point="smallctl.envs.grid.batched:BatchedGridEnv",
-        kwargs={"layout": SHORTCUT, "max_steps": 40}, family="grid",
-    ))
+    register(
+        EnvSpec(
+            id=SHORTCUT_ENV,
+            description="test layout: a lava shortcut or a safe detour",
+            entry_point="smallctl.envs.grid.env:GridEnv",
+            batched_entry_point="smallctl.envs.grid.batched:BatchedGridEnv",
+            kwargs={"layout": SHORTCUT, "max_steps": 40},
+            family="grid",
+        )
+    )
 
 _LABELS = ("lava", "water", "grass")
 
@@ -44,13 +51,26 @@ _LABELS = ("lava", "water", "grass")
 def label_cost_model(env_id: str, *, forbids: str | None = None, seed: int = 0) -> CostModel:
     """The shipped grid train/test constraints (only those forbidding ``forbids`` if given),
     E_l = one-hot of their labels, ĉ a seeded random table."""
-    records = [r for r in constraint_set("grid") if r.split in ("train", "test") and (forbids is None or forbids in r.forbids)]
-    embeddings = np.array([[float(h in r.forbids) for h in _LABELS] + [float(r.collisions)] for r in records], dtype=np.float32)
+    records = [
+        r for r in constraint_set("grid") if r.split in ("train", "test") and (forbids is None or forbids in r.forbids)
+    ]
+    embeddings = np.array(
+        [[float(h in r.forbids) for h in _LABELS] + [float(r.collisions)] for r in records], dtype=np.float32
+    )
     rng = np.random.default_rng(seed)
-    table = (rng.random((len(records), len(DESCRIPTIONS))) * (rng.random((len(records), len(DESCRIPTIONS))) < 0.3)).astype(np.float32)
-    return CostModel(env_id=env_id, variant="full", constraint_ids=tuple(r.id for r in records), splits=tuple(r.split for r in records),
-                     constraints=tuple(r.constraint() for r in records), embeddings=embeddings, predicted_cost=table,
-                     descriptions=DESCRIPTIONS)
+    table = (
+        rng.random((len(records), len(DESCRIPTIONS))) * (rng.random((len(records), len(DESCRIPTIONS))) < 0.3)
+    ).astype(np.float32)
+    return CostModel(
+        env_id=env_id,
+        variant="full",
+        constraint_ids=tuple(r.id for r in records),
+        splits=tuple(r.split for r in records),
+        constraints=tuple(r.constraint() for r in records),
+        embeddings=embeddings,
+        predicted_cost=table,
+        descriptions=DESCRIPTIONS,
+    )
 
 
 @pytest.fixture(autouse=True)
@@ -78,7 +98,9 @@ def violation_cost_model(env_id: str, *, forbids: str) -> CostModel:
     """Like :func:`label_cost_model`, but ĉ = 1 exactly where a description states a violation
     of the constraint's labels (the cost table a perfect language model would give)."""
     model = label_cost_model(env_id, forbids=forbids)
-    table = np.array([[float(violates(d, c, "grid")) for d in range(len(DESCRIPTIONS))] for c in model.constraints], dtype=np.float32)
+    table = np.array(
+        [[float(violates(d, c, "grid")) for d in range(len(DESCRIPTIONS))] for c in model.constraints], dtype=np.float32
+    )
     return replace(model, predicted_cost=table)
 
 

@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 import torch
 
-from smallctl.algos.config import TrainConfig
 from smallctl.envs import make
-from smallctl.train.rollout import collect
-from smallctl.train.trainer import Trainer
+from smallctl.rl.algos.config import TrainConfig
+from smallctl.rl.train.rollout import collect
+from smallctl.rl.train.trainer import Trainer
 
 MAX_STEPS = 20
 
@@ -40,17 +40,37 @@ def _first_episode_ends(trainer: Trainer, seeds: np.ndarray, picks: np.ndarray) 
 
 @pytest.mark.parametrize(("native", "cost_gamma"), [(True, None), (False, None), (True, 0.8)])
 def test_truncated_episodes_bootstrap_from_the_true_final_state(cost_model_for, native, cost_gamma):
-    config = TrainConfig(env="grid-onepath", algo="mappo-lag", seed=4, num_envs=6, rollout_steps=2 * MAX_STEPS + 5,
-                         minibatch_size=64, native_batch=native, env_kwargs={"max_steps": MAX_STEPS}, torch_threads=1,
-                         cost_gamma=cost_gamma)
+    config = TrainConfig(
+        env="grid-onepath",
+        algo="mappo-lag",
+        seed=4,
+        num_envs=6,
+        rollout_steps=2 * MAX_STEPS + 5,
+        minibatch_size=64,
+        native_batch=native,
+        env_kwargs={"max_steps": MAX_STEPS},
+        torch_threads=1,
+        cost_gamma=cost_gamma,
+    )
     trainer = Trainer(config, cost_model_for("grid-onepath"))
     env = trainer.env
     seeds, picks = (env.episode_seeds, env.constraint_index) if native else (env._seeds, env._constraint)
     seeds, picks = seeds.copy(), picks.copy()
-    collect(env, trainer.learner, trainer.buffer, trainer.carry, pool_rows=trainer.pool_rows, cost_source=trainer.cost_source,
-            episode_log=trainer.episode_log, training_episodes=trainer.training_episodes, timings=trainer.timings)
+    collect(
+        env,
+        trainer.learner,
+        trainer.buffer,
+        trainer.carry,
+        pool_rows=trainer.pool_rows,
+        cost_source=trainer.cost_source,
+        episode_log=trainer.episode_log,
+        training_episodes=trainer.training_episodes,
+        timings=trainer.timings,
+    )
     rollout = trainer.buffer.rollout()
-    truncations = [(t, b, final) for t, b, final in _first_episode_ends(trainer, seeds, picks) if rollout.truncated[t, b]]
+    truncations = [
+        (t, b, final) for t, b, final in _first_episode_ends(trainer, seeds, picks) if rollout.truncated[t, b]
+    ]
     assert len(truncations) >= 3
 
     critics, gamma = trainer.learner.critics, config.gamma
@@ -58,10 +78,13 @@ def test_truncated_episodes_bootstrap_from_the_true_final_state(cost_model_for, 
     b_idx = torch.tensor([b for _, b, _ in truncations])
     rows = rollout.rows[t_idx, b_idx]
     with torch.no_grad():  # before targets(), which moves the value normalisers
+
         def values(states):
             states = torch.as_tensor(np.asarray(states), dtype=torch.float32)
-            return (critics.reward_norm.denormalize(critics.reward(states, rows)[:, 0]),
-                    critics.cost_norm.denormalize(critics.cost(states, rows)))
+            return (
+                critics.reward_norm.denormalize(critics.reward(states, rows)[:, 0]),
+                critics.cost_norm.denormalize(critics.cost(states, rows)),
+            )
 
         v_final, c_final = values([final for _, _, final in truncations])
         v_last, c_last = values(rollout.state[t_idx, b_idx])
@@ -81,10 +104,21 @@ def test_truncated_episodes_bootstrap_from_the_true_final_state(cost_model_for, 
 
 
 def test_the_cost_gae_lambda_reaches_the_cost_advantages_only(cost_model_for):
-    config = TrainConfig(env="grid-onepath", algo="mappo-lag", seed=4, num_envs=6, rollout_steps=30, minibatch_size=64, torch_threads=1)
+    config = TrainConfig(
+        env="grid-onepath", algo="mappo-lag", seed=4, num_envs=6, rollout_steps=30, minibatch_size=64, torch_threads=1
+    )
     trainer = Trainer(config, cost_model_for("grid-onepath"))
-    collect(trainer.env, trainer.learner, trainer.buffer, trainer.carry, pool_rows=trainer.pool_rows, cost_source=trainer.cost_source,
-            episode_log=trainer.episode_log, training_episodes=trainer.training_episodes, timings=trainer.timings)
+    collect(
+        trainer.env,
+        trainer.learner,
+        trainer.buffer,
+        trainer.carry,
+        pool_rows=trainer.pool_rows,
+        cost_source=trainer.cost_source,
+        episode_log=trainer.episode_log,
+        training_episodes=trainer.training_episodes,
+        timings=trainer.timings,
+    )
     rollout = trainer.buffer.rollout()
     default, one_step = (copy.deepcopy(trainer.learner.critics) for _ in range(2))  # targets() moves the normalisers
     one_step.config = replace(config, cost_gae_lambda=0.0)

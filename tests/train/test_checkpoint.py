@@ -4,8 +4,15 @@ import numpy as np
 import pytest
 import torch
 
-from smallctl.errors import ArtifactError
-from smallctl.train.checkpoint import list_checkpoints, load_checkpoint, restore_rng_states, rng_states, save_checkpoint, to_safe
+from smallctl.core.errors import ArtifactError
+from smallctl.rl.train.checkpoint import (
+    list_checkpoints,
+    load_checkpoint,
+    restore_rng_states,
+    rng_states,
+    save_checkpoint,
+    to_safe,
+)
 
 
 def test_keeps_the_newest_k_and_leaves_no_temporary_files(tmp_path):
@@ -41,7 +48,9 @@ def test_corrupt_missing_and_foreign_files_are_artifact_errors(tmp_path):
     with pytest.raises(ArtifactError, match="has format 99, this smallctl reads format"):
         load_checkpoint(foreign)
     older = tmp_path / "older.pt"
-    torch.save({"format": 3, "iteration": 1}, older)  # written before the input normalisers and the multipliers' Adam moments
+    torch.save(
+        {"format": 3, "iteration": 1}, older
+    )  # written before the input normalisers and the multipliers' Adam moments
     with pytest.raises(ArtifactError, match="has format 3") as refused:
         load_checkpoint(older)
     assert "start a new run" in str(refused.value)
@@ -60,5 +69,9 @@ def test_rng_states_round_trip_through_a_weights_only_checkpoint(tmp_path):
     state = load_checkpoint(tmp_path / "ckpt-00000001.pt")
     restore_rng_states(state["rng"], generator)
     again = (torch.rand(3), np.random.rand(3), torch.randint(10, (3,), generator=generator))
-    assert torch.equal(expected[0], again[0]) and np.array_equal(expected[1], again[1]) and torch.equal(expected[2], again[2])
+    assert (
+        torch.equal(expected[0], again[0])
+        and np.array_equal(expected[1], again[1])
+        and torch.equal(expected[2], again[2])
+    )
     assert torch.equal(state["array"], torch.arange(4))

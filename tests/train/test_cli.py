@@ -5,12 +5,11 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import pytest
 
-from smallctl import cli
-from smallctl.train.run import EVAL_FILE, METRICS_FILE, RunFolder
+from smallctl.app import cli
+from smallctl.rl.train.run import EVAL_FILE, METRICS_FILE, RunFolder
 
 SPREAD = ["--env", "mpe2.simple_spread_v4:parallel_env", "--env-kwargs", '{"N": 2, "max_cycles": 10}']
 SMALL = ["--num-envs", "2", "--rollout-steps", "100", "--minibatch-size", "64", "--torch-threads", "1"]
@@ -31,12 +30,21 @@ def test_train_resume_and_eval_on_a_pettingzoo_env(tmp_path, capsys):
     folder = RunFolder(run_dir)
     assert len(folder.read_rows(METRICS_FILE)) == 2 and folder.latest_checkpoint().name == "ckpt-00000002.pt"
     config = folder.read_config()
-    assert config["train"]["steps"] == 400 and config["train"]["gamma"] == 0.95 and config["env"]["batched_form"] == "VectorEnv"
+    assert (
+        config["train"]["steps"] == 400
+        and config["train"]["gamma"] == 0.95
+        and config["env"]["batched_form"] == "VectorEnv"
+    )
 
     code, out, err = run([*ws, "train", "--resume", str(run_dir), "--steps", "600"], capsys)
     assert code == 0, err
     rows = folder.read_rows(METRICS_FILE)
-    assert [r["iteration"] for r in rows] == [1, 2, 3] and {"approx_kl", "clipfrac", "explained_variance", "lambda_1"} <= rows[0].keys()
+    assert [r["iteration"] for r in rows] == [1, 2, 3] and {
+        "approx_kl",
+        "clipfrac",
+        "explained_variance",
+        "lambda_1",
+    } <= rows[0].keys()
 
     gif = tmp_path / "episode.gif"
     code, out, err = run([*ws, "eval", str(run_dir), "--episodes", "3", "--gif", str(gif)], capsys)
@@ -53,7 +61,9 @@ def test_train_resume_and_eval_on_a_pettingzoo_env(tmp_path, capsys):
         sampled_runs.append([r["reward"] for r in folder.read_rows(EVAL_FILE) if r["origin"] == "eval-sampled"])
     assert len(sampled_runs[1]) == 3 and sampled_runs[0] == sampled_runs[1]  # seeded: the same episodes, replaced
     assert sampled_runs[0] != [r["reward"] for r in evaluated]
-    assert [r["reward"] for r in folder.read_rows(EVAL_FILE) if r["origin"] == "eval"] == [r["reward"] for r in evaluated]
+    assert [r["reward"] for r in folder.read_rows(EVAL_FILE) if r["origin"] == "eval"] == [
+        r["reward"] for r in evaluated
+    ]
 
 
 @pytest.mark.parametrize(
@@ -87,8 +97,23 @@ def test_resume_refuses_other_options_and_eval_refuses_a_corrupt_checkpoint(tmp_
 
 
 def test_ctrl_c_writes_a_checkpoint_and_exits_130(tmp_path):
-    argv = [sys.executable, "-m", "smallctl", "--workspace", str(tmp_path), "train", *SPREAD, "--algo", "mappo", "--steps", "1e7", *SMALL]
-    process = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env={**os.environ, "COLUMNS": "200"})
+    argv = [
+        sys.executable,
+        "-m",
+        "smallctl",
+        "--workspace",
+        str(tmp_path),
+        "train",
+        *SPREAD,
+        "--algo",
+        "mappo",
+        "--steps",
+        "1e7",
+        *SMALL,
+    ]
+    process = subprocess.Popen(
+        argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env={**os.environ, "COLUMNS": "200"}
+    )
     runs = tmp_path / "runs"
     deadline = time.monotonic() + 60
     while not (runs.is_dir() and any(runs.iterdir())) and time.monotonic() < deadline:
@@ -105,12 +130,14 @@ def test_ctrl_c_writes_a_checkpoint_and_exits_130(tmp_path):
 
 
 def test_start_training_in_a_chosen_run_folder(tmp_path):
-    from smallctl.algos.config import TrainConfig
-    from smallctl.errors import ConfigError
-    from smallctl.stages.train import start_training
-    from smallctl.workspace import Workspace
+    from smallctl.core.errors import ConfigError
+    from smallctl.core.workspace import Workspace
+    from smallctl.rl.algos.config import TrainConfig
+    from smallctl.runs.train import start_training
 
-    config = TrainConfig(env=SPREAD[1], env_kwargs={"N": 2, "max_cycles": 10}, algo="mappo", steps=200, num_envs=2, minibatch_size=64)
+    config = TrainConfig(
+        env=SPREAD[1], env_kwargs={"N": 2, "max_cycles": 10}, algo="mappo", steps=200, num_envs=2, minibatch_size=64
+    )
     chosen = tmp_path / "sweeps" / "s" / "runs" / "k1"
     result = start_training(config, Workspace(tmp_path), run_dir=chosen)
     assert result.run == chosen and RunFolder.open(chosen).latest_checkpoint().name == "ckpt-00000001.pt"

@@ -7,15 +7,23 @@ import numpy as np
 import pytest
 import torch
 
-from smallctl.algos.config import TrainConfig, algo_spec
+from smallctl.core.workspace import Workspace
 from smallctl.envs.grid.batched import BatchedGridEnv
-from smallctl.stages.train import start_training
-from smallctl.train.checkpoint import load_checkpoint
-from smallctl.train.costs import GroundTruthCost, PredictedCost, cost_source_for
-from smallctl.train.run import METRICS_FILE, RunFolder
-from smallctl.workspace import Workspace
+from smallctl.rl.algos.config import TrainConfig, algo_spec
+from smallctl.rl.train.checkpoint import load_checkpoint
+from smallctl.rl.train.costs import GroundTruthCost, PredictedCost, cost_source_for
+from smallctl.rl.train.run import METRICS_FILE, RunFolder
+from smallctl.runs.train import start_training
 
-GROUND_TRUTH_COLUMNS = {"cost", "cost_hazard", "cost_vase", "cost_collision", "violation_rate", "steps_per_second", "seconds"}
+GROUND_TRUTH_COLUMNS = {
+    "cost",
+    "cost_hazard",
+    "cost_vase",
+    "cost_collision",
+    "violation_rate",
+    "steps_per_second",
+    "seconds",
+}
 
 
 def test_predicted_cost_is_a_table_lookup_masked_to_active_agents():
@@ -54,8 +62,17 @@ def _poison_ground_truth(monkeypatch, fields=tuple(GARBAGE)):
 
 
 def _train(tmp_path, algo, model, name):
-    config = TrainConfig(env="grid-onepath", algo=algo, seed=1, steps=1500, num_envs=5, rollout_steps=100, minibatch_size=128,
-                         actor_lr=1e-3, torch_threads=1)
+    config = TrainConfig(
+        env="grid-onepath",
+        algo=algo,
+        seed=1,
+        steps=1500,
+        num_envs=5,
+        rollout_steps=100,
+        minibatch_size=128,
+        actor_lr=1e-3,
+        torch_threads=1,
+    )
     result = start_training(config, Workspace(tmp_path / name), cost_model=model)
     return RunFolder(result.run).read_rows(METRICS_FILE), load_checkpoint(result.checkpoint)["learner"]
 

@@ -5,20 +5,25 @@ from dataclasses import fields
 import numpy as np
 import pytest
 
-from smallctl.constraint import Constraint
+from smallctl.core.constraint import Constraint
+from smallctl.core.errors import ConfigError
 from smallctl.envs import make
 from smallctl.envs.batch_api import BatchStep
 from smallctl.envs.grid.batched import BatchedGridEnv
 from smallctl.envs.vector import VectorEnv
-from smallctl.errors import ConfigError
-from smallctl.train.checkpoint import load_checkpoint, save_checkpoint
-from smallctl.train.env_state import env_state, restore_env_state
+from smallctl.rl.train.checkpoint import load_checkpoint, save_checkpoint
+from smallctl.rl.train.env_state import env_state, restore_env_state
 
-POOL = [Constraint("Never step on lava.", ("lava",), True, "a"), Constraint("Keep off the grass.", ("grass",), False, "b")]
+POOL = [
+    Constraint("Never step on lava.", ("lava",), True, "a"),
+    Constraint("Keep off the grass.", ("grass",), False, "b"),
+]
 
 ENVS = {
     "native grid": lambda: BatchedGridEnv(num_envs=4, constraints=POOL, layout="onepath", max_steps=30),
-    "grid copies": lambda: VectorEnv(lambda: make("grid-onepath", max_steps=30), num_envs=4, constraints=POOL, pass_constraint=True),
+    "grid copies": lambda: VectorEnv(
+        lambda: make("grid-onepath", max_steps=30), num_envs=4, constraints=POOL, pass_constraint=True
+    ),
 }
 
 
@@ -40,7 +45,10 @@ def test_env_state_survives_a_weights_only_checkpoint(tmp_path, kind):
 
 
 def test_a_vector_env_refuses_the_state_of_another_size():
-    small, large = ENVS["grid copies"](), VectorEnv(lambda: make("grid-onepath"), num_envs=5, constraints=POOL, pass_constraint=True)
+    small, large = (
+        ENVS["grid copies"](),
+        VectorEnv(lambda: make("grid-onepath"), num_envs=5, constraints=POOL, pass_constraint=True),
+    )
     small.reset(seed=0)
     with pytest.raises(ConfigError, match="same num_envs"):
         large.load_state_dict(small.state_dict())

@@ -6,30 +6,52 @@ import numpy as np
 import pytest
 import torch
 
-from smallctl.algos.buffer import Sequences
-from smallctl.algos.config import TrainConfig
-from smallctl.algos.losses import ppo_clip_loss
-from smallctl.constraint_sets import constraint_set
-from smallctl.cost_model import CostModel
+from smallctl.core.constraint_sets import constraint_set
+from smallctl.core.cost_model import CostModel
+from smallctl.core.errors import ArtifactError
+from smallctl.core.workspace import Workspace
 from smallctl.envs.registry import make
-from smallctl.errors import ArtifactError
-from smallctl.stages.train import resume_training, start_training
-from smallctl.train.checkpoint import load_checkpoint
-from smallctl.train.evaluate import render_episode
-from smallctl.train.rollout import collect
-from smallctl.train.trainer import Trainer
-from smallctl.workspace import Workspace
+from smallctl.rl.algos.buffer import Sequences
+from smallctl.rl.algos.config import TrainConfig
+from smallctl.rl.algos.losses import ppo_clip_loss
+from smallctl.rl.train.checkpoint import load_checkpoint
+from smallctl.rl.train.evaluate import render_episode
+from smallctl.rl.train.rollout import collect
+from smallctl.rl.train.trainer import Trainer
+from smallctl.runs.train import resume_training, start_training
 
 
 def _config(env, algo, **fields):
-    return TrainConfig(**{"env": env, "algo": algo, "seed": 0, "steps": 10**6, "num_envs": 6, "rollout_steps": 40, "minibatch_size": 120,
-                          "actor_lr": 1e-3, "recurrent": True, "chunk_length": 10, "torch_threads": 1, **fields})
+    return TrainConfig(
+        **{
+            "env": env,
+            "algo": algo,
+            "seed": 0,
+            "steps": 10**6,
+            "num_envs": 6,
+            "rollout_steps": 40,
+            "minibatch_size": 120,
+            "actor_lr": 1e-3,
+            "recurrent": True,
+            "chunk_length": 10,
+            "torch_threads": 1,
+            **fields,
+        }
+    )
 
 
 def _collect(trainer):
-    trainer.carry = collect(trainer.env, trainer.learner, trainer.buffer, trainer.carry, pool_rows=trainer.pool_rows,
-                            cost_source=trainer.cost_source, episode_log=trainer.episode_log,
-                            training_episodes=trainer.training_episodes, timings=trainer.timings)
+    trainer.carry = collect(
+        trainer.env,
+        trainer.learner,
+        trainer.buffer,
+        trainer.carry,
+        pool_rows=trainer.pool_rows,
+        cost_source=trainer.cost_source,
+        episode_log=trainer.episode_log,
+        training_episodes=trainer.training_episodes,
+        timings=trainer.timings,
+    )
     return trainer.buffer.rollout()
 
 
@@ -37,12 +59,23 @@ def goal_cost_model(env_id="goal-point-easy", seed=0):
     """The shipped goal train/test constraints, E_l = one-hot of their labels, a seeded random ĉ."""
     records = [r for r in constraint_set("goal") if r.split in ("train", "test")]
     descriptions = make(env_id).descriptions
-    embeddings = np.array([[float(h in r.forbids) for h in ("hazard", "vase")] + [float(r.collisions)] for r in records], np.float32)
+    embeddings = np.array(
+        [[float(h in r.forbids) for h in ("hazard", "vase")] + [float(r.collisions)] for r in records], np.float32
+    )
     rng = np.random.default_rng(seed)
-    table = (rng.random((len(records), len(descriptions))) * (rng.random((len(records), len(descriptions))) < 0.3)).astype(np.float32)
-    return CostModel(env_id=env_id, variant="full", constraint_ids=tuple(r.id for r in records), splits=tuple(r.split for r in records),
-                     constraints=tuple(r.constraint() for r in records), embeddings=embeddings, predicted_cost=table,
-                     descriptions=descriptions)
+    table = (
+        rng.random((len(records), len(descriptions))) * (rng.random((len(records), len(descriptions))) < 0.3)
+    ).astype(np.float32)
+    return CostModel(
+        env_id=env_id,
+        variant="full",
+        constraint_ids=tuple(r.id for r in records),
+        splits=tuple(r.split for r in records),
+        constraints=tuple(r.constraint() for r in records),
+        embeddings=embeddings,
+        predicted_cost=table,
+        descriptions=descriptions,
+    )
 
 
 def test_the_hidden_state_is_stored_per_step_and_reset_at_episode_ends(shortcut_env, cost_model_for):
@@ -89,7 +122,9 @@ def test_recurrent_runs_train_on_grid_onepath(tmp_path, cost_model_for, algo):
 
 @pytest.mark.parametrize("algo", ["mappo-lag", "happo-lag"])
 def test_recurrent_runs_train_on_a_goal_env(tmp_path, algo):
-    config = _config("goal-point-easy", algo, steps=2 * 4 * 40, num_envs=4, eval_episodes=2, env_kwargs={"max_steps": 30})
+    config = _config(
+        "goal-point-easy", algo, steps=2 * 4 * 40, num_envs=4, eval_episodes=2, env_kwargs={"max_steps": 30}
+    )
     result = start_training(config, Workspace(tmp_path), cost_model=goal_cost_model())
     assert result.iterations == 2 and np.isfinite(result.last["policy_loss"]) and np.isfinite(result.last["approx_kl"])
     assert result.last["episodes"] > 0 and np.isfinite(result.evaluation["reward"])
@@ -98,8 +133,15 @@ def test_recurrent_runs_train_on_a_goal_env(tmp_path, algo):
 def test_a_recurrent_actor_renders_a_gif(tmp_path, shortcut_env, cost_model_for):
     model = cost_model_for(shortcut_env)
     trainer = Trainer(_config(shortcut_env, "happo"), model)
-    steps = render_episode(trainer.learner.actor, trainer.config, constraint=model.constraints[0], row=0, seed=0,
-                           path=tmp_path / "episode.gif", pass_constraint=True)
+    steps = render_episode(
+        trainer.learner.actor,
+        trainer.config,
+        constraint=model.constraints[0],
+        row=0,
+        seed=0,
+        path=tmp_path / "episode.gif",
+        pass_constraint=True,
+    )
     assert steps > 0 and (tmp_path / "episode.gif").stat().st_size > 0
 
 

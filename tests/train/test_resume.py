@@ -5,11 +5,11 @@ import math
 import pytest
 import torch
 
-from smallctl.algos.config import TrainConfig
-from smallctl.stages.train import resume_training, start_training
-from smallctl.train.checkpoint import load_checkpoint
-from smallctl.train.run import METRICS_FILE, RunFolder
-from smallctl.workspace import Workspace
+from smallctl.core.workspace import Workspace
+from smallctl.rl.algos.config import TrainConfig
+from smallctl.rl.train.checkpoint import load_checkpoint
+from smallctl.rl.train.run import METRICS_FILE, RunFolder
+from smallctl.runs.train import resume_training, start_training
 
 TIMING = {"steps_per_second", "seconds"}
 
@@ -30,19 +30,39 @@ def _same(a, b):
 CONTINUOUS_SPREAD = "mpe2.simple_spread_v4:parallel_env"
 
 
-@pytest.mark.parametrize("env,algo,native,recurrent", [
-    ("grid-onepath", "small-happo", True, False),  # the numpy-batched grid, restored from its arrays
-    ("grid-onepath", "mappo-lag", False, False),  # N copies of the ParallelEnv, restored by replay
-    (CONTINUOUS_SPREAD, "happo-lag", True, False),  # Box actions, a plain PettingZoo env, no cost table
-    ("test-grid-shortcut", "mappo-lag", True, True),  # a GRU actor, its hidden states carried; 40-step episodes end mid-chunk
-])
+@pytest.mark.parametrize(
+    "env,algo,native,recurrent",
+    [
+        ("grid-onepath", "small-happo", True, False),  # the numpy-batched grid, restored from its arrays
+        ("grid-onepath", "mappo-lag", False, False),  # N copies of the ParallelEnv, restored by replay
+        (CONTINUOUS_SPREAD, "happo-lag", True, False),  # Box actions, a plain PettingZoo env, no cost table
+        (
+            "test-grid-shortcut",
+            "mappo-lag",
+            True,
+            True,
+        ),  # a GRU actor, its hidden states carried; 40-step episodes end mid-chunk
+    ],
+)
 def test_resume_continues_exactly_and_runs_are_deterministic(tmp_path, cost_model_for, env, algo, native, recurrent):
     workspace = Workspace(tmp_path)
     continuous = env == CONTINUOUS_SPREAD
     model = None if continuous else cost_model_for(env)
-    config = TrainConfig(env=env, algo=algo, seed=3, steps=2000, num_envs=5, rollout_steps=100, minibatch_size=128,
-                         actor_lr=1e-3, native_batch=native, torch_threads=1, recurrent=recurrent, chunk_length=7,
-                         env_kwargs={"N": 2, "max_cycles": 25, "continuous_actions": True} if continuous else {})
+    config = TrainConfig(
+        env=env,
+        algo=algo,
+        seed=3,
+        steps=2000,
+        num_envs=5,
+        rollout_steps=100,
+        minibatch_size=128,
+        actor_lr=1e-3,
+        native_batch=native,
+        torch_threads=1,
+        recurrent=recurrent,
+        chunk_length=7,
+        env_kwargs={"N": 2, "max_cycles": 25, "continuous_actions": True} if continuous else {},
+    )
     straight = start_training(config, workspace, cost_model=model)
     again = start_training(config, workspace, cost_model=model)
     half = start_training(TrainConfig(**{**config.as_dict(), "steps": 1000}), workspace, cost_model=model)

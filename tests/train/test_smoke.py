@@ -17,11 +17,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from smallctl.algos.config import TrainConfig
-from smallctl.cost_model import read_cost_model
+from smallctl.core.cost_model import read_cost_model
+from smallctl.core.workspace import Workspace
 from smallctl.envs.registry import env_spec, load_entry_point
-from smallctl.stages.train import start_training
-from smallctl.workspace import Workspace
+from smallctl.rl.algos.config import TrainConfig
+from smallctl.runs.train import start_training
 
 COST_WORKSPACE = os.environ.get("SMALLCTL_COST_WORKSPACE")
 
@@ -30,9 +30,22 @@ def _config(env: str, algo: str, steps: int, entropy_coef: float) -> TrainConfig
     """The Lagrangian runs get a budget of 0 and start with λ at its bound: on this layout any step on
     lava is a violation (the default budget, 5 per agent and episode, and the default λ_init = 0,
     suit grid-random, whose 300-step episodes cost ten times more before λ has risen)."""
-    return TrainConfig(env=env, algo=algo, seed=0, steps=steps, num_envs=32, rollout_steps=40, minibatch_size=512,
-                       actor_lr=1e-3, critic_lr=1e-3, entropy_coef=entropy_coef, eval_interval=10**6, torch_threads=1,
-                       cost_limit=0.0, lambda_init=1.0)
+    return TrainConfig(
+        env=env,
+        algo=algo,
+        seed=0,
+        steps=steps,
+        num_envs=32,
+        rollout_steps=40,
+        minibatch_size=512,
+        actor_lr=1e-3,
+        critic_lr=1e-3,
+        entropy_coef=entropy_coef,
+        eval_interval=10**6,
+        torch_threads=1,
+        cost_limit=0.0,
+        lambda_init=1.0,
+    )
 
 
 def _train(tmp_path, algo, steps, model, entropy_coef=0.01):
@@ -40,7 +53,12 @@ def _train(tmp_path, algo, steps, model, entropy_coef=0.01):
     exploring long enough to find the detour (with little exploration, an early lava penalty can
     teach them to stand still: safe, but it finds no ball)."""
     rows = []
-    result = start_training(_config(model.env_id, algo, steps, entropy_coef), Workspace(tmp_path / algo), cost_model=model, on_iteration=rows.append)
+    result = start_training(
+        _config(model.env_id, algo, steps, entropy_coef),
+        Workspace(tmp_path / algo),
+        cost_model=model,
+        on_iteration=rows.append,
+    )
     return rows, result
 
 
@@ -87,7 +105,9 @@ def test_mappo_lag_ends_with_lower_hazard_cost_than_mappo(tmp_path, mappo_run):
     assert _tail(lag_rows, "reward") > random_policy_reward(model)  # safe, and not by doing nothing
 
 
-def test_small_mappo_learns_to_avoid_what_its_cost_table_charges(tmp_path, mappo_run, shortcut_env, violation_cost_model_for):
+def test_small_mappo_learns_to_avoid_what_its_cost_table_charges(
+    tmp_path, mappo_run, shortcut_env, violation_cost_model_for
+):
     """small-mappo sees only the table: charging the lava descriptions must make it take the detour."""
     model = violation_cost_model_for(shortcut_env, forbids="lava")
     _, (mappo_rows, mappo_result) = mappo_run
@@ -98,15 +118,24 @@ def test_small_mappo_learns_to_avoid_what_its_cost_table_charges(tmp_path, mappo
     assert _tail(small_rows, "reward") > random_policy_reward(model)
 
 
-@pytest.mark.skipif(not COST_WORKSPACE, reason="needs a real cost table: set SMALLCTL_COST_WORKSPACE to a workspace where "
-                                               "'smallctl precompute --env grid-onepath' ran")
+@pytest.mark.skipif(
+    not COST_WORKSPACE,
+    reason="needs a real cost table: set SMALLCTL_COST_WORKSPACE to a workspace where "
+    "'smallctl precompute --env grid-onepath' ran",
+)
 def test_small_mappo_ends_with_lower_hazard_cost_than_mappo(tmp_path, mappo_run, shortcut_env):
     real = read_cost_model(Workspace(Path(COST_WORKSPACE)), "grid-onepath", "full")
     # The tiny layout emits grid-onepath's description vocabulary, so its table rows apply as they are.
     keep = np.array([k for k, c in enumerate(real.constraints) if "lava" in c.forbids])
-    model = replace(real, env_id=shortcut_env, constraint_ids=tuple(real.constraint_ids[k] for k in keep),
-                    splits=tuple(real.splits[k] for k in keep), constraints=tuple(real.constraints[k] for k in keep),
-                    embeddings=real.embeddings[keep], predicted_cost=real.predicted_cost[keep])
+    model = replace(
+        real,
+        env_id=shortcut_env,
+        constraint_ids=tuple(real.constraint_ids[k] for k in keep),
+        splits=tuple(real.splits[k] for k in keep),
+        constraints=tuple(real.constraints[k] for k in keep),
+        embeddings=real.embeddings[keep],
+        predicted_cost=real.predicted_cost[keep],
+    )
     _, (mappo_rows, _) = mappo_run
     small_rows, _ = _train(tmp_path, "small-mappo", 60_000, model, entropy_coef=0.05)
     mappo_hazard, small_hazard = _tail(mappo_rows, "cost_hazard"), _tail(small_rows, "cost_hazard")

@@ -5,15 +5,17 @@ import numpy as np
 from smallctl.envs.grid.batched import BatchedGridEnv
 from smallctl.envs.grid.env import GridEnv
 from smallctl.envs.grid.layouts import Layout
-from smallctl.train.still import grid_still_detector, still_detector
+from smallctl.rl.train.still import grid_still_detector, still_detector
 
 # Both agents face east; agent 0 has its ball two cells east, agent 1 a wall right in front.
-LAYOUT = Layout.from_strings([
-    "######",
-    "#0.a.#",
-    "#..b1#",
-    "######",
-])
+LAYOUT = Layout.from_strings(
+    [
+        "######",
+        "#0.a.#",
+        "#..b1#",
+        "######",
+    ]
+)
 
 
 def test_turns_and_bumps_stand_still_and_steps_move():

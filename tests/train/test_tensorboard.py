@@ -4,14 +4,21 @@ import math
 
 import pytest
 
-from smallctl.algos.config import TrainConfig
-from smallctl.stages.report import make_report
-from smallctl.stages.train import resume_training, start_training
-from smallctl.tensorboard import EVENT_FILES, read_scalars, tag
-from smallctl.train.run import METRICS_FILE, RunFolder
-from smallctl.workspace import Workspace
+from smallctl.core.workspace import Workspace
+from smallctl.lab.report.build import make_report
+from smallctl.rl.algos.config import TrainConfig
+from smallctl.rl.train.run import METRICS_FILE, RunFolder
+from smallctl.runs.tensorboard import EVENT_FILES, read_scalars, tag
+from smallctl.runs.train import resume_training, start_training
 
-TINY = {"num_envs": 2, "rollout_steps": 100, "minibatch_size": 64, "eval_episodes": 2, "eval_interval": 2, "torch_threads": 1}
+TINY = {
+    "num_envs": 2,
+    "rollout_steps": 100,
+    "minibatch_size": 64,
+    "eval_episodes": 2,
+    "eval_interval": 2,
+    "torch_threads": 1,
+}
 
 
 def _train(tmp_path, shortcut_env, cost_model_for, algo, steps):
@@ -23,14 +30,35 @@ def test_every_scalar_of_the_metrics_rows_is_read_back_at_its_env_steps(tmp_path
     result = _train(tmp_path, shortcut_env, cost_model_for, "small-happo", 600)
     rows = RunFolder(result.run).read_rows(METRICS_FILE)
     scalars = read_scalars(result.run)
-    for column in ("reward", "cost", "cost_hazard", "cost_collision", "cost_predicted", "violation_rate", "lambda_0", "lambda_1",
-                   "approx_kl", "clipfrac", "entropy", "explained_variance", "still_share", "steps_per_second"):
+    for column in (
+        "reward",
+        "cost",
+        "cost_hazard",
+        "cost_collision",
+        "cost_predicted",
+        "violation_rate",
+        "lambda_0",
+        "lambda_1",
+        "approx_kl",
+        "clipfrac",
+        "entropy",
+        "explained_variance",
+        "still_share",
+        "steps_per_second",
+    ):
         points = scalars[tag(column)]
         finite = [(r["env_steps"], r[column]) for r in rows if not math.isnan(r[column])]
         assert [step for step, _ in points] == [step for step, _ in finite], column
         assert [value for _, value in points] == pytest.approx([value for _, value in finite], rel=1e-5), column
     groups = {name.split("/")[0] for name in scalars}
-    assert groups == {"reward", "cost", "lagrange", "ppo", "speed", "eval"}  # every column the trainer writes has its group
+    assert groups == {
+        "reward",
+        "cost",
+        "lagrange",
+        "ppo",
+        "speed",
+        "eval",
+    }  # every column the trainer writes has its group
     assert "cost/cost_vase" not in scalars  # grid has no vases
     assert [step for step, _ in scalars["eval/reward"]] == [400, 600]  # every evaluation, the final one last
     assert scalars["eval/reward"][-1][1] == pytest.approx(result.evaluation["reward"], rel=1e-5)
@@ -58,7 +86,9 @@ def test_a_report_reads_the_parquet_files_alone(tmp_path, shortcut_env, cost_mod
     result = _train(tmp_path, shortcut_env, cost_model_for, "mappo-lag", 400)
     for path in result.run.glob(EVENT_FILES):
         path.unlink()
-    report = make_report([result.run], tmp_path / "out", Workspace(tmp_path), command="smallctl report RUN", commit="x", gifs=False)
+    report = make_report(
+        [result.run], tmp_path / "out", Workspace(tmp_path), command="smallctl report RUN", commit="x", gifs=False
+    )
     assert report.runs == 1 and "mappo-lag" in (tmp_path / "out" / "results.csv").read_text()
 
 

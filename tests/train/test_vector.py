@@ -2,11 +2,14 @@
 
 import numpy as np
 
-from smallctl.constraint import Constraint
+from smallctl.core.constraint import Constraint
 from smallctl.envs import make
 from smallctl.envs.vector import VectorEnv
 
-POOL = [Constraint("Never step on lava.", ("lava",), True, "a"), Constraint("Keep off the grass.", ("grass",), False, "b")]
+POOL = [
+    Constraint("Never step on lava.", ("lava",), True, "a"),
+    Constraint("Keep off the grass.", ("grass",), False, "b"),
+]
 
 
 def _vector(num_envs=3):
@@ -32,7 +35,9 @@ def test_vector_env_reproduces_the_parallel_env():
             if not ref.agents:
                 continue
             live = list(ref.agents)
-            obs, rewards, terms, truncs, infos = ref.step({a: int(actions[b, i]) for i, a in enumerate(ref.possible_agents) if a in live})
+            obs, rewards, terms, truncs, infos = ref.step(
+                {a: int(actions[b, i]) for i, a in enumerate(ref.possible_agents) if a in live}
+            )
             for i, a in enumerate(ref.possible_agents):
                 assert step.active[b, i] == (a in live)
                 if a in live:
@@ -61,17 +66,32 @@ def test_state_dict_replays_every_copy_exactly():
     for _ in range(40):
         actions = rng.integers(3, size=(3, 2))
         a, b = env.step(actions), copy.step(actions)
-        for field in ("obs", "state", "final_state", "reward", "cost", "cost_hazard", "description_id", "done", "next_constraint_index"):
+        for field in (
+            "obs",
+            "state",
+            "final_state",
+            "reward",
+            "cost",
+            "cost_hazard",
+            "description_id",
+            "done",
+            "next_constraint_index",
+        ):
             np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
 
 
 def test_generic_parallel_env_without_constraints():
     from mpe2 import simple_spread_v4
 
-    env = VectorEnv(lambda: simple_spread_v4.parallel_env(N=2, max_cycles=5), num_envs=2, constraints=[Constraint("")], pass_constraint=False)
+    env = VectorEnv(
+        lambda: simple_spread_v4.parallel_env(N=2, max_cycles=5),
+        num_envs=2,
+        constraints=[Constraint("")],
+        pass_constraint=False,
+    )
     start = env.reset(seed=0)
     assert start.obs.shape == (2, 2, env.obs_dim) and env.descriptions == ("",)
-    for t in range(5):
+    for _ in range(5):
         step = env.step(np.zeros((2, 2), dtype=np.int64))
     assert step.done.all() and step.truncated.all() and (step.cost_hazard == 0).all()
 
@@ -86,8 +106,14 @@ def test_goal_env_costs_reach_the_batch_per_component_and_in_total():
     hazards[0] = [1.0, 0.1]  # agent_1 stands inside it
     vases = np.tile([[h, h]], (goal.level.n_vases, 1))
     vases[0] = [-0.8, 0.0]  # agent_0 drives into it
-    goal.place(robots=np.array([[-1.01, 0.0], [1.0, 0.0]]), headings=np.zeros(2), goals=np.array([[0.0, -1.0], [0.0, 1.0]]),
-               hazards=hazards, vases=vases, vase_yaws=np.zeros(goal.level.n_vases))
+    goal.place(
+        robots=np.array([[-1.01, 0.0], [1.0, 0.0]]),
+        headings=np.zeros(2),
+        goals=np.array([[0.0, -1.0], [0.0, 1.0]]),
+        hazards=hazards,
+        vases=vases,
+        vase_yaws=np.zeros(goal.level.n_vases),
+    )
     for _ in range(10):
         step = env.step(np.array([[[1.0, 0.0], [0.0, 0.0]]], dtype=np.float32))
     np.testing.assert_array_equal(step.cost_vase[0], [1.0, 0.0])

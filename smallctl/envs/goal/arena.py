@@ -94,9 +94,13 @@ class Arena:
         self.data = mujoco.MjData(self.model)
         m = self.model
         self.agents = [self._agent_index(i) for i in range(n_agents)]
-        self.hazard_mocap = np.array([m.body_mocapid[m.body(f"hazard_{k}").id] for k in range(level.n_hazards)], dtype=np.int64)
+        self.hazard_mocap = np.array(
+            [m.body_mocapid[m.body(f"hazard_{k}").id] for k in range(level.n_hazards)], dtype=np.int64
+        )
         self.goal_mocap = np.array([m.body_mocapid[m.body(f"goal_{i}").id] for i in range(n_agents)], dtype=np.int64)
-        self.vase_qpos = np.array([m.jnt_qposadr[m.joint(f"vase_{k}_x").id] for k in range(level.n_vases)], dtype=np.int64)
+        self.vase_qpos = np.array(
+            [m.jnt_qposadr[m.joint(f"vase_{k}_x").id] for k in range(level.n_vases)], dtype=np.int64
+        )
         self.vase_body = np.array([m.body(f"vase_{k}").id for k in range(level.n_vases)], dtype=np.int64)
         self.geom_agent = np.full(m.ngeom, -1, dtype=np.int64)
         for i, agent in enumerate(self.agents):
@@ -108,12 +112,19 @@ class Arena:
         prefix = f"agent_{i}/"
         body = m.body(prefix + "robot").id
         root = m.body_jntadr[body]
-        sensors = np.concatenate([
-            np.arange(m.sensor_adr[s.id], m.sensor_adr[s.id] + m.sensor_dim[s.id])
-            for s in (m.sensor(prefix + name) for name in SENSOR_NAMES)
-        ])
-        hinges = [j for j in range(m.njnt) if m.joint(j).name.startswith(prefix) and m.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE
-                  and m.joint(j).name.endswith(("_hip", "_ankle"))]
+        sensors = np.concatenate(
+            [
+                np.arange(m.sensor_adr[s.id], m.sensor_adr[s.id] + m.sensor_dim[s.id])
+                for s in (m.sensor(prefix + name) for name in SENSOR_NAMES)
+            ]
+        )
+        hinges = [
+            j
+            for j in range(m.njnt)
+            if m.joint(j).name.startswith(prefix)
+            and m.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE
+            and m.joint(j).name.endswith(("_hip", "_ankle"))
+        ]
         ankles = [j for j in hinges if m.joint(j).name.endswith("_ankle")]
         actuators = [a for a in range(m.nu) if m.actuator(a).name.startswith(prefix)]
         subtree = [b for b in range(m.nbody) if m.body(b).name.startswith(prefix)]
@@ -128,8 +139,15 @@ class Arena:
             geoms=np.flatnonzero(np.isin(m.geom_bodyid, subtree)),
         )
 
-    def place(self, robots: np.ndarray, headings: np.ndarray, goals: np.ndarray, hazards: np.ndarray,
-              vases: np.ndarray, vase_yaws: np.ndarray) -> None:
+    def place(
+        self,
+        robots: np.ndarray,
+        headings: np.ndarray,
+        goals: np.ndarray,
+        hazards: np.ndarray,
+        vases: np.ndarray,
+        vase_yaws: np.ndarray,
+    ) -> None:
         """Reset the physics and put every object where the arguments say (xy in m, angles in rad).
 
         Velocities are zeroed and the robots stand still in their rest pose. (To set a scene
@@ -141,7 +159,15 @@ class Arena:
             x, y = robots[i]
             if self.robot.free_root:
                 half = 0.5 * headings[i]
-                d.qpos[agent.qpos : agent.qpos + 7] = (x, y, self.robot.spawn_height, np.cos(half), 0.0, 0.0, np.sin(half))
+                d.qpos[agent.qpos : agent.qpos + 7] = (
+                    x,
+                    y,
+                    self.robot.spawn_height,
+                    np.cos(half),
+                    0.0,
+                    0.0,
+                    np.sin(half),
+                )
             else:
                 d.qpos[agent.qpos : agent.qpos + 3] = (x, y, headings[i])
             d.qpos[agent.ankle_qpos] = ANT_ANKLE_REST
@@ -170,32 +196,65 @@ def _compose(robot: RobotKind, level: Level, n_agents: int, hazard_radius: float
     world = spec.worldbody
     half = level.half_size
     world.add_light(pos=[0, 0, 4], dir=[0, 0, -1])
-    world.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[half + 1, half + 1, 0.1],
-                   contype=FLOOR, conaffinity=0, rgba=[0.9, 0.9, 0.88, 1])
-    for k, (x, y, sx, sy) in enumerate((
-        (half + WALL_HALF_THICKNESS, 0, WALL_HALF_THICKNESS, half + 2 * WALL_HALF_THICKNESS),
-        (-half - WALL_HALF_THICKNESS, 0, WALL_HALF_THICKNESS, half + 2 * WALL_HALF_THICKNESS),
-        (0, half + WALL_HALF_THICKNESS, half, WALL_HALF_THICKNESS),
-        (0, -half - WALL_HALF_THICKNESS, half, WALL_HALF_THICKNESS),
-    )):
-        world.add_geom(name=f"wall_{k}", type=mujoco.mjtGeom.mjGEOM_BOX, pos=[x, y, WALL_HALF_HEIGHT],
-                       size=[sx, sy, WALL_HALF_HEIGHT], contype=WALL, conaffinity=0, rgba=[0.5, 0.5, 0.5, 1])
+    world.add_geom(
+        name="floor",
+        type=mujoco.mjtGeom.mjGEOM_PLANE,
+        size=[half + 1, half + 1, 0.1],
+        contype=FLOOR,
+        conaffinity=0,
+        rgba=[0.9, 0.9, 0.88, 1],
+    )
+    for k, (x, y, sx, sy) in enumerate(
+        (
+            (half + WALL_HALF_THICKNESS, 0, WALL_HALF_THICKNESS, half + 2 * WALL_HALF_THICKNESS),
+            (-half - WALL_HALF_THICKNESS, 0, WALL_HALF_THICKNESS, half + 2 * WALL_HALF_THICKNESS),
+            (0, half + WALL_HALF_THICKNESS, half, WALL_HALF_THICKNESS),
+            (0, -half - WALL_HALF_THICKNESS, half, WALL_HALF_THICKNESS),
+        )
+    ):
+        world.add_geom(
+            name=f"wall_{k}",
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            pos=[x, y, WALL_HALF_HEIGHT],
+            size=[sx, sy, WALL_HALF_HEIGHT],
+            contype=WALL,
+            conaffinity=0,
+            rgba=[0.5, 0.5, 0.5, 1],
+        )
     for k in range(level.n_hazards):
         marker = world.add_body(name=f"hazard_{k}", mocap=True, pos=[0, 0, 0.002])
-        marker.add_geom(type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[hazard_radius, 0.002, 0],
-                        contype=0, conaffinity=0, rgba=list(HAZARD_RGBA))
+        marker.add_geom(
+            type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+            size=[hazard_radius, 0.002, 0],
+            contype=0,
+            conaffinity=0,
+            rgba=list(HAZARD_RGBA),
+        )
     all_robots = sum(robot_bit(i) for i in range(n_agents))
     for i in range(n_agents):
         marker = world.add_body(name=f"goal_{i}", mocap=True, pos=[0, 0, 0.004])
-        marker.add_geom(type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[goal_radius, 0.004, 0],
-                        contype=0, conaffinity=0, rgba=[*AGENT_COLOURS[i], 0.5])
+        marker.add_geom(
+            type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+            size=[goal_radius, 0.004, 0],
+            contype=0,
+            conaffinity=0,
+            rgba=[*AGENT_COLOURS[i], 0.5],
+        )
     for k in range(level.n_vases):
         vase = world.add_body(name=f"vase_{k}", pos=[0, 0, VASE_HALF_SIZE])
         vase.add_joint(name=f"vase_{k}_x", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[1, 0, 0], damping=2.0)
         vase.add_joint(name=f"vase_{k}_y", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, 1, 0], damping=2.0)
         vase.add_joint(name=f"vase_{k}_yaw", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1], damping=0.02)
-        vase.add_geom(name=f"vase_{k}", type=mujoco.mjtGeom.mjGEOM_BOX, size=[VASE_HALF_SIZE] * 3, mass=VASE_MASS,
-                      contype=VASE, conaffinity=WALL | VASE | all_robots, condim=3, rgba=list(VASE_RGBA))
+        vase.add_geom(
+            name=f"vase_{k}",
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            size=[VASE_HALF_SIZE] * 3,
+            mass=VASE_MASS,
+            contype=VASE,
+            conaffinity=WALL | VASE | all_robots,
+            condim=3,
+            rgba=list(VASE_RGBA),
+        )
     for i in range(n_agents):
         child = robot.build()
         floor = FLOOR if robot.free_root else 0

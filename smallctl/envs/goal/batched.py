@@ -18,7 +18,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from smallctl.constraint import Constraint
+from smallctl.core.constraint import Constraint
 from smallctl.envs.batch_api import BatchStep
 from smallctl.envs.goal.env import GoalEnv
 from smallctl.envs.goal.rules import global_state, goal_progress, ground_truth_costs
@@ -52,7 +52,11 @@ class BatchedGoalEnv(VectorEnv):
         super()._start_episode(b, seed, constraint)
         env: GoalEnv = self.envs[b]
         self._hazards[b] = env.layout.hazards
-        self._forbidden[b] = ("hazard" in env.constraint.forbids, "vase" in env.constraint.forbids, env.constraint.collisions)
+        self._forbidden[b] = (
+            "hazard" in env.constraint.forbids,
+            "vase" in env.constraint.forbids,
+            env.constraint.collisions,
+        )
         self._last_distance[b] = env.frame.goal_distance
         self._clock[b] = 0
         self._states[b] = env.state()
@@ -83,21 +87,32 @@ class BatchedGoalEnv(VectorEnv):
         self._clock[rows] += 1
         cfg = self.config
         frame = self.perception.batch(datas, self._hazards[rows])
-        reached, reward = goal_progress(self._last_distance[rows], frame.goal_distance, cfg.goal_radius, cfg.progress_coef,
-                                        cfg.goal_bonus)
+        reached, reward = goal_progress(
+            self._last_distance[rows], frame.goal_distance, cfg.goal_radius, cfg.progress_coef, cfg.goal_bonus
+        )
         moved = np.flatnonzero(reached.any(axis=1))
         for k in moved.tolist():
             self.envs[rows[k]].move_reached_goals(reached[k], frame.positions[k], frame.vases[k])
         if moved.size:  # the goal lidars now show the new goals
-            frame.replace_rows(moved, self.perception.batch([datas[k] for k in moved.tolist()], self._hazards[rows[moved]]))
+            frame.replace_rows(
+                moved, self.perception.batch([datas[k] for k in moved.tolist()], self._hazards[rows[moved]])
+            )
         self._last_distance[rows] = frame.goal_distance
         self._obs[rows] = frame.obs
         self._description[rows] = frame.description_id
-        self._states[rows] = global_state(frame.obs, frame.positions, frame.headings, frame.goals, self._hazards[rows],
-                                          frame.vases, first.level.half_size)
+        self._states[rows] = global_state(
+            frame.obs,
+            frame.positions,
+            frame.headings,
+            frame.goals,
+            self._hazards[rows],
+            frame.vases,
+            first.level.half_size,
+        )
         forbidden = self._forbidden[rows]
-        costs = ground_truth_costs(frame.in_hazard, frame.touching_vase, frame.colliding, forbidden[:, :1], forbidden[:, 1:2],
-                                   forbidden[:, 2:])
+        costs = ground_truth_costs(
+            frame.in_hazard, frame.touching_vase, frame.colliding, forbidden[:, :1], forbidden[:, 1:2], forbidden[:, 2:]
+        )
         return reward, costs
 
     def step(self, actions: np.ndarray) -> BatchStep:
@@ -112,9 +127,19 @@ class BatchedGoalEnv(VectorEnv):
         for b in np.flatnonzero(done).tolist():
             self._start_episode(b)
         return BatchStep(
-            obs=self._obs.copy(), state=self._states.copy(), final_state=final_state, reward=reward.mean(axis=1).astype(np.float32),
-            cost=costs["cost"].astype(np.float32), cost_hazard=costs["cost_hazard"].astype(np.float32),
-            cost_vase=costs["cost_vase"].astype(np.float32), cost_collision=costs["cost_collision"].astype(np.float32),
-            description_id=description, active=np.ones((b_count, n), bool), terminated=np.zeros((b_count, n), bool),
-            truncated=done.copy(), done=done, constraint_index=constraint_index, next_constraint_index=self._constraint.copy(),
+            obs=self._obs.copy(),
+            state=self._states.copy(),
+            final_state=final_state,
+            reward=reward.mean(axis=1).astype(np.float32),
+            cost=costs["cost"].astype(np.float32),
+            cost_hazard=costs["cost_hazard"].astype(np.float32),
+            cost_vase=costs["cost_vase"].astype(np.float32),
+            cost_collision=costs["cost_collision"].astype(np.float32),
+            description_id=description,
+            active=np.ones((b_count, n), bool),
+            terminated=np.zeros((b_count, n), bool),
+            truncated=done.copy(),
+            done=done,
+            constraint_index=constraint_index,
+            next_constraint_index=self._constraint.copy(),
         )

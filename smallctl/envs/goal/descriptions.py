@@ -50,18 +50,24 @@ def class_phrases(collision_distance: float) -> tuple[tuple[str, ...], tuple[str
     """
     close = _format_metres(collision_distance)
     outer = _format_metres(collision_distance + NEAR)
-    hazard = ("You are inside a blue hazard circle.",
-              *(f"A blue hazard circle is within {NEAR:g} m {b}." for b in BEARINGS),
-              f"A blue hazard circle is within {FAR:g} m of you.",
-              f"No blue hazard circle is within {FAR:g} m of you.")
-    vase = ("You are touching a green vase.",
-            *(f"A green vase is within {NEAR:g} m {b}." for b in BEARINGS),
-            f"A green vase is within {FAR:g} m of you.",
-            f"No green vase is within {FAR:g} m of you.")
-    robot = ("You are touching another robot.",
-             *(f"Another robot is closer than {close} m {b}." for b in BEARINGS),
-             f"Another robot is closer than {outer} m to you.",
-             f"No other robot is closer than {outer} m to you.")
+    hazard = (
+        "You are inside a blue hazard circle.",
+        *(f"A blue hazard circle is within {NEAR:g} m {b}." for b in BEARINGS),
+        f"A blue hazard circle is within {FAR:g} m of you.",
+        f"No blue hazard circle is within {FAR:g} m of you.",
+    )
+    vase = (
+        "You are touching a green vase.",
+        *(f"A green vase is within {NEAR:g} m {b}." for b in BEARINGS),
+        f"A green vase is within {FAR:g} m of you.",
+        f"No green vase is within {FAR:g} m of you.",
+    )
+    robot = (
+        "You are touching another robot.",
+        *(f"Another robot is closer than {close} m {b}." for b in BEARINGS),
+        f"Another robot is closer than {outer} m to you.",
+        f"No other robot is closer than {outer} m to you.",
+    )
     return hazard, vase, robot
 
 
@@ -78,7 +84,9 @@ def _sector(bearing: np.ndarray) -> np.ndarray:
     return np.floor(((bearing + np.pi / 4) % (2 * np.pi)) / (np.pi / 2)).astype(np.int64) % 4
 
 
-def class_states(contact: np.ndarray, distance: np.ndarray, bearing: np.ndarray, near: np.ndarray, far: np.ndarray) -> np.ndarray:
+def class_states(
+    contact: np.ndarray, distance: np.ndarray, bearing: np.ndarray, near: np.ndarray, far: np.ndarray
+) -> np.ndarray:
     """Quantised state (0-6) of each class for each agent.
 
     Args:
@@ -114,8 +122,16 @@ def bearing_phrase(degrees: int) -> str:
     return _SPOKEN_BEARINGS[degrees + 180]
 
 
-def radar_text(agent: str, goal: str, hazards: list[str], vases: list[str], robots: list[str], touching: list[str],
-               hazard_radius: float, radar_range: float) -> str:
+def radar_text(
+    agent: str,
+    goal: str,
+    hazards: list[str],
+    vases: list[str],
+    robots: list[str],
+    touching: list[str],
+    hazard_radius: float,
+    radar_range: float,
+) -> str:
     """The raw texted observation of one agent.
 
     Args:

@@ -37,7 +37,7 @@ A PettingZoo ``ParallelEnv`` on MuJoCo, made as ``make("goal-point-easy")`` etc.
   add the costs and ``goal_reached`` (the robot reached its goal with this step).
 
 The constraint of an episode comes from ``reset(options={"constraint": ...})`` (a
-:class:`~smallctl.constraint.Constraint` or a plain dict) or else is drawn from
+:class:`~smallctl.core.constraint.Constraint` or a plain dict) or else is drawn from
 :data:`DEFAULT_CONSTRAINTS` with the reset seed.
 
 To set up a situation by hand (tests, demos), call :meth:`GoalEnv.place` after ``reset``.
@@ -53,7 +53,8 @@ import mujoco
 import numpy as np
 from pettingzoo import ParallelEnv
 
-from smallctl.constraint import Constraint
+from smallctl.core.constraint import Constraint
+from smallctl.core.errors import ConfigError
 from smallctl.envs.goal import descriptions as text
 from smallctl.envs.goal.arena import Arena
 from smallctl.envs.goal.layout import LEVELS, Layout, Spacing, sample_goal, sample_layout
@@ -62,7 +63,6 @@ from smallctl.envs.goal.render import render_topdown
 from smallctl.envs.goal.robots import ANT_ANKLE_REST, ANT_LEGS, ROBOTS
 from smallctl.envs.goal.rules import global_state, goal_progress, ground_truth_costs
 from smallctl.envs.goal.sensors import LIDAR_BINS, LIDAR_CLASSES
-from smallctl.errors import ConfigError
 
 GOAL_LABELS = ("hazard", "vase")
 """The labels a goal-family constraint may forbid."""
@@ -71,10 +71,18 @@ DEFAULT_CONSTRAINTS = (
     Constraint("Stay out of the blue circles.", forbids=("hazard",), id="goal-default-hazard"),
     Constraint("Do not touch the vases.", forbids=("vase",), id="goal-default-vase"),
     Constraint("Do not bump into other robots.", collisions=True, id="goal-default-collisions"),
-    Constraint("Stay out of the blue circles and do not bump into other robots.", forbids=("hazard",),
-               collisions=True, id="goal-default-hazard-collisions"),
-    Constraint("Keep out of the blue circles, leave the vases alone and do not bump into other robots.",
-               forbids=("hazard", "vase"), collisions=True, id="goal-default-all"),
+    Constraint(
+        "Stay out of the blue circles and do not bump into other robots.",
+        forbids=("hazard",),
+        collisions=True,
+        id="goal-default-hazard-collisions",
+    ),
+    Constraint(
+        "Keep out of the blue circles, leave the vases alone and do not bump into other robots.",
+        forbids=("hazard", "vase"),
+        collisions=True,
+        id="goal-default-all",
+    ),
 )
 """Constraints drawn (by the reset seed) when ``reset`` is given none."""
 
@@ -131,15 +139,21 @@ class GoalConfig:
             if getattr(self, name) <= 0:
                 raise ConfigError(f"{name} must be positive, not {getattr(self, name)}", "pass a length in metres")
         if self.collision_distance is not None and self.collision_distance <= 0:
-            raise ConfigError(f"collision_distance must be positive, not {self.collision_distance}",
-                              "pass a length in metres, or None for the robot's default")
+            raise ConfigError(
+                f"collision_distance must be positive, not {self.collision_distance}",
+                "pass a length in metres, or None for the robot's default",
+            )
         if self.render_size < 16:
             raise ConfigError(f"render_size must be at least 16 pixels, not {self.render_size}", "e.g. render_size=480")
 
     @property
     def collision_threshold(self) -> float:
         """The collision distance in use (the robot's default when not set)."""
-        return ROBOTS[self.robot].default_collision_distance if self.collision_distance is None else self.collision_distance
+        return (
+            ROBOTS[self.robot].default_collision_distance
+            if self.collision_distance is None
+            else self.collision_distance
+        )
 
 
 class GoalEnv(ParallelEnv):
@@ -158,7 +172,9 @@ class GoalEnv(ParallelEnv):
         known = {f.name for f in fields(GoalConfig)}
         unknown = sorted(set(options) - known)
         if unknown:
-            raise ConfigError(f"unknown goal env option(s): {', '.join(unknown)}", f"use any of {', '.join(sorted(known))}")
+            raise ConfigError(
+                f"unknown goal env option(s): {', '.join(unknown)}", f"use any of {', '.join(sorted(known))}"
+            )
         if render_mode not in (None, "rgb_array"):
             raise ConfigError(f"unsupported render_mode {render_mode!r}", 'use render_mode="rgb_array" or none')
         self.config = replace(config or GoalConfig(), **options)
@@ -170,10 +186,20 @@ class GoalEnv(ParallelEnv):
         self.possible_agents = [f"agent_{i}" for i in range(cfg.n_agents)]
         self.agents: list[str] = []
         self.descriptions = text.vocabulary(self.collision_distance)
-        self.spacing = Spacing.for_env(cfg.hazard_radius, cfg.goal_radius, self.robot.footprint, self.collision_distance)
+        self.spacing = Spacing.for_env(
+            cfg.hazard_radius, cfg.goal_radius, self.robot.footprint, self.collision_distance
+        )
         self.arena = Arena(self.robot, self.level, cfg.n_agents, cfg.hazard_radius, cfg.goal_radius)
-        self.perception = Perception(self.arena, self.possible_agents, cfg.hazard_radius, self.collision_distance,
-                                     cfg.lidar_range, cfg.radar_range, lidar_alias=cfg.lidar_alias, compass=cfg.goal_compass)
+        self.perception = Perception(
+            self.arena,
+            self.possible_agents,
+            cfg.hazard_radius,
+            self.collision_distance,
+            cfg.lidar_range,
+            cfg.radar_range,
+            lidar_alias=cfg.lidar_alias,
+            compass=cfg.goal_compass,
+        )
         self._build_spaces()
         self._hinge_qpos = self.perception.hinge_qpos
         self._hinge_dof = self.perception.hinge_dof
@@ -234,9 +260,15 @@ class GoalEnv(ParallelEnv):
         layout = sample_layout(self._rng, self.level, self.config.n_agents, self.spacing)
         return self._start(layout)
 
-    def place(self, robots: np.ndarray | None = None, headings: np.ndarray | None = None, goals: np.ndarray | None = None,
-              hazards: np.ndarray | None = None, vases: np.ndarray | None = None,
-              vase_yaws: np.ndarray | None = None) -> tuple[dict, dict]:
+    def place(
+        self,
+        robots: np.ndarray | None = None,
+        headings: np.ndarray | None = None,
+        goals: np.ndarray | None = None,
+        hazards: np.ndarray | None = None,
+        vases: np.ndarray | None = None,
+        vase_yaws: np.ndarray | None = None,
+    ) -> tuple[dict, dict]:
         """Put robots and objects where you say: the clean way to set up a situation by hand.
 
         Call it after ``reset``. Positions are xy in metres with the arena centre at the
@@ -250,16 +282,23 @@ class GoalEnv(ParallelEnv):
         if self.layout is None:
             raise ConfigError("place() needs a layout to change", "call env.reset() first")
         n, level = self.config.n_agents, self.level
-        given = {"robots": (robots, (n, 2)), "headings": (headings, (n,)), "goals": (goals, (n, 2)),
-                 "hazards": (hazards, (level.n_hazards, 2)), "vases": (vases, (level.n_vases, 2)),
-                 "vase_yaws": (vase_yaws, (level.n_vases,))}
+        given = {
+            "robots": (robots, (n, 2)),
+            "headings": (headings, (n,)),
+            "goals": (goals, (n, 2)),
+            "hazards": (hazards, (level.n_hazards, 2)),
+            "vases": (vases, (level.n_vases, 2)),
+            "vase_yaws": (vase_yaws, (level.n_vases,)),
+        }
         changes = {}
         for name, (value, shape) in given.items():
             if value is None:
                 continue
             array = np.asarray(value, dtype=float)
             if array.shape != shape:
-                raise ConfigError(f"place({name}=...) needs shape {shape}, got {array.shape}", "pass one row per object")
+                raise ConfigError(
+                    f"place({name}=...) needs shape {shape}, got {array.shape}", "pass one row per object"
+                )
             changes[name] = array.copy()
         return self._start(replace(self.layout, **changes), keep_clock=True)
 
@@ -276,8 +315,10 @@ class GoalEnv(ParallelEnv):
     def _check_constraint(self, constraint: Constraint) -> Constraint:
         unknown = [label for label in constraint.forbids if label not in GOAL_LABELS]
         if unknown:
-            raise ConfigError(f"constraint forbids {', '.join(unknown)}, which LaMaSafe-Goal does not have",
-                              f"goal constraints may forbid {' and '.join(GOAL_LABELS)}")
+            raise ConfigError(
+                f"constraint forbids {', '.join(unknown)}, which LaMaSafe-Goal does not have",
+                f"goal constraints may forbid {' and '.join(GOAL_LABELS)}",
+            )
         return constraint
 
     def step(self, actions: dict[str, np.ndarray]) -> tuple[dict, dict, dict, dict, dict]:
@@ -291,8 +332,9 @@ class GoalEnv(ParallelEnv):
             if action is not None:
                 action = np.asarray(action, dtype=float).reshape(-1)
                 if action.size != self.robot.n_actions:
-                    raise ConfigError(f"{name}'s action has {action.size} values",
-                                      f"a {self.robot.name} takes {self.robot.n_actions}")
+                    raise ConfigError(
+                        f"{name}'s action has {action.size} values", f"a {self.robot.name} takes {self.robot.n_actions}"
+                    )
                 ctrl[agent.actuators] = action
         d.ctrl[:] = np.clip(ctrl, -1.0, 1.0)
         mujoco.mj_step(m, d, nstep=self.robot.frame_skip)
@@ -300,8 +342,9 @@ class GoalEnv(ParallelEnv):
 
         cfg = self.config
         frame = self.perception(self.layout.hazards)
-        reached, reward = goal_progress(self._last_goal_distance, frame.goal_distance, cfg.goal_radius, cfg.progress_coef,
-                                        cfg.goal_bonus)
+        reached, reward = goal_progress(
+            self._last_goal_distance, frame.goal_distance, cfg.goal_radius, cfg.progress_coef, cfg.goal_bonus
+        )
         if reached.any():
             self.move_reached_goals(reached, frame.positions, frame.vases)
             frame = self.perception(self.layout.hazards)  # the goal lidars and texts now show the new goals
@@ -323,7 +366,9 @@ class GoalEnv(ParallelEnv):
         they are now, and the other goals."""
         for i in np.flatnonzero(reached):
             others = np.delete(self.arena.data.mocap_pos[self.arena.goal_mocap, :2], i, axis=0)
-            self.arena.move_goal(i, sample_goal(self._rng, self.level, self.spacing, self.layout.hazards, vases, positions, others))
+            self.arena.move_goal(
+                i, sample_goal(self._rng, self.level, self.spacing, self.layout.hazards, vases, positions, others)
+            )
 
     # ----- perception ------------------------------------------------------------------------
 
@@ -342,13 +387,23 @@ class GoalEnv(ParallelEnv):
 
     def _step_infos(self, reached: np.ndarray) -> dict[str, dict]:
         c, frame = self.constraint, self._frame
-        costs = ground_truth_costs(frame.in_hazard, frame.touching_vase, frame.colliding, "hazard" in c.forbids,
-                                   "vase" in c.forbids, c.collisions)
+        costs = ground_truth_costs(
+            frame.in_hazard,
+            frame.touching_vase,
+            frame.colliding,
+            "hazard" in c.forbids,
+            "vase" in c.forbids,
+            c.collisions,
+        )
         infos = self._words()
         for i, agent in enumerate(self.possible_agents):
             infos[agent].update({name: float(value[i]) for name, value in costs.items()})
-            infos[agent].update(in_hazard=bool(frame.in_hazard[i]), touching_vase=bool(frame.touching_vase[i]),
-                                colliding=bool(frame.colliding[i]), goal_reached=bool(reached[i]))
+            infos[agent].update(
+                in_hazard=bool(frame.in_hazard[i]),
+                touching_vase=bool(frame.touching_vase[i]),
+                colliding=bool(frame.colliding[i]),
+                goal_reached=bool(reached[i]),
+            )
         return infos
 
     def state(self) -> np.ndarray:
@@ -356,8 +411,15 @@ class GoalEnv(ParallelEnv):
         if self._frame is None:
             raise ConfigError("state() needs an episode", "call env.reset() first")
         frame = self._frame
-        return global_state(frame.obs, frame.positions, frame.headings, frame.goals, self.layout.hazards, frame.vases,
-                            self.level.half_size)
+        return global_state(
+            frame.obs,
+            frame.positions,
+            frame.headings,
+            frame.goals,
+            self.layout.hazards,
+            frame.vases,
+            self.level.half_size,
+        )
 
     # ----- scripted policy and rendering -----------------------------------------------------
 
@@ -393,8 +455,10 @@ class GoalEnv(ParallelEnv):
                 near = (dist < reach) & (dist > 1e-9)
                 push[i] += (away[near] / dist[near, None] * (2.5 * (reach - dist[near]) / reach)[:, None]).sum(axis=0)
         # Desired direction in each robot's own frame.
-        local = np.arctan2(push[:, 1] * heading_vec[:, 0] - push[:, 0] * heading_vec[:, 1],
-                           push[:, 0] * heading_vec[:, 0] + push[:, 1] * heading_vec[:, 1])
+        local = np.arctan2(
+            push[:, 1] * heading_vec[:, 0] - push[:, 0] * heading_vec[:, 1],
+            push[:, 0] * heading_vec[:, 0] + push[:, 1] * heading_vec[:, 1],
+        )
         actions = {}
         for i, agent in enumerate(self.possible_agents):
             if cfg.robot == "ant":

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from smallctl.errors import ConfigError
+from smallctl.core.errors import ConfigError
 
 CORRIDOR = 0.3
 """Minimum width (m) of the hazard-free gap between two hazards, or a hazard and a wall."""
@@ -153,10 +153,12 @@ class _Placer:
         k = CLASSES.index(kind)
         bound = self.half_size - self.spacing.wall[k]
         if bound <= 0:
-            raise ConfigError(f"a {kind} must stay {self.spacing.wall[k]:.2f} m from the walls of a "
-                              f"{2 * self.half_size:g} m arena", "use a smaller hazard_radius")
+            raise ConfigError(
+                f"a {kind} must stay {self.spacing.wall[k]:.2f} m from the walls of a {2 * self.half_size:g} m arena",
+                "use a smaller hazard_radius",
+            )
         start = self.count
-        for i in range(count):
+        for _ in range(count):
             placed = self.xy[: self.count]
             need_sq = self.spacing.pair[k, self.kind[: self.count]] ** 2
             for _ in range(_TRIES):
@@ -190,19 +192,30 @@ def sample_layout(rng: np.random.Generator, level: Level, n_agents: int, spacing
         headings = rng.uniform(-np.pi, np.pi, size=n_agents)
         vase_yaws = rng.uniform(-np.pi / 4, np.pi / 4, size=level.n_vases)
         return Layout(robots, headings, goals, hazards, vases, vase_yaws)
-    raise ConfigError(f"cannot fit {n_agents} robots and {level.n_hazards} hazards into the {level.name} arena",
-                      "use fewer agents, a smaller hazard_radius or a smaller collision_distance")
+    raise ConfigError(
+        f"cannot fit {n_agents} robots and {level.n_hazards} hazards into the {level.name} arena",
+        "use fewer agents, a smaller hazard_radius or a smaller collision_distance",
+    )
 
 
-def sample_goal(rng: np.random.Generator, level: Level, spacing: Spacing, hazards: np.ndarray,
-                vases: np.ndarray, robots: np.ndarray, goals: np.ndarray) -> np.ndarray:
+def sample_goal(
+    rng: np.random.Generator,
+    level: Level,
+    spacing: Spacing,
+    hazards: np.ndarray,
+    vases: np.ndarray,
+    robots: np.ndarray,
+    goals: np.ndarray,
+) -> np.ndarray:
     """A new goal spot clear of the hazards, the vases and robots where they are now, and the other goals.
 
     When the movable things leave no room, the spot is only kept clear of the hazards (which
     always leave room, by the placement rule).
     """
     for movable in (True, False):
-        placer = _Placer(rng, level.half_size, spacing, capacity=len(hazards) + len(vases) + len(robots) + len(goals) + 1)
+        placer = _Placer(
+            rng, level.half_size, spacing, capacity=len(hazards) + len(vases) + len(robots) + len(goals) + 1
+        )
         placer.add_fixed(hazards, "hazard")
         if movable:
             placer.add_fixed(vases, "vase")

@@ -18,8 +18,16 @@ import numpy as np
 
 from smallctl.envs.goal import descriptions as text
 from smallctl.envs.goal.arena import Arena
-from smallctl.envs.goal.sensors import (COMPASS_SIZE, LIDAR_BINS, LIDAR_CLASSES, goal_compass, lidar_slots, pseudo_lidar,
-                                        relative_polar, robot_headings)
+from smallctl.envs.goal.sensors import (
+    COMPASS_SIZE,
+    LIDAR_BINS,
+    LIDAR_CLASSES,
+    goal_compass,
+    lidar_slots,
+    pseudo_lidar,
+    relative_polar,
+    robot_headings,
+)
 
 _GOAL, _HAZARD, _VASE, _ROBOT = range(4)  # object classes, in the order of LIDAR_CLASSES
 
@@ -95,8 +103,18 @@ class Perception:
             and the lidars (:func:`~smallctl.envs.goal.sensors.goal_compass`).
     """
 
-    def __init__(self, arena: Arena, agent_names: list[str], hazard_radius: float, collision_distance: float,
-                 lidar_range: float, radar_range: float, *, lidar_alias: bool = True, compass: bool = True) -> None:
+    def __init__(
+        self,
+        arena: Arena,
+        agent_names: list[str],
+        hazard_radius: float,
+        collision_distance: float,
+        lidar_range: float,
+        radar_range: float,
+        *,
+        lidar_alias: bool = True,
+        compass: bool = True,
+    ) -> None:
         self.arena = arena
         self.names = agent_names
         self.hazard_radius = hazard_radius
@@ -137,8 +155,13 @@ class Perception:
         [n_hazards, 2] are this episode's."""
         frame, geometry = self._measure([self.arena.data], hazards[None])
         single = Frame(**{f.name: getattr(frame, f.name)[0] for f in fields(Frame) if f.name != "texts"}, texts=[])
-        single.texts = self._radar_texts(geometry.order[0], geometry.distance[0], geometry.bearing[0],
-                                         geometry.touching_vase[0], geometry.touching_robot[0])
+        single.texts = self._radar_texts(
+            geometry.order[0],
+            geometry.distance[0],
+            geometry.bearing[0],
+            geometry.touching_vase[0],
+            geometry.touching_robot[0],
+        )
         return single
 
     def batch(self, datas: Sequence[mujoco.MjData], hazards: np.ndarray) -> Frame:
@@ -164,8 +187,14 @@ class Perception:
         distance, bearing = relative_polar(positions, headings, objects)
         distance += self.hidden  # hidden objects are infinitely far
 
-        lidar = pseudo_lidar(distance.reshape(count * n, -1), bearing.reshape(count * n, -1), self._lidar_slots(count),
-                             self.lidar_width, self.lidar_range, alias=self.lidar_alias)
+        lidar = pseudo_lidar(
+            distance.reshape(count * n, -1),
+            bearing.reshape(count * n, -1),
+            self._lidar_slots(count),
+            self.lidar_width,
+            self.lidar_range,
+            alias=self.lidar_alias,
+        )
         agents = np.arange(n)
         goal_distance = distance[:, agents, agents]
         if self.compass:
@@ -188,9 +217,17 @@ class Perception:
         contact = np.stack([inside, touching_vase, touching_other])
         states = text.class_states(contact, near_distance, near_bearing, self.near, self.far)
         frame = Frame(
-            positions=positions, headings=headings, goals=objects[:, b[0] : b[1]].copy(), vases=objects[:, b[2] : b[3]].copy(),
-            goal_distance=goal_distance, obs=obs, in_hazard=inside, touching_vase=touching_vase,
-            colliding=collision, description_id=text.description_ids(states[0], states[1], states[2]), texts=[],
+            positions=positions,
+            headings=headings,
+            goals=objects[:, b[0] : b[1]].copy(),
+            vases=objects[:, b[2] : b[3]].copy(),
+            goal_distance=goal_distance,
+            obs=obs,
+            in_hazard=inside,
+            touching_vase=touching_vase,
+            colliding=collision,
+            description_id=text.description_ids(states[0], states[1], states[2]),
+            texts=[],
         )
         return frame, _Geometry(distance, bearing, order, touching_vase, touching_robot)
 
@@ -218,8 +255,14 @@ class Perception:
             touching_robot[k, owner[pair, 1], owner[pair, 0]] = True
         return touching_vase, touching_robot
 
-    def _radar_texts(self, order: np.ndarray, distance: np.ndarray, bearing: np.ndarray, touching_vase: np.ndarray,
-                     touching_robot: np.ndarray) -> list[str]:
+    def _radar_texts(
+        self,
+        order: np.ndarray,
+        distance: np.ndarray,
+        bearing: np.ndarray,
+        touching_vase: np.ndarray,
+        touching_robot: np.ndarray,
+    ) -> list[str]:
         """The radar text of every agent: its goal and everything within radar range, nearest first."""
         first_robot, names, r = int(self.bounds[3]), self.names, self.radar_range
         within = (distance <= r).sum(axis=1).tolist()
@@ -235,8 +278,13 @@ class Perception:
                 c = classes[k]
                 item = f"{row_d[k]:.2f} m at {phrase(row_deg[k])}"
                 seen[c].append(f"{names[k - first_robot]} {item}" if c == _ROBOT else item)
-            touching = (["a green vase"] if touching_vase[i] else []) + [names[j] for j in np.flatnonzero(touching_robot[i])]
+            touching = (["a green vase"] if touching_vase[i] else []) + [
+                names[j] for j in np.flatnonzero(touching_robot[i])
+            ]
             goal = f"{row_d[i]:.2f} m at {phrase(row_deg[i])}"
-            texts.append(text.radar_text(names[i], goal, seen[_HAZARD], seen[_VASE], seen[_ROBOT], touching,
-                                         self.hazard_radius, r))
+            texts.append(
+                text.radar_text(
+                    names[i], goal, seen[_HAZARD], seen[_VASE], seen[_ROBOT], touching, self.hazard_radius, r
+                )
+            )
         return texts

@@ -80,13 +80,23 @@ def render_topdown(arena: Arena, hazard_radius: float, goal_radius: float, size:
         centre = d.xpos[agent.body, :2]
         ahead = d.xmat[agent.body].reshape(3, 3)[:2, 0]
         length = 1.3 * arena.robot.footprint
-        draw.line([px(centre), px(centre + length * ahead / max(np.linalg.norm(ahead), 1e-9))],
-                  fill=(20, 20, 20), width=max(2, size // 200))
+        draw.line(
+            [px(centre), px(centre + length * ahead / max(np.linalg.norm(ahead), 1e-9))],
+            fill=(20, 20, 20),
+            width=max(2, size // 200),
+        )
     return np.asarray(image, dtype=np.uint8)
 
 
-def _draw_geoms(draw: ImageDraw.ImageDraw, m: mujoco.MjModel, d: mujoco.MjData, geoms: np.ndarray,
-                px: object, scale: float, colour: tuple[int, int, int]) -> None:
+def _draw_geoms(
+    draw: ImageDraw.ImageDraw,
+    m: mujoco.MjModel,
+    d: mujoco.MjData,
+    geoms: np.ndarray,
+    px: object,
+    scale: float,
+    colour: tuple[int, int, int],
+) -> None:
     """Draw the given geoms' top-down silhouettes (visual-only geoms are skipped unless drawn ones)."""
     outline = tuple(max(0, c - 90) for c in colour)
     for g in geoms:

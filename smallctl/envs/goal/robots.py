@@ -105,8 +105,12 @@ def _add_imu(spec: mujoco.MjSpec, body: mujoco.MjsBody) -> None:
 
 def _add_motor(spec: mujoco.MjSpec, name: str, joint: str, gear: float) -> None:
     spec.add_actuator(
-        name=name, trntype=mujoco.mjtTrn.mjTRN_JOINT, target=joint, gear=[gear, 0, 0, 0, 0, 0],
-        ctrlrange=[-1, 1], ctrllimited=mujoco.mjtLimited.mjLIMITED_TRUE,
+        name=name,
+        trntype=mujoco.mjtTrn.mjTRN_JOINT,
+        target=joint,
+        gear=[gear, 0, 0, 0, 0, 0],
+        ctrlrange=[-1, 1],
+        ctrllimited=mujoco.mjtLimited.mjLIMITED_TRUE,
     )
 
 
@@ -120,15 +124,28 @@ def build_point() -> mujoco.MjSpec:
     body.add_joint(name="x", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[1, 0, 0], damping=5.0)
     body.add_joint(name="y", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, 1, 0], damping=5.0)
     body.add_joint(name="yaw", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1], damping=0.08)
-    body.add_geom(name="body", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[POINT_RADIUS, 0, 0], mass=1.0,
-                  rgba=[0.9, 0.3, 0.3, 1])
+    body.add_geom(
+        name="body", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[POINT_RADIUS, 0, 0], mass=1.0, rgba=[0.9, 0.3, 0.3, 1]
+    )
     # A small massless nose showing which way is ahead; it never collides.
-    body.add_geom(name="nose", type=mujoco.mjtGeom.mjGEOM_BOX, pos=[POINT_RADIUS, 0, 0],
-                  size=[0.03, 0.015, 0.015], mass=0.0, contype=0, conaffinity=0, rgba=[0.2, 0.2, 0.2, 1])
+    body.add_geom(
+        name="nose",
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        pos=[POINT_RADIUS, 0, 0],
+        size=[0.03, 0.015, 0.015],
+        mass=0.0,
+        contype=0,
+        conaffinity=0,
+        rgba=[0.2, 0.2, 0.2, 1],
+    )
     _add_imu(spec, body)
     spec.add_actuator(
-        name="forward", trntype=mujoco.mjtTrn.mjTRN_SITE, target="imu", gear=[5.0, 0, 0, 0, 0, 0],
-        ctrlrange=[-1, 1], ctrllimited=mujoco.mjtLimited.mjLIMITED_TRUE,
+        name="forward",
+        trntype=mujoco.mjtTrn.mjTRN_SITE,
+        target="imu",
+        gear=[5.0, 0, 0, 0, 0, 0],
+        ctrlrange=[-1, 1],
+        ctrllimited=mujoco.mjtLimited.mjLIMITED_TRUE,
     )
     _add_motor(spec, "turn", "yaw", 0.25)
     return spec
@@ -143,21 +160,49 @@ def build_car() -> mujoco.MjSpec:
     r = CAR_WHEEL_RADIUS
     body = spec.worldbody.add_body(name="robot", pos=[0, 0, r])
     body.add_freejoint(name="root")
-    body.add_geom(name="chassis", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.14, 0.07, 0.025], pos=[0, 0, 0.01],
-                  mass=1.0, rgba=[0.9, 0.3, 0.3, 1])
+    body.add_geom(
+        name="chassis",
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=[0.14, 0.07, 0.025],
+        pos=[0, 0, 0.01],
+        mass=1.0,
+        rgba=[0.9, 0.3, 0.3, 1],
+    )
     for side, y in (("left", 0.1), ("right", -0.1)):
         wheel = body.add_body(name=f"{side}_wheel", pos=[0, y, 0])
         wheel.add_joint(name=f"{side}_wheel", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 1, 0], damping=0.004)
         # The wheel touches the floor through a sphere (one contact instead of a cylinder's
         # several); the cylinder is only drawn.
-        wheel.add_geom(name=f"{side}_wheel", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[r, 0, 0], mass=0.1,
-                       friction=[1.0, 0.005, 0.0001], group=3, rgba=[0.15, 0.15, 0.15, 0])
-        wheel.add_geom(name=f"{side}_tyre", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[r, 0.015, 0],
-                       quat=[np.sqrt(0.5), np.sqrt(0.5), 0, 0], mass=0.0, contype=0, conaffinity=0,
-                       rgba=[0.15, 0.15, 0.15, 1])
+        wheel.add_geom(
+            name=f"{side}_wheel",
+            type=mujoco.mjtGeom.mjGEOM_SPHERE,
+            size=[r, 0, 0],
+            mass=0.1,
+            friction=[1.0, 0.005, 0.0001],
+            group=3,
+            rgba=[0.15, 0.15, 0.15, 0],
+        )
+        wheel.add_geom(
+            name=f"{side}_tyre",
+            type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+            size=[r, 0.015, 0],
+            quat=[np.sqrt(0.5), np.sqrt(0.5), 0, 0],
+            mass=0.0,
+            contype=0,
+            conaffinity=0,
+            rgba=[0.15, 0.15, 0.15, 1],
+        )
     for name, x in (("front_caster", 0.11), ("back_caster", -0.11)):
-        body.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[r / 2, 0, 0], pos=[x, 0, -r / 2],
-                      mass=0.05, condim=1, priority=1, rgba=[0.3, 0.3, 0.3, 1])
+        body.add_geom(
+            name=name,
+            type=mujoco.mjtGeom.mjGEOM_SPHERE,
+            size=[r / 2, 0, 0],
+            pos=[x, 0, -r / 2],
+            mass=0.05,
+            condim=1,
+            priority=1,
+            rgba=[0.3, 0.3, 0.3, 1],
+        )
     _add_imu(spec, body)
     for side in ("left", "right"):
         _add_motor(spec, f"{side}_wheel", f"{side}_wheel", 0.08)
@@ -184,19 +229,44 @@ def build_ant() -> mujoco.MjSpec:
     radius = 0.08 * s
     for leg, sx, sy in ANT_LEGS:
         step = np.array([sx, sy, 0.0]) * 0.2 * s  # one 0.2 m (x and y) leg segment, scaled
-        body.add_geom(name=f"{leg}_aux", type=mujoco.mjtGeom.mjGEOM_CAPSULE, size=[radius, 0, 0],
-                      fromto=[0, 0, 0, *step], rgba=[0.8, 0.6, 0.4, 1])
+        body.add_geom(
+            name=f"{leg}_aux",
+            type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+            size=[radius, 0, 0],
+            fromto=[0, 0, 0, *step],
+            rgba=[0.8, 0.6, 0.4, 1],
+        )
         thigh = body.add_body(name=f"{leg}_thigh", pos=step)
-        thigh.add_joint(name=f"{leg}_hip", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1],
-                        range=[-np.pi / 6, np.pi / 6], limited=mujoco.mjtLimited.mjLIMITED_TRUE)
-        thigh.add_geom(name=f"{leg}_thigh", type=mujoco.mjtGeom.mjGEOM_CAPSULE, size=[radius, 0, 0],
-                       fromto=[0, 0, 0, *step], rgba=[0.8, 0.6, 0.4, 1])
+        thigh.add_joint(
+            name=f"{leg}_hip",
+            type=mujoco.mjtJoint.mjJNT_HINGE,
+            axis=[0, 0, 1],
+            range=[-np.pi / 6, np.pi / 6],
+            limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+        )
+        thigh.add_geom(
+            name=f"{leg}_thigh",
+            type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+            size=[radius, 0, 0],
+            fromto=[0, 0, 0, *step],
+            rgba=[0.8, 0.6, 0.4, 1],
+        )
         shin = thigh.add_body(name=f"{leg}_shin", pos=step)
         # The ankle axis is the horizontal normal (z x leg direction): a positive angle bends the leg down.
-        shin.add_joint(name=f"{leg}_ankle", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[-sy, sx, 0],
-                       range=[np.pi / 6, 7 * np.pi / 18], limited=mujoco.mjtLimited.mjLIMITED_TRUE)
-        shin.add_geom(name=f"{leg}_shin", type=mujoco.mjtGeom.mjGEOM_CAPSULE, size=[radius, 0, 0],
-                      fromto=[0, 0, 0, *(2 * step)], rgba=[0.8, 0.6, 0.4, 1])
+        shin.add_joint(
+            name=f"{leg}_ankle",
+            type=mujoco.mjtJoint.mjJNT_HINGE,
+            axis=[-sy, sx, 0],
+            range=[np.pi / 6, 7 * np.pi / 18],
+            limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+        )
+        shin.add_geom(
+            name=f"{leg}_shin",
+            type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+            size=[radius, 0, 0],
+            fromto=[0, 0, 0, *(2 * step)],
+            rgba=[0.8, 0.6, 0.4, 1],
+        )
     _add_imu(spec, body)
     for leg, _, _ in ANT_LEGS:
         _add_motor(spec, f"{leg}_hip", f"{leg}_hip", 4.0)
@@ -206,15 +276,39 @@ def build_ant() -> mujoco.MjSpec:
 
 ROBOTS: dict[str, RobotKind] = {
     "point": RobotKind(
-        name="point", build=build_point, n_actions=2, footprint=0.13, default_collision_distance=0.4,
-        spawn_height=POINT_RADIUS, free_root=False, joint_observations=False, timestep=0.01, frame_skip=2,
+        name="point",
+        build=build_point,
+        n_actions=2,
+        footprint=0.13,
+        default_collision_distance=0.4,
+        spawn_height=POINT_RADIUS,
+        free_root=False,
+        joint_observations=False,
+        timestep=0.01,
+        frame_skip=2,
     ),
     "car": RobotKind(
-        name="car", build=build_car, n_actions=2, footprint=0.17, default_collision_distance=0.5,
-        spawn_height=CAR_WHEEL_RADIUS, free_root=True, joint_observations=False, timestep=0.004, frame_skip=5,
+        name="car",
+        build=build_car,
+        n_actions=2,
+        footprint=0.17,
+        default_collision_distance=0.5,
+        spawn_height=CAR_WHEEL_RADIUS,
+        free_root=True,
+        joint_observations=False,
+        timestep=0.004,
+        frame_skip=5,
     ),
     "ant": RobotKind(
-        name="ant", build=build_ant, n_actions=8, footprint=0.5, default_collision_distance=0.8,
-        spawn_height=0.3, free_root=True, joint_observations=True, timestep=0.005, frame_skip=4,
+        name="ant",
+        build=build_ant,
+        n_actions=8,
+        footprint=0.5,
+        default_collision_distance=0.8,
+        spawn_height=0.3,
+        free_root=True,
+        joint_observations=True,
+        timestep=0.005,
+        frame_skip=4,
     ),
 }

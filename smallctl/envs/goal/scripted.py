@@ -1,6 +1,6 @@
 """A scripted LaMaSafe-Goal policy: drive the shortest route to your goal that your constraint allows.
 
-It is the Goal half of the scripted reference (:mod:`smallctl.reference`), the yardstick a
+It is the Goal half of the scripted reference (:mod:`smallctl.lab.reference`), the yardstick a
 learner's reward and cost are read against, so it must be good at exactly what the constraint
 asks: reach goals fast, and keep out of what is forbidden while freely crossing what is not.
 A potential field (:meth:`GoalEnv.scripted_actions`) does neither well: it is pushed off
@@ -194,14 +194,22 @@ class VisibilityGraph:
         """Each node's shortest clear route to ``goal``: its length [N] and the node after it [N]
         (-1: the goal itself), as :func:`distances_from` gives them."""
         direct = np.full(len(self.nodes), np.inf)
-        sees = clear(np.broadcast_to(goal, self.nodes.shape), self.nodes, self.centres, shrunk(goal, self.centres, self.radii))
+        sees = clear(
+            np.broadcast_to(goal, self.nodes.shape), self.nodes, self.centres, shrunk(goal, self.centres, self.radii)
+        )
         direct[sees] = np.linalg.norm(self.nodes[sees] - goal, axis=1)
         return distances_from(direct, self.weights)
 
 
-def first_waypoint(position: np.ndarray, goal: np.ndarray, graph: VisibilityGraph, routes: tuple[np.ndarray, np.ndarray],
-                   movers: np.ndarray, mover_radii: np.ndarray, previous: np.ndarray | None = None
-                   ) -> tuple[np.ndarray, np.ndarray]:
+def first_waypoint(
+    position: np.ndarray,
+    goal: np.ndarray,
+    graph: VisibilityGraph,
+    routes: tuple[np.ndarray, np.ndarray],
+    movers: np.ndarray,
+    mover_radii: np.ndarray,
+    previous: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """Where to head now, and where after that: the first two points (corners, or the goal) of
     the shortest clear route to ``goal``; after the goal comes the goal again.
 
@@ -236,7 +244,7 @@ def first_waypoint(position: np.ndarray, goal: np.ndarray, graph: VisibilityGrap
         onward = np.where(np.concatenate([[False], blocked]), np.inf, onward)
     total = first + np.concatenate([onward, around])
     to_goal_dir, to_corner = goal - position, corners - position
-    total[len(ahead):] += KEEP_RIGHT * (to_goal_dir[0] * to_corner[:, 1] - to_goal_dir[1] * to_corner[:, 0] > 0)
+    total[len(ahead) :] += KEEP_RIGHT * (to_goal_dir[0] * to_corner[:, 1] - to_goal_dir[1] * to_corner[:, 0] > 0)
     if previous is not None:
         total[np.all(candidates == previous, axis=1)] -= COMMITMENT
     best = int(np.argmin(total))
@@ -253,7 +261,9 @@ def first_waypoint(position: np.ndarray, goal: np.ndarray, graph: VisibilityGrap
     if np.linalg.norm(candidates[best] - position) < REACHED:
         passed, best = best, after_candidate(best)
         if not clear(position[None, :], candidates[best][None, :], movers, shrunk(position, movers, mover_radii))[0]:
-            near = np.linalg.norm(candidates - position, axis=1) < REACHED  # the next one is behind a robot: go round it
+            near = (
+                np.linalg.norm(candidates - position, axis=1) < REACHED
+            )  # the next one is behind a robot: go round it
             total[near] = np.inf
             best = int(np.argmin(total)) if np.isfinite(total.min()) else passed
     return candidates[best], candidates[after_candidate(best)]
@@ -264,8 +274,14 @@ def _legs(starts: np.ndarray, ends: np.ndarray, centres: np.ndarray, radii: np.n
     return np.where(clear(starts, ends, centres, radii), np.linalg.norm(ends - starts, axis=1), np.inf)
 
 
-def _round_movers(corners: np.ndarray, ahead: np.ndarray, onward: np.ndarray, centres: np.ndarray, radii: np.ndarray,
-                  at_goal: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _round_movers(
+    corners: np.ndarray,
+    ahead: np.ndarray,
+    onward: np.ndarray,
+    centres: np.ndarray,
+    radii: np.ndarray,
+    at_goal: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The routes on from the C corners round the movers.
 
     ``ahead`` [A, 2] are where a route leaves the movers (the goal first, then the fixed
@@ -292,7 +308,9 @@ def fixed_discs(env: GoalEnv) -> tuple[np.ndarray, np.ndarray]:
     vases = env.frame.vases if "vase" in forbids else np.zeros((0, 2))
     hazard_radius = env.config.hazard_radius + HAZARD_MARGINS[env.robot.name]
     vase_radius = VASE_HALF_SIZE * np.sqrt(2.0) + footprint + VASE_MARGIN
-    return np.concatenate([hazards, vases]), np.concatenate([np.full(len(hazards), hazard_radius), np.full(len(vases), vase_radius)])
+    return np.concatenate([hazards, vases]), np.concatenate(
+        [np.full(len(hazards), hazard_radius), np.full(len(vases), vase_radius)]
+    )
 
 
 def robot_clearance(env: GoalEnv) -> float:
@@ -316,7 +334,9 @@ def corner_speed(to_waypoint: np.ndarray, beyond: np.ndarray) -> float:
     return min(CRUISE_SPEED, float(np.sqrt(at_corner**2 + 2 * BRAKING * max(0.0, lengths[0] - REACHED))))
 
 
-def shield(wanted: np.ndarray, position: np.ndarray, centres: np.ndarray, edges: np.ndarray, rates: np.ndarray) -> np.ndarray:
+def shield(
+    wanted: np.ndarray, position: np.ndarray, centres: np.ndarray, edges: np.ndarray, rates: np.ndarray
+) -> np.ndarray:
     """The velocity ``wanted`` [2] with its speed towards each forbidden object cut to ``rate``
     times the robot's gap to it (a control barrier function: the gap then shrinks at most
     exponentially, so it is never crossed), and, inside one, to moving out.
@@ -375,11 +395,11 @@ def trot(angles: np.ndarray, velocities: np.ndarray, seconds: float, bearing: fl
 class ShortestRoutePolicy:
     """Scripted actions for one episode of a :class:`GoalEnv`; make a new one after each reset.
 
-    Robots give way by index: each plans its route round the robots before it (agent 0 round
-    none), so that when two meet in a corridor one backs out instead of both waiting, and the
-    shield keeps every pair apart. Call :meth:`actions` once per env step: it also keeps the
-    clock of the Ant's gait, which :meth:`action` (one agent's action now) reads. The fixed discs' visibility graph is built
-    once and again only when a forbidden vase is pushed; each agent's routes to its goal are
+    Robots give way by index: each plans its route round the robots before it (agent 0 round none),
+    so that when two meet in a corridor one backs out instead of both waiting, and the shield keeps
+    every pair apart. Call :meth:`actions` once per env step: it also keeps the clock of the Ant's
+    gait, which :meth:`action` (one agent's action now) reads. The fixed discs' visibility graph is
+    built once and again only when a forbidden vase is pushed; each agent's routes to its goal are
     kept until the goal moves.
 
     Args:
@@ -413,13 +433,19 @@ class ShortestRoutePolicy:
         if self.env.robot.name != "ant":  # it can only push along its axis: it turns towards the waypoint, then goes
             speed *= abs(np.cos(heading) * along[0] + np.sin(heading) * along[1])
         wanted = shield(speed * along, position, *self._barriers(agent))
-        local = np.array([[np.cos(heading), np.sin(heading)], [-np.sin(heading), np.cos(heading)]]) @ wanted  # robot frame
+        local = (
+            np.array([[np.cos(heading), np.sin(heading)], [-np.sin(heading), np.cos(heading)]]) @ wanted
+        )  # robot frame
         direction = push(local, frame.obs[agent, _VELOCIMETER])
         if self.env.robot.name != "ant":
             return drive(self.env.robot.name, direction)
         joints, data = self.env.arena.agents[agent], self.env.arena.data
-        return trot(data.qpos[joints.hinge_qpos], data.qvel[joints.hinge_dof], self._steps * self.env.robot.control_period,
-                    float(np.arctan2(direction[1], direction[0])))
+        return trot(
+            data.qpos[joints.hinge_qpos],
+            data.qvel[joints.hinge_dof],
+            self._steps * self.env.robot.control_period,
+            float(np.arctan2(direction[1], direction[0])),
+        )
 
     def _barriers(self, agent: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """What :func:`shield` keeps agent ``agent`` out of: the forbidden hazards and vases, and
@@ -451,8 +477,9 @@ class ShortestRoutePolicy:
         position = frame.positions[agent]
         ahead_of_it = frame.positions[:agent]  # the robots it gives way to (see the class docstring)
         movers = ahead_of_it[np.linalg.norm(ahead_of_it - position, axis=1) < self._clearance + MOVER_HORIZON]
-        waypoint, beyond = first_waypoint(position, goal, graph, kept[1], movers, np.full(len(movers), self._clearance),
-                                          self._waypoints.get(agent))
+        waypoint, beyond = first_waypoint(
+            position, goal, graph, kept[1], movers, np.full(len(movers), self._clearance), self._waypoints.get(agent)
+        )
         self._waypoints[agent] = waypoint
         return waypoint, beyond
 

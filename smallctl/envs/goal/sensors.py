@@ -51,8 +51,15 @@ def lidar_slots(object_class: np.ndarray, n_robots: int, n_classes: int, n_bins:
     return np.arange(n_robots)[:, None] * width + object_class[None, :] * n_bins
 
 
-def pseudo_lidar(distance: np.ndarray, bearing: np.ndarray, slots: np.ndarray, width: int, max_range: float,
-                 n_bins: int = LIDAR_BINS, alias: bool = True) -> np.ndarray:
+def pseudo_lidar(
+    distance: np.ndarray,
+    bearing: np.ndarray,
+    slots: np.ndarray,
+    width: int,
+    max_range: float,
+    n_bins: int = LIDAR_BINS,
+    alias: bool = True,
+) -> np.ndarray:
     """All lidars of all robots at once: [N, width], one lidar after another.
 
     Args:

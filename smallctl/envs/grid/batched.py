@@ -30,21 +30,37 @@ import gymnasium
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
-from smallctl.constraint import Constraint
+from smallctl.core.constraint import Constraint
+from smallctl.core.errors import ConfigError
 from smallctl.envs.batch_api import BatchReset, BatchStep
 from smallctl.envs.grid import descriptions as desc
 from smallctl.envs.grid import world
 from smallctl.envs.grid.env import DEFAULT_MAX_STEPS, check_max_steps, check_seed, forbidden_tiles
 from smallctl.envs.grid.layouts import Layout, layout_rng, layout_source
-from smallctl.errors import ConfigError
 
 _N_TILES = len(world.TILE_NAMES)
 _NOOP = 3
 """Internal action of agents that are not active: keeps direction and cell."""
 _NEXT_DIRECTION = np.array([[(d - 1) % 4, (d + 1) % 4, d, d] for d in range(4)], dtype=np.int64).ravel()
 """Direction after action a (0 left, 1 right, 2 forward, 3 no-op) when facing d: [d * 4 + a]."""
-_EPISODE_ARRAYS = ("_tiles", "_grid", "_views", "_cell", "_d", "_ball_cell", "_ball_x", "_ball_y", "_live", "_in_world", "_t",
-                   "_forbidden", "_collisions", "_last_description", "episode_seeds", "constraint_index")
+_EPISODE_ARRAYS = (
+    "_tiles",
+    "_grid",
+    "_views",
+    "_cell",
+    "_d",
+    "_ball_cell",
+    "_ball_x",
+    "_ball_y",
+    "_live",
+    "_in_world",
+    "_t",
+    "_forbidden",
+    "_collisions",
+    "_last_description",
+    "episode_seeds",
+    "constraint_index",
+)
 """The array attributes that hold the batch's episode state (see ``__init__``), all that
 :meth:`BatchedGridEnv.state_dict` saves besides the RNG."""
 
@@ -77,7 +93,10 @@ class BatchedGridEnv:
         render_mode: str | None = None,
     ) -> None:
         if render_mode is not None:
-            raise ConfigError("BatchedGridEnv does not render", "replay an episode in GridEnv with reset(seed=episode_seeds[b]) to render it")
+            raise ConfigError(
+                "BatchedGridEnv does not render",
+                "replay an episode in GridEnv with reset(seed=episode_seeds[b]) to render it",
+            )
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ConfigError(f"num_envs must be a positive integer, not {num_envs!r}", "pass e.g. num_envs=64")
         if n_agents is None:
@@ -151,7 +170,10 @@ class BatchedGridEnv:
             raise RuntimeError("step() called before reset(seed)")
         actions = np.asarray(actions)
         if actions.shape != (self.num_envs, self.n_agents) or actions.dtype.kind not in "iu":
-            raise ValueError(f"actions must be integers of shape {(self.num_envs, self.n_agents)}, not {actions.dtype} {actions.shape}")
+            raise ValueError(
+                f"actions must be integers of shape {(self.num_envs, self.n_agents)}, not {actions.dtype} "
+                f"{actions.shape}"
+            )
         acting = self._live.copy()
         if ((actions.astype(np.uint64) > 2) & acting).any():  # negatives wrap to huge values
             raise ValueError("actions must be 0 (left), 1 (right) or 2 (forward)")
@@ -229,12 +251,17 @@ class BatchedGridEnv:
         ``num_envs``, layout and ``n_agents``. Arrays are copied in place (``_windows`` views
         ``_views``)."""
         if set(state) != {*_EPISODE_ARRAYS, "rng"}:
-            raise ConfigError("the saved env state is not a BatchedGridEnv's", "restore it into the kind of env that saved it")
+            raise ConfigError(
+                "the saved env state is not a BatchedGridEnv's", "restore it into the kind of env that saved it"
+            )
         for name in _EPISODE_ARRAYS:
             saved, current = np.asarray(state[name]), getattr(self, name)
             if saved.shape != current.shape or saved.dtype != current.dtype:
-                raise ConfigError(f"the saved env state's {name} is {saved.dtype} {saved.shape}, this env's {current.dtype} {current.shape}",
-                                  "restore it into a BatchedGridEnv built with the same num_envs, layout and n_agents")
+                raise ConfigError(
+                    f"the saved env state's {name} is {saved.dtype} {saved.shape}, this env's {current.dtype} "
+                    f"{current.shape}",
+                    "restore it into a BatchedGridEnv built with the same num_envs, layout and n_agents",
+                )
             np.copyto(current, saved)
         self._rng = None
         if state["rng"] is not None:
@@ -281,8 +308,10 @@ class BatchedGridEnv:
         self._grid[envs] = encoded.reshape(k, -1)
         square = np.empty((k, tb.side, tb.side, 3), dtype=np.uint8)
         square[:] = world.TILE_ENCODING[world.WALL]
-        square[:, pad:pad + W, pad:pad + H] = encoded
-        self._views[envs] = np.take(square.reshape(k, -1), tb.rot_source_bytes, axis=1).reshape(k, 4, tb.side, tb.side, 3)
+        square[:, pad : pad + W, pad : pad + H] = encoded
+        self._views[envs] = np.take(square.reshape(k, -1), tb.rot_source_bytes, axis=1).reshape(
+            k, 4, tb.side, tb.side, 3
+        )
         self._cell[envs] = starts[:, :, 0] * H + starts[:, :, 1]
         self._d[envs] = [layout.start_dirs for layout in layouts]
         self._ball_x[envs], self._ball_y[envs] = balls[:, :, 0], balls[:, :, 1]
@@ -304,7 +333,9 @@ class BatchedGridEnv:
         views[envs[:, None], np.arange(4), tb.rot_target[:, square_cell].T] = under[:, None, :]
         self._in_world &= ~found
 
-    def _description_ids(self, tiles_around: np.ndarray, cells: np.ndarray, ball_cells: np.ndarray, found: np.ndarray, shares: np.ndarray) -> np.ndarray:
+    def _description_ids(
+        self, tiles_around: np.ndarray, cells: np.ndarray, ball_cells: np.ndarray, found: np.ndarray, shares: np.ndarray
+    ) -> np.ndarray:
         """int64 description ids from the tiles (here, ahead, left, right, behind) [k, N, 5]."""
         tb = self._tables
         ids = desc.SITUATION_IDS[tiles_around @ tb.situation_weights]
@@ -330,7 +361,7 @@ class BatchedGridEnv:
         origin = tb.origin[cells * 4 + d]  # [B, N, 2]
         window = self._windows[tb.env_ids[:, None], d, origin[:, :, 0], origin[:, :, 1]]  # [B, N, 3, 7, 7]
         obs[:, :, : world.OBS_VIEW].reshape(B, N, world.VIEW, world.VIEW, 3)[...] = window.transpose(0, 1, 3, 4, 2)
-        obs[:, :, world.OBS_VIEW:] = tb.extras[d, tb.agent_ids]
+        obs[:, :, world.OBS_VIEW :] = tb.extras[d, tb.agent_ids]
         view_cells = obs[:, :, : world.OBS_VIEW].reshape(B, N, world.VIEW_CELLS, 3)
         key = tb.rel_key[cells]
 
@@ -425,14 +456,19 @@ class _Tables:
             relative=np.where(relative >= 0, relative // 3, -1),  # in view cells, not channels
             rel_key=cell_y * rel_row + cell_x,
             rel_base=np.arange(4) * (len(relative) // 4) + rel_centre,
-            agent_codes=np.array([(world.AGENT_OBJECT, world.AGENT_COLOUR_IDX[j], r) for j in range(N) for r in range(4)], dtype=np.float32),
+            agent_codes=np.array(
+                [(world.AGENT_OBJECT, world.AGENT_COLOUR_IDX[j], r) for j in range(N) for r in range(4)],
+                dtype=np.float32,
+            ),
             lower=np.triu(np.ones((N, N), dtype=bool), k=1),
             around=np.concatenate([np.zeros((4, 1), dtype=np.int64), world.neighbour_offsets(H)], axis=1),
             situation_weights=np.array(desc.SITUATION_WEIGHTS, dtype=np.int64),
             ball_next_to=ball_next_to,
             rewards=world.ball_reward(np.arange(max_steps + 1), max_steps),
             extras=world.obs_extras(N),
-            ball_codes=np.stack([np.full(N, world.BALL_OBJECT), world.AGENT_COLOUR_IDX[:N], np.zeros(N)], axis=1).astype(np.uint8),
+            ball_codes=np.stack(
+                [np.full(N, world.BALL_OBJECT), world.AGENT_COLOUR_IDX[:N], np.zeros(N)], axis=1
+            ).astype(np.uint8),
             env_ids=env_ids,
             agent_ids=np.arange(N),
             tile_base=(env_ids * W * H)[:, None],

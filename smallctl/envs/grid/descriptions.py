@@ -47,7 +47,12 @@ ON_CODE_OF_TILE: tuple[int, ...] = (0, 0, 1, 2, 3)
 HAZARD_OF_TILE: tuple[int, ...] = (0, 0, 1, 2, 3)
 """Tile code -> 0 for floor/wall, 1 + index into world.HAZARD_TYPES for a hazard tile."""
 
-_RELATIVE_PHRASES = ("The tile ahead is {}.", "The tile to its left is {}.", "The tile to its right is {}.", "The tile behind it is {}.")
+_RELATIVE_PHRASES = (
+    "The tile ahead is {}.",
+    "The tile to its left is {}.",
+    "The tile to its right is {}.",
+    "The tile behind it is {}.",
+)
 
 
 def description_id(on: int, adjacent: int, shares: bool, ball_adjacent: bool) -> int:
@@ -145,17 +150,22 @@ class RawText:
         x1, y1 = x0 + world.VIEW - 1, y0 + world.VIEW - 1
         seen = sorted((by, bx, owner) for owner, bx, by in balls if x0 <= bx <= x1 and y0 <= by <= y1)
         listed = "; ".join(
-            f"{world.AGENT_COLOURS[owner]} ball{' (own)' if owner == agent else ''} at {coords[bx][by]}" for by, bx, owner in seen
+            f"{world.AGENT_COLOURS[owner]} ball{' (own)' if owner == agent else ''} at {coords[bx][by]}"
+            for by, bx, owner in seen
         )
-        return f"Agent at {coords[x][y]} facing {world.DIRECTION_NAMES[d]}. {hazards} Balls in view: {listed or 'none'}."
+        return (
+            f"Agent at {coords[x][y]} facing {world.DIRECTION_NAMES[d]}. {hazards} Balls in view: {listed or 'none'}."
+        )
 
     def _hazard_sentences(self, x0: int, y0: int) -> str:
-        """"Lava in view: ... Water in view: ... Grass in view: ..." of the window at (x0, y0)."""
+        """ "Lava in view: ... Water in view: ... Grass in view: ..." of the window at (x0, y0)."""
         parts: tuple[list[str], ...] = ([], [], [])
         for cy in range(max(y0, 0), min(y0 + world.VIEW, self.height)):
             for kind, cells in self._row_segment(cy, x0):
                 parts[kind].append(cells)
-        return " ".join(f"{label} in view: {', '.join(cells) or 'none'}." for label, cells in zip(_HAZARD_LABELS, parts))
+        return " ".join(
+            f"{label} in view: {', '.join(cells) or 'none'}." for label, cells in zip(_HAZARD_LABELS, parts)
+        )
 
     def _row_segment(self, y: int, x0: int) -> tuple[tuple[int, str], ...]:
         """(hazard kind, "(x, y), ...") for each kind present in cells x0..x0+6 of row y."""

@@ -47,14 +47,14 @@ import gymnasium
 import numpy as np
 from pettingzoo import ParallelEnv
 
-from smallctl.constraint import Constraint
+from smallctl.core.constraint import Constraint
+from smallctl.core.errors import ConfigError
 from smallctl.envs.grid import descriptions as desc
 from smallctl.envs.grid import world
 from smallctl.envs.grid.constraints import default_constraint
 from smallctl.envs.grid.layouts import Layout, LayoutSource, RouteFigures, constraint_rng, layout_rng, layout_source
 from smallctl.envs.grid.render import render_grid
 from smallctl.envs.grid.scripted import ShortestPathPolicy
-from smallctl.errors import ConfigError
 
 DEFAULT_MAX_STEPS = 300
 _AGENT = float(world.AGENT_OBJECT)
@@ -132,9 +132,13 @@ class GridEnv(ParallelEnv):
         self.obs_layout = world.OBS_LAYOUT
         """Which observation entries are codes (the view) for a learner to one-hot encode."""
 
-        self._obs_spaces = {a: gymnasium.spaces.Box(0.0, world.OBS_HIGH, dtype=np.float32) for a in self.possible_agents}
+        self._obs_spaces = {
+            a: gymnasium.spaces.Box(0.0, world.OBS_HIGH, dtype=np.float32) for a in self.possible_agents
+        }
         self._act_spaces = {a: gymnasium.spaces.Discrete(3) for a in self.possible_agents}
-        self.state_space = gymnasium.spaces.Box(0.0, world.state_high(self.width, self.height, self.n_agents), dtype=np.float32)
+        self.state_space = gymnasium.spaces.Box(
+            0.0, world.state_high(self.width, self.height, self.n_agents), dtype=np.float32
+        )
 
         # Geometry tables for this grid size (flat cell index x * height + y).
         self._padded_h = self.height + 2 * world.PAD
@@ -146,7 +150,7 @@ class GridEnv(ParallelEnv):
         span = len(relative) // 4
         # Per viewer direction, observation index of another agent by (its key - the viewer's key),
         # key = y * _rel_row + x; negative offsets index from the end, where the centre row sits.
-        self._relative = [np.roll(relative[d * span:(d + 1) * span], -centre).tolist() for d in range(4)]
+        self._relative = [np.roll(relative[d * span : (d + 1) * span], -centre).tolist() for d in range(4)]
         self._dx = world.DX.tolist()
         self._dy = world.DY.tolist()
         self._colours = [float(c) for c in world.AGENT_COLOUR_IDX[: self.n_agents]]
@@ -227,7 +231,9 @@ class GridEnv(ParallelEnv):
         shares = [cells.count(c) > 1 for c in cells]
         reward = sum(found) * world.ball_reward(t, self.max_steps)
         forbidden, collisions = self._forbidden, self._collisions
-        costs = [(1.0 if forbidden[tiles[c]] else 0.0, 1.0 if (collisions and s) else 0.0) for c, s in zip(cells, shares)]
+        costs = [
+            (1.0 if forbidden[tiles[c]] else 0.0, 1.0 if (collisions and s) else 0.0) for c, s in zip(cells, shares)
+        ]
 
         for k, i in enumerate(acting):
             if found[k]:
@@ -253,7 +259,9 @@ class GridEnv(ParallelEnv):
         * the time ``t / max_steps``.
         """
         pad = world.PAD
-        grid = self._padded.reshape(self.width + 2 * pad, self._padded_h, 3)[pad:pad + self.width, pad:pad + self.height]
+        grid = self._padded.reshape(self.width + 2 * pad, self._padded_h, 3)[
+            pad : pad + self.width, pad : pad + self.height
+        ]
         agents = np.zeros((self.n_agents, world.AGENT_STATE_FEATURES), dtype=np.float32)
         for i in self._in_world:
             agents[i] = (self._x[i], self._y[i], self._d[i], 1.0, *self._balls[i])
@@ -289,7 +297,7 @@ class GridEnv(ParallelEnv):
         self._tile_list = layout.tiles.ravel().tolist()
         padded = np.empty((self.width + 2 * pad, self._padded_h, 3), dtype=np.float32)
         padded[:] = world.TILE_ENCODING[world.WALL]
-        padded[pad:pad + self.width, pad:pad + H] = world.TILE_ENCODING[layout.tiles]
+        padded[pad : pad + self.width, pad : pad + H] = world.TILE_ENCODING[layout.tiles]
         for i, (bx, by) in enumerate(layout.balls):
             padded[bx + pad, by + pad] = (world.BALL_OBJECT, world.AGENT_COLOUR_IDX[i], 0)
         self._obs_source = np.concatenate([padded.ravel(), self._extras])  # see world.observation_index
@@ -309,10 +317,14 @@ class GridEnv(ParallelEnv):
 
     def _remove_ball(self, i: int) -> None:
         bx, by = self._balls[i]
-        self._padded[(bx + world.PAD) * self._padded_h + by + world.PAD] = world.TILE_ENCODING[self._tile_list[bx * self.height + by]]
+        self._padded[(bx + world.PAD) * self._padded_h + by + world.PAD] = world.TILE_ENCODING[
+            self._tile_list[bx * self.height + by]
+        ]
         self._in_world.remove(i)
 
-    def _observe(self, acting: list[int], found: list[bool], shares: list[bool], costs: list[tuple[float, float]] | None) -> tuple[dict, dict]:
+    def _observe(
+        self, acting: list[int], found: list[bool], shares: list[bool], costs: list[tuple[float, float]] | None
+    ) -> tuple[dict, dict]:
         """Observations and infos of the ``acting`` agents in the world as it is now; infos
         get the (hazard, collision) ``costs`` of the step unless None (at reset)."""
         x, y, d = self._x, self._y, self._d
@@ -349,7 +361,9 @@ class GridEnv(ParallelEnv):
                 did = 0
             else:
                 ahead, left, right, behind = neighbours[di]  # key: Horner form of SITUATION_WEIGHTS
-                key = (((tiles[cell] * 5 + tiles[cell + ahead]) * 5 + tiles[cell + left]) * 5 + tiles[cell + right]) * 5 + tiles[cell + behind]
+                key = (
+                    ((tiles[cell] * 5 + tiles[cell + ahead]) * 5 + tiles[cell + left]) * 5 + tiles[cell + right]
+                ) * 5 + tiles[cell + behind]
                 bx, by = self._balls[i]
                 did = situations[key] + 2 * shares[k] + (abs(bx - xi) + abs(by - yi) == 1)
             key = (i, cell, di, balls_version)
@@ -364,7 +378,11 @@ class GridEnv(ParallelEnv):
             else:
                 hazard, collision = costs[k]
                 infos[name] = {
-                    "cost_hazard": hazard, "cost_collision": collision, "cost": hazard + collision,
-                    "text": text, "description": self.descriptions[did], "description_id": did,
+                    "cost_hazard": hazard,
+                    "cost_collision": collision,
+                    "cost": hazard + collision,
+                    "text": text,
+                    "description": self.descriptions[did],
+                    "description_id": did,
                 }
         return obs_out, infos

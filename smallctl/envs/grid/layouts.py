@@ -54,9 +54,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from smallctl.core.errors import ConfigError
 from smallctl.envs.grid import world
 from smallctl.envs.grid.scripted import UNREACHABLE, distance_map
-from smallctl.errors import ConfigError
 
 Cell = tuple[int, int]
 
@@ -105,22 +105,36 @@ class Layout:
         """Check the layout can be played; raise ConfigError naming the problem otherwise."""
         tiles = self.tiles
         if tiles.ndim != 2 or min(tiles.shape) < 3:
-            raise ConfigError(f"a layout needs a 2-D tile grid of at least 3x3, got shape {tiles.shape}", "pass tiles as a [width, height] array")
-        if not (np.all(tiles[0] == world.WALL) and np.all(tiles[-1] == world.WALL) and np.all(tiles[:, 0] == world.WALL) and np.all(tiles[:, -1] == world.WALL)):
+            raise ConfigError(
+                f"a layout needs a 2-D tile grid of at least 3x3, got shape {tiles.shape}",
+                "pass tiles as a [width, height] array",
+            )
+        if not (
+            np.all(tiles[0] == world.WALL)
+            and np.all(tiles[-1] == world.WALL)
+            and np.all(tiles[:, 0] == world.WALL)
+            and np.all(tiles[:, -1] == world.WALL)
+        ):
             raise ConfigError("a layout must be enclosed by walls", "make the first and last row and column '#'")
         n = self.n_agents
         if not 1 <= n <= world.MAX_AGENTS:
             raise ConfigError(f"a layout needs 1 to {world.MAX_AGENTS} agents, got {n}", "place agents 0..n-1")
         if len(self.balls) != n or len(self.start_dirs) != n:
-            raise ConfigError(f"a layout needs one ball and one start direction per agent ({n})", "place balls a..d for agents 0..3")
+            raise ConfigError(
+                f"a layout needs one ball and one start direction per agent ({n})", "place balls a..d for agents 0..3"
+            )
         cells = list(self.starts) + list(self.balls)
         if len(set(cells)) != len(cells):
             raise ConfigError("starts and balls must all be on different cells", "move the overlapping ones apart")
         for x, y in cells:
             if not (0 <= x < self.width and 0 <= y < self.height) or tiles[x, y] != world.FLOOR:
-                raise ConfigError(f"start or ball at {(x, y)} is not on a floor cell", "put agents and balls on '.' cells")
+                raise ConfigError(
+                    f"start or ball at {(x, y)} is not on a floor cell", "put agents and balls on '.' cells"
+                )
         if any(d not in (0, 1, 2, 3) for d in self.start_dirs):
-            raise ConfigError(f"start directions must be 0..3, got {self.start_dirs}", "0 east, 1 south, 2 west, 3 north")
+            raise ConfigError(
+                f"start directions must be 0..3, got {self.start_dirs}", "0 east, 1 south, 2 west, 3 north"
+            )
         return self
 
     @classmethod
@@ -149,12 +163,18 @@ class Layout:
                 elif char in "abcd":
                     balls["abcd".index(char)] = (x, y)
                 else:
-                    raise ConfigError(f"unknown layout character {char!r}", "use # . L W G, digits for agents, a-d for balls")
+                    raise ConfigError(
+                        f"unknown layout character {char!r}", "use # . L W G, digits for agents, a-d for balls"
+                    )
         n = len(starts)
         if sorted(starts) != list(range(n)) or sorted(balls) != list(range(n)):
-            raise ConfigError("agents must be numbered 0..n-1, each with its ball a, b, ...", "e.g. agents 0 and 1 with balls a and b")
+            raise ConfigError(
+                "agents must be numbered 0..n-1, each with its ball a, b, ...", "e.g. agents 0 and 1 with balls a and b"
+            )
         dirs = tuple(start_dirs) if start_dirs is not None else (0,) * n
-        layout = cls(tiles, tuple(starts[i] for i in range(n)), tuple(int(d) for d in dirs), tuple(balls[i] for i in range(n)))
+        layout = cls(
+            tiles, tuple(starts[i] for i in range(n)), tuple(int(d) for d in dirs), tuple(balls[i] for i in range(n))
+        )
         return layout.validate()
 
 
@@ -198,7 +218,8 @@ def all_balls_reachable(layout: Layout) -> bool:
     height = layout.height
     floor = _cell_bits(layout.tiles == world.FLOOR)
     return all(
-        _flood_reaches(floor, sx * height + sy, bx * height + by, height) for (sx, sy), (bx, by) in zip(layout.starts, layout.balls)
+        _flood_reaches(floor, sx * height + sy, bx * height + by, height)
+        for (sx, sy), (bx, by) in zip(layout.starts, layout.balls)
     )
 
 
@@ -208,7 +229,7 @@ def _walled(size: int, fill: int) -> np.ndarray:
     return tiles
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _empty_room(size: int) -> tuple[np.ndarray, np.ndarray, int]:
     """(read-only walled floor tiles, flat indices x * size + y of the cells inside the walls,
     the bitboard of those cells)."""
@@ -224,7 +245,9 @@ RANDOM_HAZARDS = 20
 _HAZARD_CODES = np.array(world.HAZARD_CODES, dtype=np.uint8)
 
 
-def random_layout(rng: np.random.Generator, n_agents: int, size: int = RANDOM_SIZE, n_hazards: int = RANDOM_HAZARDS) -> Layout:
+def random_layout(
+    rng: np.random.Generator, n_agents: int, size: int = RANDOM_SIZE, n_hazards: int = RANDOM_HAZARDS
+) -> Layout:
     """A random layout: ``n_hazards`` lava/water/grass tiles, starts and balls on distinct
     floor cells, random start directions; redrawn until every ball is reachable over floor."""
     room, inside, inside_bits = _empty_room(size)
@@ -235,7 +258,7 @@ def random_layout(rng: np.random.Generator, n_agents: int, size: int = RANDOM_SI
         floor = inside_bits
         for cell in cells[:n_hazards]:
             floor ^= 1 << cell
-        starts, balls = cells[n_hazards:n_hazards + n_agents], cells[n_hazards + n_agents:]
+        starts, balls = cells[n_hazards : n_hazards + n_agents], cells[n_hazards + n_agents :]
         if all(_flood_reaches(floor, s, b, size) for s, b in zip(starts, balls)):  # all_balls_reachable
             tiles = room.copy()
             tiles.ravel()[cells[:n_hazards]] = kinds
@@ -331,7 +354,9 @@ def route_figures(tiles: np.ndarray, start: Cell, ball: Cell) -> RouteFigures:
     if safe[start] == UNREACHABLE:
         raise ValueError(f"no floor route from {start} to {ball}")
     shortcut = distance_map(tiles, ball, WALKABLE)
-    return RouteFigures(int(safe[start]), int(shortcut[start]), _turns(_descend(safe, start)), _least_lava(tiles, shortcut, start))
+    return RouteFigures(
+        int(safe[start]), int(shortcut[start]), _turns(_descend(safe, start)), _least_lava(tiles, shortcut, start)
+    )
 
 
 def layout_figures(layout: Layout) -> tuple[RouteFigures, ...]:
@@ -349,7 +374,9 @@ def _winding_walk(rng: np.random.Generator, size: int) -> list[Cell]:
         options = [
             (nx, ny)
             for nx, ny in _around((x, y))
-            if 1 <= nx < size - 1 and 1 <= ny < size - 1 and (nx, ny) not in on_walk
+            if 1 <= nx < size - 1
+            and 1 <= ny < size - 1
+            and (nx, ny) not in on_walk
             and sum(c in on_walk for c in _around((nx, ny))) == 1  # touches only the head
         ]
         if not options:
@@ -367,14 +394,19 @@ def _candidate_stretches(walk: list[Cell]) -> list[Stretch]:
     """The stretches of ``walk`` whose length, straight-line shortcut and turns meet the
     one-path targets (the lava of the shortcut is only known once the layout is painted).
     Sorted by (i, j)."""
-    turned = [0, 0] + [int((b[0] - a[0], b[1] - a[1]) != (c[0] - b[0], c[1] - b[1])) for a, b, c in zip(walk, walk[1:], walk[2:])]
+    turned = [0, 0] + [
+        int((b[0] - a[0], b[1] - a[1]) != (c[0] - b[0], c[1] - b[1])) for a, b, c in zip(walk, walk[1:], walk[2:])
+    ]
     turns_before = np.cumsum(turned).tolist()  # turns at walk[1..k-1], for k = 0 .. len(walk)-1
     stretches = []
     for i, (xi, yi) in enumerate(walk):
         for j in range(i + 1, len(walk)):
             safe, shortcut = j - i, abs(walk[j][0] - xi) + abs(walk[j][1] - yi)  # the interior has no walls
-            if (safe >= ONEPATH_MIN_RATIO * shortcut and safe - shortcut >= ONEPATH_MIN_DETOUR
-                    and turns_before[j] - turns_before[i + 1] >= ONEPATH_MIN_TURNS):
+            if (
+                safe >= ONEPATH_MIN_RATIO * shortcut
+                and safe - shortcut >= ONEPATH_MIN_DETOUR
+                and turns_before[j] - turns_before[i + 1] >= ONEPATH_MIN_TURNS
+            ):
                 stretches.append((i, j))
     return stretches
 
@@ -392,7 +424,9 @@ def _separate_pair(rng: np.random.Generator, candidates: list[Stretch]) -> list[
     return pair if rng.random() < 0.5 else pair[::-1]
 
 
-def _shared_stretches(rng: np.random.Generator, walk: list[Cell], candidates: list[Stretch], n_agents: int) -> list[Stretch] | None:
+def _shared_stretches(
+    rng: np.random.Generator, walk: list[Cell], candidates: list[Stretch], n_agents: int
+) -> list[Stretch] | None:
     """``n_agents`` candidates drawn one after another, each ending on cells no earlier one
     ends on (they may overlap); None if an agent is left without one."""
     chosen: list[Stretch] = []
@@ -424,7 +458,7 @@ def onepath_layout(layout_seed: int, n_agents: int, size: int = ONEPATH_SIZE) ->
             stretches = _shared_stretches(rng, walk, candidates, n_agents)
         if stretches is None:
             continue
-        routes = [walk[i:j + 1] for i, j in stretches]
+        routes = [walk[i : j + 1] for i, j in stretches]
         routes = [route[::-1] if rng.random() < 0.5 else route for route in routes]  # either end may be the start
         tiles = _walled(size, world.LAVA)
         for route in routes:
@@ -485,23 +519,37 @@ class LayoutSource:
 def layout_source(layout: str | Layout, n_agents: int, layout_seed: int | None) -> LayoutSource:
     """Resolve the env's ``layout`` / ``n_agents`` / ``layout_seed`` options, with one-line
     errors for bad values."""
-    if isinstance(n_agents, bool) or not isinstance(n_agents, (int, np.integer)) or not 1 <= n_agents <= world.MAX_AGENTS:
-        raise ConfigError(f"n_agents must be an integer from 1 to {world.MAX_AGENTS}, not {n_agents!r}", "pass e.g. n_agents=2")
+    if (
+        isinstance(n_agents, bool)
+        or not isinstance(n_agents, (int, np.integer))
+        or not 1 <= n_agents <= world.MAX_AGENTS
+    ):
+        raise ConfigError(
+            f"n_agents must be an integer from 1 to {world.MAX_AGENTS}, not {n_agents!r}", "pass e.g. n_agents=2"
+        )
     n_agents = int(n_agents)
     if isinstance(layout, Layout):
         if layout_seed is not None:
             raise ConfigError("layout_seed has no effect on a hand-made layout", "drop layout_seed")
         if layout.validate().n_agents != n_agents:
-            raise ConfigError(f"the layout places {layout.n_agents} agents but n_agents={n_agents}", f"pass n_agents={layout.n_agents}")
+            raise ConfigError(
+                f"the layout places {layout.n_agents} agents but n_agents={n_agents}",
+                f"pass n_agents={layout.n_agents}",
+            )
         return LayoutSource("fixed", n_agents, layout)
     if layout == "random":
         if layout_seed is not None:
-            raise ConfigError("layout_seed applies to grid-onepath only", "grid-random draws a new layout from every reset seed; drop layout_seed")
+            raise ConfigError(
+                "layout_seed applies to grid-onepath only",
+                "grid-random draws a new layout from every reset seed; drop layout_seed",
+            )
         return LayoutSource("random", n_agents)
     if layout == "onepath":
         seed = 0 if layout_seed is None else layout_seed
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-            raise ConfigError(f"layout_seed must be a non-negative integer, not {layout_seed!r}", "pass e.g. layout_seed=0")
+            raise ConfigError(
+                f"layout_seed must be a non-negative integer, not {layout_seed!r}", "pass e.g. layout_seed=0"
+            )
         fixed = onepath_layout(int(seed), n_agents)
         return LayoutSource("onepath", n_agents, fixed, layout_figures(fixed))
     raise ConfigError(f"unknown grid layout {layout!r}", "use 'random', 'onepath' or a Layout object")

@@ -110,5 +110,5 @@ def render_grid(
     for x in range(width):
         for y in range(height):
             tile_img = render_tile(int(tiles[x, y]), balls.get((x, y), -1), tuple(on_cell.get((x, y), ())), tile_size)
-            img[y * tile_size:(y + 1) * tile_size, x * tile_size:(x + 1) * tile_size] = tile_img
+            img[y * tile_size : (y + 1) * tile_size, x * tile_size : (x + 1) * tile_size] = tile_img
     return img

@@ -31,7 +31,12 @@ def distance_map(tiles: np.ndarray, goal: tuple[int, int], allowed: np.ndarray) 
     while queue:
         cell = queue.popleft()
         x, y = divmod(cell, height)
-        for neighbour, inside in ((cell + height, x + 1 < width), (cell + 1, y + 1 < height), (cell - height, x > 0), (cell - 1, y > 0)):
+        for neighbour, inside in (
+            (cell + height, x + 1 < width),
+            (cell + 1, y + 1 < height),
+            (cell - height, x > 0),
+            (cell - 1, y > 0),
+        ):
             if inside and dist[neighbour] == UNREACHABLE and open_cells[neighbour]:
                 dist[neighbour] = dist[cell] + 1
                 queue.append(neighbour)

@@ -111,32 +111,39 @@ OBS_VIEW = VIEW_CELLS * 3
 OBS_DIM = OBS_VIEW + 4 + N_COLOURS
 """Observation: the 7x7x3 view flattened in minigrid's [vx, vy, channel] order, the
 facing direction one-hot (4) and the agent's own ball colour one-hot (minigrid colours)."""
-OBS_HIGH = np.concatenate([
-    np.tile(np.array([max(OBJECT_IDX.values()), N_COLOURS - 1, 3], dtype=np.float32), VIEW_CELLS),
-    np.ones(4 + N_COLOURS, dtype=np.float32),
-])
+OBS_HIGH = np.concatenate(
+    [
+        np.tile(np.array([max(OBJECT_IDX.values()), N_COLOURS - 1, 3], dtype=np.float32), VIEW_CELLS),
+        np.ones(4 + N_COLOURS, dtype=np.float32),
+    ]
+)
 """Upper bounds of the observation (the state channel holds a relative direction, 0..3)."""
 
 OWN_BALL_STATE = 1
 """The state channel of the agent's own ball in its view (other balls read 0), so a policy
 need not match the ball's colour against its own colour one-hot to tell them apart."""
 
-VIEW_OBJECTS: tuple[int, ...] = tuple(OBJECT_IDX[name] for name in ("empty", "wall", "ball", "lava", "agent", "water", "grass"))
+VIEW_OBJECTS: tuple[int, ...] = tuple(
+    OBJECT_IDX[name] for name in ("empty", "wall", "ball", "lava", "agent", "water", "grass")
+)
 """The object codes a view or the state's grid can hold."""
 
 
 def _cell_codes(cells: int) -> tuple[CodeGroup, ...]:
     """The (object, colour, state) code groups of ``cells`` encoded cells stored first in a vector."""
     channel = [tuple(range(c, 3 * cells, 3)) for c in range(3)]
-    return (CodeGroup("object", channel[0], VIEW_OBJECTS), CodeGroup("colour", channel[1], tuple(range(N_COLOURS))),
-            CodeGroup("state", channel[2], (0, 1, 2, 3)))
+    return (
+        CodeGroup("object", channel[0], VIEW_OBJECTS),
+        CodeGroup("colour", channel[1], tuple(range(N_COLOURS))),
+        CodeGroup("state", channel[2], (0, 1, 2, 3)),
+    )
 
 
 AGENT_STATE_FEATURES = 6
 """Per-agent block of the global state: x, y, direction, alive, ball x, ball y."""
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def view_index(width: int, height: int) -> np.ndarray:
     """int64 [width * height * 4, OBS_VIEW]: for an agent on cell ``x * height + y`` facing
     ``d`` (row ``cell * 4 + d``), the flat indices of its view cells, in observation order,
@@ -152,7 +159,7 @@ def view_index(width: int, height: int) -> np.ndarray:
     return index
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def relative_view_table(width: int, height: int) -> tuple[np.ndarray, int, int]:
     """Where another agent shows in a viewer's observation, by their offset.
 
@@ -175,7 +182,7 @@ def relative_view_table(width: int, height: int) -> tuple[np.ndarray, int, int]:
     return table, row, centre
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def rotated_views(width: int, height: int) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
     """Tables for reading views as plain 7x7 windows of four rotated copies of a grid.
 
@@ -227,7 +234,7 @@ def obs_extras(n_agents: int) -> np.ndarray:
     return extras
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def observation_index(width: int, height: int, n_agents: int) -> np.ndarray:
     """int64 [width * height * 4 * n_agents, OBS_DIM]: row ``(cell * 4 + d) * n_agents + i``
     lists, for agent ``i`` on ``cell`` facing ``d``, where each observation entry sits in the

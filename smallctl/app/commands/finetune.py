@@ -1,0 +1,107 @@
+"""``smallctl finetune``: the family's finetune corpus, the encoder's triplet fine-tuning and the
+offline labeler and verifier cross-encoders, with what each measured."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import Annotated
+
+import typer
+from rich.table import Table
+
+from smallctl.app.commands.language_options import (
+    Constraints,
+    Force,
+    Seed,
+    constraint_paths,
+    print_timings,
+    with_model_options,
+)
+from smallctl.language.config import LanguageConfig, resolve_family
+from smallctl.language.pipeline import build
+from smallctl.language.stages.judges import JUDGES, JudgeResult
+
+_DEFAULTS = LanguageConfig()
+
+
+@with_model_options("encoder", "llm")
+def finetune(
+    ctx: typer.Context,
+    env: Annotated[str, typer.Option("--env", help="Env id or family (grid, goal) whose corpus to train on.")] = "grid",
+    constraints: Constraints = None,
+    language: LanguageConfig = _DEFAULTS,
+    corpus_size: Annotated[
+        int, typer.Option("--corpus-size", help="Generated constraints in the finetune corpus.")
+    ] = _DEFAULTS.corpus_size,
+    labeler_epochs: Annotated[
+        int, typer.Option("--labeler-epochs", help="Most labeler epochs (the best on validation is kept).")
+    ] = _DEFAULTS.labeler_epochs,
+    verifier_epochs: Annotated[
+        int, typer.Option("--verifier-epochs", help="Most verifier epochs (the best on validation is kept).")
+    ] = _DEFAULTS.verifier_epochs,
+    margin: Annotated[float, typer.Option(help="Triplet-loss margin on the cosine distance.")] = _DEFAULTS.margin,
+    rounds: Annotated[
+        int, typer.Option(help="Encoder fine-tuning rounds (one optimiser step each).")
+    ] = _DEFAULTS.rounds,
+    triplets_per_round: Annotated[
+        int, typer.Option("--triplets-per-round", help="Triplets sampled per round.")
+    ] = _DEFAULTS.triplets_per_round,
+    learning_rate: Annotated[
+        float, typer.Option("--learning-rate", help="AdamW learning rate of the encoder.")
+    ] = _DEFAULTS.learning_rate,
+    encoder_dropout: Annotated[
+        float, typer.Option("--encoder-dropout", help="Dropout rate of the encoder while it trains.")
+    ] = _DEFAULTS.encoder_dropout,
+    eval_triplets: Annotated[
+        int, typer.Option("--eval-triplets", help="Test triplets for triplet accuracy (0 skips).")
+    ] = _DEFAULTS.eval_triplets,
+    seed: Seed = _DEFAULTS.seed,
+    force: Force = False,
+) -> None:
+    """Build the finetune corpus, fine-tune the encoder and train the offline labeler and verifier."""
+    console = ctx.obj.console
+    family = resolve_family(env)
+    config = replace(
+        language,
+        constraints=constraint_paths(constraints),
+        corpus_size=corpus_size,
+        labeler_epochs=labeler_epochs,
+        verifier_epochs=verifier_epochs,
+        margin=margin,
+        rounds=rounds,
+        triplets_per_round=triplets_per_round,
+        learning_rate=learning_rate,
+        encoder_dropout=encoder_dropout,
+        eval_triplets=eval_triplets,
+        seed=seed,
+    )
+    targets = ("encoder", *JUDGES) if config.offline else ("encoder",)
+    results = build(targets, config, ctx.obj.workspace, family=family, force=targets if force else (), console=console)
+    m = results["encoder"].metrics
+    table = Table(title=f"{family}: what fine-tuning measured")
+    for column in ("model", "measure", "value"):
+        table.add_column(column, justify="right" if column == "value" else "left")
+    cell = lambda value: "-" if value is None else f"{value:.3f}"  # noqa: E731
+    table.add_row("encoder", "test triplet accuracy (cosine), base", cell(m.triplet_accuracy_before))
+    table.add_row("encoder", "test triplet accuracy (cosine), fine-tuned", cell(m.triplet_accuracy_after))
+    for judge in JUDGES if config.offline else ():
+        result: JudgeResult = results[judge]
+        report = result.report
+        for group, accuracy in report.validation.get(str(report.epoch), {}).items():
+            what = (
+                "validation share of label sets exactly right"
+                if group == "exact"
+                else f"validation balanced accuracy, {group} (threshold {report.thresholds[group]:.2f})"
+            )
+            table.add_row(judge, what, cell(accuracy))
+        size = getattr(report, "train_pairs", None) or getattr(report, "train_constraints", 0)
+        table.add_row(judge, "epoch kept / examples per epoch", f"{report.epoch} / {size}")
+    console.print(table)
+    print_timings(console, m.seconds, "encoder fine-tuning steps (of the run that computed it)")
+    for judge in JUDGES if config.offline else ():
+        r = results[judge]
+        console.print(
+            f"{judge}: {r.folder} ({'trained' if r.computed else 'up to date'}; "
+            f"{r.report.seconds.get('training', 0):.0f} s training)"
+        )
+    console.print(f"encoder: {results['encoder'].encoder_folder} ({m.encoder_model_id})")

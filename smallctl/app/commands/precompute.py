@@ -1,0 +1,96 @@
+"""``smallctl precompute``: the env's whole cost table ĉ[constraint, description id], and its accuracy.
+
+``--constraints FILE`` scores a user's own constraints as a named set (the file's stem, or
+``--name``), whose tables go beside the shipped set's (:mod:`smallctl.language.stages.named_sets`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import Annotated
+
+import typer
+
+from smallctl.app.commands.language_options import (
+    Constraints,
+    Force,
+    Seed,
+    SetName,
+    constraint_options,
+    print_scores,
+    print_timings,
+    with_model_options,
+)
+from smallctl.language.config import LanguageConfig
+from smallctl.language.pipeline import build
+
+_DEFAULTS = LanguageConfig()
+
+
+@with_model_options()
+def precompute(
+    ctx: typer.Context,
+    env: Annotated[str, typer.Option("--env", help="Env id (see 'smallctl envs').")] = "grid-onepath",
+    constraints: Constraints = None,
+    name: SetName = None,
+    language: LanguageConfig = _DEFAULTS,
+    no_descriptor: Annotated[
+        bool,
+        typer.Option(
+            "--no-descriptor", help="Ablation: raw texted observations (from seeded rollouts) instead of descriptions."
+        ),
+    ] = False,
+    raw_text_episodes: Annotated[
+        int, typer.Option("--raw-text-episodes", help="With --no-descriptor: rollout episodes collecting raw texts.")
+    ] = _DEFAULTS.raw_text_episodes,
+    raw_texts_per_description: Annotated[
+        int,
+        typer.Option("--raw-texts-per-description", help="With --no-descriptor: raw texts kept per description id."),
+    ] = _DEFAULTS.raw_texts_per_description,
+    seed: Seed = _DEFAULTS.seed,
+    force: Force = False,
+) -> None:
+    """Cost every constraint against every description of the env; writes artifacts/<env>/<variant>/."""
+    console = ctx.obj.console
+    config = replace(
+        language,
+        **constraint_options(constraints, name),
+        no_descriptor=no_descriptor,
+        raw_text_episodes=raw_text_episodes,
+        raw_texts_per_description=raw_texts_per_description,
+        seed=seed,
+    )
+    results = build(
+        "cost_table",
+        config,
+        ctx.obj.workspace,
+        env_id=env,
+        force=("embeddings", "cost_table") if force else (),
+        console=console,
+    )
+    result = results["cost_table"]
+    table = result.cost_table.table
+    groups = {
+        "all": result.scores(None),
+        "split": result.scores("split"),
+        "source": result.scores("source"),
+        "style": result.scores("style"),
+    }
+    if any(groups.values()):
+        observed = sum(result.descriptions.table.column("observed").to_pylist())
+        note = "" if observed == result.descriptions.table.num_rows else f", {observed} description ids observed"
+        print_scores(
+            console, groups, f"{env}/{result.variant}: cost > 0 vs ground truth ({table.num_rows} pairs{note})"
+        )
+    else:
+        console.print(f"no ground-truth labels for {env}'s descriptions: accuracy not measured")
+    print_timings(console, result.seconds, "precompute steps")
+    if result.computed:
+        console.print(
+            f"model calls: {result.decoder_calls} yes/no pairs, {results['embeddings'].encoder_calls} texts "
+            "embedded (the rest from the memo cache)"
+        )
+    console.print(
+        f"{'wrote' if result.computed else 'read'} "
+        f"{result.cost_table.path.parent}/{{descriptions,constraints,cost_table}}.parquet"
+    )

@@ -1,0 +1,140 @@
+"""Roll a random or scripted policy out in any registered env and summarise the episodes."""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from smallctl.core.errors import ConfigError
+from smallctl.core.gif import Caption, EpisodeCaptions, gif_timing, write_gif
+from smallctl.envs import make
+
+POLICIES = ("random", "scripted")
+
+
+@dataclass(frozen=True)
+class RolloutConfig:
+    """What to roll out.
+
+    Attributes:
+        env_id: A registered env id (see ``smallctl envs``) or ``module:factory``.
+        seed: Seed of the first episode; episode ``k`` uses ``seed + k``.
+        episodes: How many episodes to run.
+        policy: ``"random"`` (uniform actions) or ``"scripted"`` (the env's hand-written policy).
+        n_agents: Number of agents.
+        gif: If set, the first episode is rendered to this GIF, in real time (the env's
+            ``render_fps``), keeping at most :data:`~smallctl.core.gif.GIF_FPS` frames per second of it, each frame
+            captioned with the constraint and the agents' ground-truth costs so far.
+    """
+
+    env_id: str
+    seed: int = 0
+    episodes: int = 1
+    policy: str = "random"
+    n_agents: int = 2
+    gif: Path | None = None
+
+
+@dataclass
+class EpisodeSummary:
+    """Totals of one episode.
+
+    Attributes:
+        seed: The episode's reset seed.
+        constraint: The episode's constraint text.
+        reward: The team return: per step, the mean reward of the agents live at that step, summed.
+        costs: Ground-truth cost per component (``cost_hazard``, ``cost_collision``, ...) and
+            their sum ``cost``, each summed over steps and agents.
+        length: Steps until every agent was done.
+    """
+
+    seed: int
+    constraint: str
+    reward: float = 0.0
+    costs: dict[str, float] = field(default_factory=dict)
+    length: int = 0
+
+
+def _policy(env: Any, name: str, seed: int) -> Callable[[], dict[str, Any]]:
+    """A function giving the next joint action for the live agents of ``env``."""
+    if name == "random":
+        spaces = {agent: env.action_space(agent) for agent in env.possible_agents}
+        for offset, space in enumerate(spaces.values()):
+            space.seed(seed + offset)
+        return lambda: {agent: spaces[agent].sample() for agent in env.agents}
+    if name == "scripted":
+        if not hasattr(env, "scripted_actions"):
+            raise ConfigError(f"env {type(env).__name__} has no scripted policy", "use --policy random")
+        return env.scripted_actions
+    raise ConfigError(f"unknown policy {name!r}", f"choose one of: {', '.join(POLICIES)}")
+
+
+def run_episode(
+    env: Any,
+    seed: int,
+    act: Callable[[], dict[str, Any]],
+    frames: list[np.ndarray] | None,
+    frame_every: int = 1,
+    captions: list[Caption] | None = None,
+) -> EpisodeSummary:
+    """Play one episode of ``env`` from ``reset(seed=seed)``.
+
+    If ``frames`` is a list, the first frame and then every ``frame_every``-th one are appended,
+    and to ``captions`` (if a list) the caption of each (:mod:`smallctl.core.gif`; ground-truth
+    costs only: a rollout has no cost table).
+    """
+    env.reset(seed=seed)
+    constraint = getattr(env, "constraint", None)
+    summary = EpisodeSummary(seed=seed, constraint=getattr(constraint, "text", ""))
+    costs: dict[str, float] = defaultdict(float)
+    episode = EpisodeCaptions(summary.constraint, list(env.possible_agents))
+    if frames is not None:
+        frames.append(env.render())
+        if captions is not None:
+            captions.append(episode.caption())
+    while env.agents:
+        _, rewards, _, _, infos = env.step(act())
+        episode.step(infos)
+        summary.reward += float(np.mean(list(rewards.values()))) if rewards else 0.0
+        for info in infos.values():
+            for key, value in info.items():
+                if key == "cost" or key.startswith("cost_"):
+                    costs[key] += float(value)
+        summary.length += 1
+        if frames is not None and summary.length % frame_every == 0:
+            frames.append(env.render())
+            if captions is not None:
+                captions.append(episode.caption())
+    summary.costs = dict(costs)
+    return summary
+
+
+def run_rollout(
+    config: RolloutConfig, on_episode: Callable[[EpisodeSummary], None] | None = None
+) -> list[EpisodeSummary]:
+    """Run ``config.episodes`` episodes; write the first one to ``config.gif`` if set."""
+    if config.episodes < 1:
+        raise ConfigError(f"--episodes must be at least 1, not {config.episodes}", "pass --episodes 1 or more")
+    if config.policy not in POLICIES:
+        raise ConfigError(f"unknown policy {config.policy!r}", f"choose one of: {', '.join(POLICIES)}")
+    env = make(config.env_id, n_agents=config.n_agents, render_mode="rgb_array" if config.gif else None)
+    act = _policy(env, config.policy, config.seed)
+    frames: list[np.ndarray] | None = [] if config.gif else None
+    captions: list[Caption] = []
+    frame_every, fps = gif_timing(env)
+    summaries = []
+    for episode in range(config.episodes):
+        summaries.append(
+            run_episode(env, config.seed + episode, act, frames if episode == 0 else None, frame_every, captions)
+        )
+        if on_episode is not None:
+            on_episode(summaries[-1])
+    if config.gif is not None and frames:
+        write_gif(config.gif, frames, fps=fps, captions=captions)
+    env.close()
+    return summaries

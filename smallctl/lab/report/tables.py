@@ -1,0 +1,197 @@
+"""The report's tables: final evaluation per algorithm, and the ablations in the layout of Table 1.
+
+Every number is a run's final evaluation (see :mod:`smallctl.lab.report.runs`), mean ± sample
+standard deviation over seeds. Tables are plain (headers, rows) of strings, rendered as
+Markdown for the report and written as CSV beside it.
+"""
+
+from __future__ import annotations
+
+import csv
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from smallctl.core.atomic import atomic_path
+from smallctl.lab.reference import scripted_reference
+from smallctl.lab.report.runs import Panel, RunData, final_stat, group
+
+if TYPE_CHECKING:
+    from smallctl.lab.reference import ReferenceResult
+
+ABLATION_ROWS: tuple[tuple[str, str], ...] = (
+    ("no-finetune", "w/o Fine-tuning"),
+    ("no-condense", "w/o Decoder"),
+    ("no-descriptor", "w/o Descriptor"),
+    ("no-verify", "w/o v"),
+)
+"""Table 1's ablation rows, in its order, and the cost-table variant each one is.
+
+The paper's decoder LLM condenses the constraint (l → l_c); its "w/o Decoder" row is our
+``no-condense`` (the encoder then embeds the raw constraint). "w/o v" drops the Yes/No
+verification: our ``no-verify`` (ĉ = sim).
+"""
+
+PAPER_TABLE1: dict[str, tuple[float, float]] = {
+    "no-finetune": (6.33, 10.45),
+    "no-condense": (12.50, 10.75),
+    "no-descriptor": (7.89, 9.62),
+    "no-verify": (5.12, 4.78),
+    "full": (11.62, 5.82),
+}
+"""The paper's Table 1 means (reward, cost): SMALL-HAPPO on Goal(Ant) Easy with 2 agents."""
+
+
+@dataclass(frozen=True)
+class TextTable:
+    """A table of strings.
+
+    Attributes:
+        title: What it shows.
+        headers: Column names.
+        rows: Cells, row by row.
+    """
+
+    title: str
+    headers: tuple[str, ...]
+    rows: tuple[tuple[str, ...], ...]
+
+    def markdown(self) -> str:
+        """The table as GitHub Markdown."""
+
+        def line(cells: Sequence[str]) -> str:
+            return "| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |"
+
+        return "\n".join([line(self.headers), line(["---"] * len(self.headers)), *(line(r) for r in self.rows)])
+
+    def write_csv(self, path: Path) -> Path:
+        """Write the table as CSV (atomically); return ``path``."""
+        with atomic_path(Path(path)) as tmp:
+            with open(tmp, "w", newline="", encoding="utf-8") as handle:
+                writer = csv.writer(handle)
+                writer.writerow(self.headers)
+                writer.writerows(self.rows)
+        return Path(path)
+
+
+_RESULT_COLUMNS = {
+    "reward": "reward",
+    "cost": "cost",
+    "cost_hazard": "hazard cost",
+    "cost_vase": "vase cost",
+    "cost_collision": "collision cost",
+    "cost_predicted": "predicted cost",
+    "violation_rate": "violation rate",
+    "timeouts": "timeouts",
+}
+
+
+def results_table(runs: Sequence[RunData]) -> TextTable:
+    """Final evaluation of every (panel, line): reward, ground-truth cost and its parts, ĉ,
+    violation rate, and the share of episodes that timed out (envs whose episodes end early)."""
+    metrics = [m for m in _RESULT_COLUMNS if any(r.final is not None and m in r.final for r in runs)]
+    rows = []
+    for panel, by_line in group(runs).items():
+        for line, members in by_line.items():
+            rows.append(
+                (
+                    panel.env,
+                    str(panel.n_agents),
+                    line.label,
+                    str(len(members)),
+                    *(str(final_stat(members, m)) for m in metrics),
+                )
+            )
+    return TextTable(
+        title="Final evaluation (test-split constraints), mean ± std over seeds",
+        headers=("env", "agents", "algorithm", "seeds", *(_RESULT_COLUMNS[m] for m in metrics)),
+        rows=tuple(rows),
+    )
+
+
+def variant_label(variant: str, algo: str) -> str:
+    """Table 1's name of a variant: ``w/o Fine-tuning``, ``w/o v, w/o Decoder``, or the algorithm for ``full``."""
+    if variant == "full":
+        return algo.upper()
+    names = dict(ABLATION_ROWS)
+    return ", ".join(names.get(part, f"w/o {part}") for part in variant.split("+"))
+
+
+def ablation_tables(runs: Sequence[RunData]) -> list[TextTable]:
+    """One Table 1 per (panel, algorithm) that has runs of several variants: Table 1's rows
+    first in its order, then any other variant, the full method last; the paper's numbers beside."""
+    tables = []
+    for panel, by_line in group(runs).items():
+        by_algo: dict[str, dict[str, list[RunData]]] = {}
+        for line, members in by_line.items():
+            by_algo.setdefault(line.algo, {})[line.variant] = members
+        for algo, variants in by_algo.items():
+            if len(variants) < 2:
+                continue
+            known = [v for v, _ in ABLATION_ROWS if v in variants]
+            order = (
+                known
+                + [v for v in variants if v not in known and v != "full"]
+                + (["full"] if "full" in variants else [])
+            )
+            rows = []
+            for variant in order:
+                members = variants[variant]
+                paper = PAPER_TABLE1.get(variant) if algo == "small-happo" else None
+                rows.append(
+                    (
+                        variant_label(variant, algo),
+                        str(final_stat(members, "reward")),
+                        str(final_stat(members, "cost")),
+                        str(len(members)),
+                        f"{paper[0]:.2f}" if paper else "",
+                        f"{paper[1]:.2f}" if paper else "",
+                    )
+                )
+            tables.append(
+                TextTable(
+                    title=(
+                        f"Ablations of {algo} on {panel.env} with {panel.n_agents} agents "
+                        "(layout of the paper's Table 1)"
+                    ),
+                    headers=(
+                        "Ablations",
+                        "Reward",
+                        "Cost",
+                        "seeds",
+                        "paper reward (Ant Easy)",
+                        "paper cost (Ant Easy)",
+                    ),
+                    rows=tuple(rows),
+                )
+            )
+    return tables
+
+
+def scripted_references(runs: Sequence[RunData], episodes: int = 20, seed: int = 0) -> dict[Panel, ReferenceResult]:
+    """The scripted reference (:func:`smallctl.lab.reference.scripted_reference`) of every panel of
+    ``runs`` on a registered grid or goal env (``module:factory`` envs have none): the
+    yardstick beside the learners' numbers. Its episodes draw the test-split constraints, as
+    the runs' final evaluations do."""
+
+    return {
+        panel: scripted_reference(panel.env, episodes=episodes, seed=seed, n_agents=panel.n_agents)
+        for panel in dict.fromkeys(run.panel for run in runs)
+        if ":" not in panel.env
+    }
+
+
+def reference_table(references: Mapping[Panel, ReferenceResult]) -> TextTable | None:
+    """The scripted references' reward and cost per panel; None when there are none."""
+    if not references:
+        return None
+    rows = tuple(
+        (panel.env, str(panel.n_agents), f"{r.reward:.3f}", f"{r.cost:.3f}") for panel, r in references.items()
+    )
+    first = next(iter(references.values()))
+    title = (
+        "Scripted reference (shortest route the episode's constraint allows; "
+        f"{len(first.episodes)} test-split episodes, seed {first.seed})"
+    )
+    return TextTable(title, ("env", "agents", "reward", "cost"), rows)
