@@ -13,6 +13,18 @@ from typing import Any
 
 from smallctl.core.errors import ConfigError
 
+COST_PARTS: tuple[str, ...] = ("cost_hazard", "cost_vase", "cost_collision")
+"""The parts of the ground-truth cost, as every env info, batch step, metric and table column
+names them: a forbidden tile or hazard circle, a forbidden vase, a forbidden collision. The total
+``cost`` is their sum. Each env declares the parts it has (``EnvSpec.cost_parts``); code that
+reports costs iterates this tuple, so a new kind of cost is declared here and in the envs that
+produce it."""
+
+
+def cost_part_name(part: str) -> str:
+    """The short name of a cost part: ``"hazard"`` for ``"cost_hazard"``."""
+    return part.removeprefix("cost_")
+
 
 @dataclass(frozen=True)
 class Constraint:

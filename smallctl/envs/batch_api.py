@@ -33,9 +33,9 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from smallctl.core.constraint import Constraint
+from smallctl.core.constraint import COST_PARTS, Constraint
 
-GROUND_TRUTH_COSTS = ("cost", "cost_hazard", "cost_vase", "cost_collision")
+GROUND_TRUTH_COSTS = ("cost", *COST_PARTS)
 """The :class:`BatchStep` fields that hold ground-truth costs: the total, then its parts."""
 
 

@@ -1,5 +1,6 @@
 """The env ids smallctl ships. Each family's module adds its ids here."""
 
+from smallctl.core.constraint import COST_PARTS
 from smallctl.envs.registry import BUDGET_SHARE, EnvSpec, register
 
 _GRID_STEPS, _GOAL_STEPS = 300, 1000  # the default episode lengths (GridEnv's and GoalConfig's max_steps)
@@ -47,6 +48,6 @@ for _robot, _robot_text in _GOAL_ROBOTS.items():
                 kwargs={"robot": _robot, "level": _level},
                 family="goal",
                 cost_budget=BUDGET_SHARE * _GOAL_STEPS,
-                cost_parts=("cost_hazard", "cost_vase", "cost_collision"),
+                cost_parts=COST_PARTS,
             )
         )

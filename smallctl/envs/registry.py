@@ -11,10 +11,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+from smallctl.core.constraint import COST_PARTS
 from smallctl.core.errors import ConfigError
-
-COST_PARTS: tuple[str, ...] = ("cost_hazard", "cost_vase", "cost_collision")
-"""Every part of the ground-truth cost an env may declare (its total, ``cost``, is their sum)."""
 
 BUDGET_SHARE = 0.01
 """The default cost budget, as a share of an episode's steps: each agent may violate on 1% of
@@ -41,7 +39,7 @@ class EnvSpec:
             algorithms on this env (``smallctl train --cost-limit`` overrides it): by the
             rule of :data:`BUDGET_SHARE`, unless the env says otherwise.
         cost_parts: The parts of the ground-truth cost this env can charge (some of
-            :data:`COST_PARTS`): consoles and TensorBoard show only these.
+            :data:`~smallctl.core.constraint.COST_PARTS`): consoles and TensorBoard show only these.
     """
 
     id: str

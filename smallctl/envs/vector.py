@@ -8,8 +8,8 @@ It loops over the copies in Python, so it is as fast as the env itself, no faste
 Agents must be homogeneous: the same observation shape and the same action space. What a
 generic env lacks is filled in: the global state is ``env.state()`` if the env implements
 it, else every agent's observation concatenated; ``descriptions`` is ``env.descriptions`` or
-a single empty description; the cost components are ``infos[agent]["cost_hazard"]``,
-``["cost_vase"]`` and ``["cost_collision"]`` when present, else 0, and the total is
+a single empty description; the cost components are ``infos[agent][part]`` for each
+part of :data:`~smallctl.core.constraint.COST_PARTS` when present, else 0, and the total is
 ``infos[agent]["cost"]`` (else the components' sum). The team reward of a step is the mean
 reward of the agents that acted in it.
 
@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from smallctl.core.constraint import Constraint
+from smallctl.core.constraint import COST_PARTS, Constraint
 from smallctl.core.errors import ConfigError
 from smallctl.envs.batch_api import BatchReset, BatchStep
 
@@ -158,9 +158,7 @@ class VectorEnv:
         b_count, n = self.num_envs, self.n_agents
         reward = np.zeros(b_count, np.float32)
         cost = np.zeros((b_count, n), np.float32)
-        hazard = np.zeros((b_count, n), np.float32)
-        vase = np.zeros((b_count, n), np.float32)
-        collision = np.zeros((b_count, n), np.float32)
+        parts = {part: np.zeros((b_count, n), np.float32) for part in COST_PARTS}
         active = np.zeros((b_count, n), bool)
         terminated = np.zeros((b_count, n), bool)
         truncated = np.zeros(b_count, bool)
@@ -174,10 +172,9 @@ class VectorEnv:
             for i, agent in enumerate(self.agent_names):
                 active[b, i] = agent in live
                 info = infos.get(agent, {})
-                hazard[b, i] = info.get("cost_hazard", 0.0)
-                vase[b, i] = info.get("cost_vase", 0.0)
-                collision[b, i] = info.get("cost_collision", 0.0)
-                cost[b, i] = info.get("cost", hazard[b, i] + vase[b, i] + collision[b, i])
+                for part, values in parts.items():
+                    values[b, i] = info.get(part, 0.0)
+                cost[b, i] = info.get("cost", sum(values[b, i] for values in parts.values()))
                 terminated[b, i] = bool(terminations.get(agent, False))
             truncated[b] = any(bool(truncations.get(a, False)) for a in live)
             env = self.envs[b]
@@ -194,9 +191,7 @@ class VectorEnv:
             final_state=final_state,
             reward=reward,
             cost=cost,
-            cost_hazard=hazard,
-            cost_vase=vase,
-            cost_collision=collision,
+            **parts,
             description_id=description,
             active=active,
             terminated=terminated,

@@ -35,13 +35,12 @@ from typing import Any
 
 import numpy as np
 
-from smallctl.core.constraint import Constraint
+from smallctl.core.constraint import COST_PARTS, Constraint
 from smallctl.core.constraint_sets import ConstraintRecord, constraint_set
 from smallctl.core.errors import ConfigError
 from smallctl.envs import env_spec, make
-from smallctl.envs.goal.scripted import ShortestRoutePolicy  # imports MuJoCo: only when a goal env is played
+from smallctl.envs.goal.scripted import ShortestRoutePolicy
 
-COST_PARTS = ("cost_hazard", "cost_vase", "cost_collision")
 """The parts of the ground-truth cost an env may report in its step infos."""
 
 
@@ -54,7 +53,7 @@ class ReferenceEpisode:
         constraint_id: Id of the episode's constraint ("" for an ad-hoc one).
         reward: Team return.
         cost: Ground-truth cost (the infos' ``cost``), summed over steps and agents.
-        parts: Each part of the cost the env reports (:data:`COST_PARTS`), summed likewise.
+        parts: Each part of the cost the env reports (:data:`~smallctl.core.constraint.COST_PARTS`), summed likewise.
         length: Steps.
     """
 

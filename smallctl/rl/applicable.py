@@ -1,7 +1,7 @@
 """Which episode metrics apply to a run, so that no console or log shows a cost that cannot be there.
 
 A run's episodes always have a reward, a ground-truth cost, a violation rate and a length. Of
-the cost's parts (:data:`~smallctl.envs.registry.COST_PARTS`) only those its env declares
+the cost's parts (:data:`~smallctl.core.constraint.COST_PARTS`) only those its env declares
 (:attr:`~smallctl.envs.registry.EnvSpec.cost_parts`: grid has no vases, a ``module:factory``
 env declares none) apply, and the predicted cost ĉ applies only to the algorithms that read it
 (``small-mappo``, ``small-happo``): the others train without the cost table, so their ĉ is NaN.
@@ -11,15 +11,14 @@ The train and eval tables and the TensorBoard log (:mod:`smallctl.runs.tensorboa
 
 from __future__ import annotations
 
-from smallctl.envs.registry import COST_PARTS, cost_parts
+from smallctl.core.constraint import COST_PARTS, cost_part_name
+from smallctl.envs.registry import cost_parts
 from smallctl.rl.algos.config import algo_spec
 
 HEADERS: dict[str, str] = {
     "reward": "reward",
     "cost": "gt cost",
-    "cost_hazard": "gt hazard",
-    "cost_vase": "gt vase",
-    "cost_collision": "gt collision",
+    **{part: f"gt {cost_part_name(part)}" for part in COST_PARTS},
     "cost_predicted": "predicted cost",
     "violation_rate": "violation rate",
     "length": "length",
@@ -47,5 +46,5 @@ def skipped_metrics(env_id: str, algo: str) -> frozenset[str]:
 
 def total_cost_note(env_id: str) -> str:
     """``"gt cost = hazard + collision"`` (the env's own parts), or ``""`` with no declared parts."""
-    parts = [part.removeprefix("cost_") for part in COST_PARTS if part in cost_parts(env_id)]
+    parts = [cost_part_name(part) for part in COST_PARTS if part in cost_parts(env_id)]
     return f"gt cost = {' + '.join(parts)}" if parts else ""

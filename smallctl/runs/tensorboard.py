@@ -35,6 +35,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from smallctl.core.constraint import COST_PARTS
 from smallctl.core.errors import ArtifactError
 from smallctl.rl.applicable import episode_metrics, skipped_metrics
 
@@ -47,7 +48,7 @@ FLUSH_SECONDS = 10
 GROUPS: dict[str, str] = {
     **dict.fromkeys(("reward", "length", "episodes"), "reward"),
     **dict.fromkeys(
-        ("cost", "cost_hazard", "cost_vase", "cost_collision", "cost_predicted", "violation_rate", "training_cost"),
+        ("cost", *COST_PARTS, "cost_predicted", "violation_rate", "training_cost"),
         "cost",
     ),
     **dict.fromkeys(("lambda", "penalty_ratio", "cost_estimate"), "lagrange"),

@@ -1,8 +1,8 @@
-"""The declared pipeline: what each target needs, one-way stage imports, and a real tiny chain."""
+"""The declared pipeline: what each target needs, and a real tiny chain (the stages' one-way
+imports are a contract in pyproject.toml, checked by lint-imports)."""
 
 from __future__ import annotations
 
-import ast
 import io
 from dataclasses import replace
 from pathlib import Path
@@ -14,10 +14,6 @@ from smallctl.core.errors import ConfigError
 from smallctl.language import pipeline
 from smallctl.language.config import LanguageConfig
 from smallctl.language.stages.judges import judge_folder
-
-STAGES_DIR = Path(pipeline.__file__).parent / "stages"
-CHAIN_MODULES = ("language_config", "corpus", "finetune", "judges", "condense", "embed", "precompute")
-"""The chain's stage modules in data-flow order: each may import only those before it."""
 
 
 def test_a_cost_table_needs_the_whole_chain_in_order() -> None:
@@ -64,30 +60,6 @@ def test_raw_constraints_are_verified_by_the_raw_verifier_alone() -> None:
 def test_unknown_targets_are_config_errors() -> None:
     with pytest.raises(ConfigError, match="unknown pipeline stage 'tables'"):
         pipeline.plan("tables", LanguageConfig())
-
-
-def _imports(path: Path) -> set[str]:
-    tree = ast.parse(path.read_text())
-    return {node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom) and node.module}
-
-
-def _imported_stages(module: str) -> set[str]:
-    return {
-        name.rsplit(".", 1)[1]
-        for name in _imports(STAGES_DIR / f"{module}.py")
-        if name.startswith("smallctl.language.stages.")
-    }
-
-
-def test_stage_modules_import_only_upstream_stages() -> None:
-    for position, module in enumerate(CHAIN_MODULES):
-        downstream = _imported_stages(module) & set(CHAIN_MODULES[position:])
-        assert not downstream, f"stages/{module}.py imports {sorted(downstream)}, which come after it"
-
-
-def test_the_cost_model_module_never_builds_anything() -> None:
-    imports = _imports(STAGES_DIR.parents[1] / "core" / "cost_model.py")
-    assert not {name for name in imports if name.startswith("smallctl.language")}
 
 
 def test_embeddings_alone_build_without_a_verifier(

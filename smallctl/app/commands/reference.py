@@ -10,7 +10,8 @@ from rich.console import Console
 from rich.progress import Progress
 from rich.table import Table
 
-from smallctl.lab.reference import COST_PARTS, scripted_reference, split_constraints
+from smallctl.core.constraint import COST_PARTS, cost_part_name
+from smallctl.lab.reference import scripted_reference, split_constraints
 
 
 def reference(
@@ -50,7 +51,7 @@ def reference(
     table = Table(title=f"{env}: scripted reference, {n_agents} agents, {split} constraints")
     table.add_column("seed", justify="right")
     table.add_column("constraint", no_wrap=True)
-    for column in ("reward", "gt cost", *(p.replace("cost_", "gt ") for p in parts), "length"):
+    for column in ("reward", "gt cost", *(f"gt {cost_part_name(p)}" for p in parts), "length"):
         table.add_column(column, justify="right")
     for e in result.episodes:
         table.add_row(

@@ -27,11 +27,10 @@ from typing import Any
 import numpy as np
 import pyarrow.parquet as pq
 
+from smallctl.core.constraint import COST_PARTS
 from smallctl.core.errors import ArtifactError
 from smallctl.envs.registry import env_spec
 
-COST_PARTS: tuple[str, ...] = ("cost_hazard", "cost_vase", "cost_collision")
-"""The parts of the ground-truth cost a run may log (runs without ``cost_vase`` have no vases)."""
 CURVE_COLUMNS: tuple[str, ...] = (
     "reward",
     "cost",

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from smallctl.core.atomic import atomic_path
+from smallctl.core.constraint import COST_PARTS, cost_part_name
 from smallctl.lab.reference import scripted_reference
 from smallctl.lab.report.runs import Panel, RunData, final_stat, group
 
@@ -78,9 +79,7 @@ class TextTable:
 _RESULT_COLUMNS = {
     "reward": "reward",
     "cost": "cost",
-    "cost_hazard": "hazard cost",
-    "cost_vase": "vase cost",
-    "cost_collision": "collision cost",
+    **{part: f"{cost_part_name(part)} cost" for part in COST_PARTS},
     "cost_predicted": "predicted cost",
     "violation_rate": "violation rate",
     "timeouts": "timeouts",

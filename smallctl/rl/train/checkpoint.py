@@ -11,13 +11,13 @@ from __future__ import annotations
 import os
 import random
 import re
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 
+from smallctl.core.atomic import atomic_path
 from smallctl.core.errors import ArtifactError
 
 FORMAT = 5
@@ -43,18 +43,11 @@ def list_checkpoints(folder: Path) -> list[Path]:
 
 def save_checkpoint(folder: Path, iteration: int, state: dict[str, Any], keep: int) -> Path:
     """Write ``state`` as ``folder/ckpt-<iteration>.pt`` atomically; delete all but the newest ``keep``."""
-    folder.mkdir(parents=True, exist_ok=True)
     path = folder / checkpoint_name(iteration)
-    handle, temporary = tempfile.mkstemp(dir=folder, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(handle, "wb") as out:
-            torch.save({"format": FORMAT, **state}, out)
-            out.flush()
-            os.fsync(out.fileno())
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
+    with atomic_path(path) as temporary, open(temporary, "wb") as out:
+        torch.save({"format": FORMAT, **state}, out)
+        out.flush()
+        os.fsync(out.fileno())
     for old in list_checkpoints(folder)[:-keep]:
         old.unlink(missing_ok=True)
     return path

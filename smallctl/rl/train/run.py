@@ -9,9 +9,7 @@ same folder, then ``os.replace``).
 from __future__ import annotations
 
 import json
-import os
 import re
-import tempfile
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -21,6 +19,7 @@ from typing import Any
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from smallctl.core.atomic import atomic_path
 from smallctl.core.errors import ArtifactError, ConfigError
 from smallctl.rl.train.checkpoint import list_checkpoints
 
@@ -34,17 +33,6 @@ def run_name(env_id: str, algo: str, seed: int, started: float) -> str:
     """``<env>__<algo>__s<seed>__<YYYYmmdd-HHMMSS>``, with characters unsafe in paths replaced."""
     env = re.sub(r"[^A-Za-z0-9_.-]+", "-", env_id)
     return f"{env}__{algo}__s{seed}__{time.strftime('%Y%m%d-%H%M%S', time.localtime(started))}"
-
-
-def _write_atomic(path: Path, write: Any) -> None:
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(handle)
-    try:
-        write(temporary)
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
 
 
 @dataclass(frozen=True)
@@ -121,7 +109,8 @@ class RunFolder:
     def write_config(self, config: dict[str, Any]) -> None:
         """Write ``config.json`` atomically."""
         text = json.dumps(config, indent=2, sort_keys=True)
-        _write_atomic(self.path / CONFIG_FILE, lambda tmp: Path(tmp).write_text(text + "\n", encoding="utf-8"))
+        with atomic_path(self.path / CONFIG_FILE) as tmp:
+            tmp.write_text(text + "\n", encoding="utf-8")
 
     def read_config(self) -> dict[str, Any]:
         """``config.json`` as a dict; a corrupt file is an ArtifactError."""
@@ -136,7 +125,8 @@ class RunFolder:
         """Replace Parquet file ``name`` by ``rows`` (a list of flat dicts), atomically."""
         if rows:
             table = pa.Table.from_pylist(list(rows))
-            _write_atomic(self.path / name, lambda tmp: pq.write_table(table, tmp))
+            with atomic_path(self.path / name) as tmp:
+                pq.write_table(table, tmp)
 
     def read_rows(self, name: str) -> list[dict[str, Any]]:
         """The rows of Parquet file ``name`` (empty if it does not exist yet)."""
