@@ -43,9 +43,8 @@ def test_a_row_from_a_rendered_report_with_its_sweep_time(make_run, tmp_path):
     )
 
     row = read_report(results / "grid" / "report.md", tmp_path)
-    assert (row.target, row.commit, row.runs, row.steps, row.minutes) == (
+    assert (row.target, row.runs, row.steps, row.minutes) == (
         "`make repro-grid QUICK=1`",
-        "0123456",
         2,
         (2000,),
         12.6,

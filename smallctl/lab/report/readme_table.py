@@ -1,9 +1,10 @@
 """The README's results table, made from the committed reports rather than typed by hand.
 
 Each ``docs/results/<name>/report.md`` gives one row, read back from the lines
-:mod:`smallctl.lab.report.markdown` writes: the sweep command (hence the ``make`` target), its
-commit, how many runs of how many env steps, the sweep's wall time when the report records it,
-and every claim's verdict. :func:`update_readme` replaces the text between :data:`BEGIN` and
+:mod:`smallctl.lab.report.markdown` writes: the sweep command (hence the ``make`` target), how
+many runs of how many env steps, the sweep's wall time when the report records it,
+and every claim's verdict. Each report's own header names the commit it was made at, so the
+README names none. :func:`update_readme` replaces the text between :data:`BEGIN` and
 :data:`END` in the README with the table; ``make results-table`` runs it::
 
     python -m smallctl.lab.report.readme_table [README.md] [docs/results]
@@ -40,7 +41,6 @@ class ReportRow:
     Attributes:
         folder: The report's folder, relative to the README.
         command: The sweep command it was made from.
-        commit: That sweep's commit (short), with " + changes" when its tree had uncommitted changes.
         runs: Complete runs behind its numbers.
         steps: Env steps per run: one figure, or the fewest and most when envs have their own.
         minutes: The sweep's wall time, or None when the report does not record it.
@@ -49,7 +49,6 @@ class ReportRow:
 
     folder: str
     command: str
-    commit: str
     runs: int
     steps: tuple[int, ...]
     minutes: float | None
@@ -89,7 +88,6 @@ def read_report(path: Path, base: Path) -> ReportRow:
     return ReportRow(
         folder=path.parent.relative_to(base).as_posix(),
         command=found["sweep"]["command"],
-        commit=found["sweep"]["commit"][:7] + (" + changes" if found["sweep"]["dirty"] else ""),
         runs=int(found["runs"]["runs"]),
         steps=_budget_steps(found["budget"]),
         minutes=float(found["time"]["minutes"]) if "time" in found else None,
@@ -113,12 +111,12 @@ def short_steps(steps: int) -> str:
 
 def render_table(rows: list[ReportRow]) -> str:
     """The Markdown table of ``rows``."""
-    lines = ["| target | report | commit | runs | sweep time | claims of the paper |", "|---|---|---|---|---|---|"]
+    lines = ["| target | report | runs | sweep time | claims of the paper |", "|---|---|---|---|---|"]
     for row in rows:
         minutes = "not recorded" if row.minutes is None else f"{row.minutes:.1f} min"
         claims = "; ".join(f"{name}: {verdict}" for name, verdict in row.claims) or "none testable"
         lines.append(
-            f"| {row.target} | [`{row.folder}`]({row.folder}/report.md) | `{row.commit}` | {row.runs} × "
+            f"| {row.target} | [`{row.folder}`]({row.folder}/report.md) | {row.runs} × "
             f"{'–'.join(short_steps(n) for n in row.steps)} steps "
             f"| {minutes} | {claims} |"
         )
