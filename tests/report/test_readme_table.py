@@ -57,7 +57,7 @@ def test_a_row_from_a_rendered_report_with_its_sweep_time(make_run, tmp_path):
     text = readme.read_text()
     assert (
         "old table" not in text
-        and "| `make repro-grid QUICK=1` | [`docs/results/grid`](docs/results/grid/report.md) | `0123456` | 2 × 2k "
+        and "| `make repro-grid QUICK=1` | [`docs/results/grid`](docs/results/grid/report.md) | 2 × 2k "
         "steps | 12.6 min |"
         in text
     )
