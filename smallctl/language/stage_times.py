@@ -48,10 +48,9 @@ REFERENCE_SECONDS: dict[str, dict[str, float]] = {
     },
 }
 """Seconds per stage of a cold build with the default settings, for a workspace that has timed
-none yet: ``benchmarks/bench_language.py`` from an empty workspace at commit ``a059361`` on a
-2-core machine (the README's language section). The raw verifier (``--no-condense`` only) is
-that run's 318 s for the raw verifier and its table; the corpus, condensed and embedding
-stages took 7 s together."""
+none yet, as ``benchmarks/bench_language.py`` measures them from an empty workspace on a 2-core
+machine (docs/language.md). The raw verifier (``--no-condense`` only) is that run's raw verifier
+and its table together."""
 
 DEFAULT_REFERENCE = 60.0
 """The reference seconds of a stage or family :data:`REFERENCE_SECONDS` does not name."""
