@@ -9,7 +9,7 @@ REPRO := grid goal agents4 oracle ablation learners
 UV_VERSION := 0.13.15
 UV := .uv/bin/uv
 
-.PHONY: venv demo test format bench lock lock-check clean-venv results-table $(addprefix repro-,$(REPRO))
+.PHONY: venv demo test format layers bench lock lock-check clean-venv results-table $(addprefix repro-,$(REPRO))
 
 $(UV):
 	$(PYTHON) -m venv .uv
@@ -53,6 +53,10 @@ test: lock-check venv
 	$(BIN)/ruff check --quiet .
 	$(BIN)/ruff format --check --quiet .
 	$(BIN)/python -m pytest -q
+
+# Which top-level part of smallctl imports which (tools/layer_graph.py, from import-linter's graph).
+layers: venv
+	$(BIN)/python tools/layer_graph.py
 
 format: venv
 	$(BIN)/ruff check --fix --quiet .
