@@ -15,6 +15,7 @@ from typing import Any
 
 from rich.console import Console
 
+from smallctl.core.config import at_least, setting, validate
 from smallctl.core.workspace import Workspace
 from smallctl.envs.registry import env_spec
 from smallctl.language.config import LanguageConfig
@@ -26,21 +27,18 @@ from smallctl.runs.train import TrainResult, start_training
 
 @dataclass(frozen=True)
 class DemoConfig:
-    """What the demo runs.
+    """What the demo runs; each field's help is its ``metadata["help"]``."""
 
-    Attributes:
-        env_id: The env to train on (a registered id).
-        algos: The algorithms to train and compare, each on the same seed and budget.
-        steps: Env steps per training run.
-        seed: Seed of every run.
-        eval_episodes: Deterministic test-split episodes per evaluation.
-    """
+    env_id: str = setting("grid-onepath", "The env to train on (a registered id).")
+    algos: tuple[str, ...] = setting(
+        ("mappo", "small-mappo"), "The algorithms to train and compare, each on the same seed and budget."
+    )
+    steps: int = setting(400_000, "Env steps per training run.", rule=at_least(1))
+    seed: int = setting(0, "Seed of every run.")
+    eval_episodes: int = setting(10, "Deterministic test-split episodes per evaluation.", rule=at_least(1))
 
-    env_id: str = "grid-onepath"
-    algos: tuple[str, ...] = ("mappo", "small-mappo")
-    steps: int = 400_000
-    seed: int = 0
-    eval_episodes: int = 10
+    def __post_init__(self) -> None:
+        validate(self)
 
 
 @dataclass(frozen=True)

@@ -6,38 +6,39 @@ from collections import defaultdict
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
+from smallctl.core.config import at_least, choices, one_of, required, setting, validate
 from smallctl.core.errors import ConfigError
 from smallctl.core.gif import Caption, EpisodeCaptions, gif_timing, write_gif
 from smallctl.envs import make
 
-POLICIES = ("random", "scripted")
+Policy = Literal["random", "scripted"]
+POLICIES: tuple[str, ...] = choices(Policy)
 
 
 @dataclass(frozen=True)
 class RolloutConfig:
-    """What to roll out.
+    """What to roll out; each field's help is its ``metadata["help"]``."""
 
-    Attributes:
-        env_id: A registered env id (see ``smallctl envs``) or ``module:factory``.
-        seed: Seed of the first episode; episode ``k`` uses ``seed + k``.
-        episodes: How many episodes to run.
-        policy: ``"random"`` (uniform actions) or ``"scripted"`` (the env's hand-written policy).
-        n_agents: Number of agents.
-        gif: If set, the first episode is rendered to this GIF, in real time (the env's
-            ``render_fps``), keeping at most :data:`~smallctl.core.gif.GIF_FPS` frames per second of it, each frame
-            captioned with the constraint and the agents' ground-truth costs so far.
-    """
+    env_id: str = required("A registered env id (see 'smallctl envs') or module:factory.")
+    seed: int = setting(0, "Seed of the first episode; episode k uses seed + k.")
+    episodes: int = setting(1, "How many episodes to run.", rule=at_least(1))
+    policy: Policy = setting(
+        "random", "'random' (uniform actions) or 'scripted' (the env's hand-written policy).", rule=one_of(POLICIES)
+    )
+    n_agents: int = setting(2, "Number of agents.", rule=at_least(1))
+    gif: Path | None = setting(
+        None,
+        "If set, the first episode is rendered to this GIF, in real time (the env's render_fps), keeping at most "
+        "smallctl.core.gif.GIF_FPS frames per second of it, each frame captioned with the constraint and the "
+        "agents' ground-truth costs so far.",
+    )
 
-    env_id: str
-    seed: int = 0
-    episodes: int = 1
-    policy: str = "random"
-    n_agents: int = 2
-    gif: Path | None = None
+    def __post_init__(self) -> None:
+        validate(self)
 
 
 @dataclass
@@ -118,10 +119,6 @@ def run_rollout(
     config: RolloutConfig, on_episode: Callable[[EpisodeSummary], None] | None = None
 ) -> list[EpisodeSummary]:
     """Run ``config.episodes`` episodes; write the first one to ``config.gif`` if set."""
-    if config.episodes < 1:
-        raise ConfigError(f"--episodes must be at least 1, not {config.episodes}", "pass --episodes 1 or more")
-    if config.policy not in POLICIES:
-        raise ConfigError(f"unknown policy {config.policy!r}", f"choose one of: {', '.join(POLICIES)}")
     env = make(config.env_id, n_agents=config.n_agents, render_mode="rgb_array" if config.gif else None)
     act = _policy(env, config.policy, config.seed)
     frames: list[np.ndarray] | None = [] if config.gif else None

@@ -45,8 +45,7 @@ from smallctl.envs.registry import env_spec
 from smallctl.language import stage_times
 from smallctl.language.chain_display import ChainDisplay, announcement
 from smallctl.language.config import LanguageConfig, constraint_records, parse_variant, variant_set
-from smallctl.language.models.cross_encoder import CrossEncoderConfig
-from smallctl.language.models.label_classifier import LabelClassifierConfig
+from smallctl.language.models.training import CrossEncoderConfig, LabelClassifierConfig
 from smallctl.language.stages import condense, corpus, embed, finetune, judges, precompute
 from smallctl.language.stages.named_sets import resolve_set
 

@@ -35,7 +35,7 @@ def test_envs_lists_every_registered_id(capsys: pytest.CaptureFixture[str]) -> N
         (["rollout", "--no-such-option"], "No such option"),
         (["rollout", "--episodes", "many"], "Invalid value for '--episodes'"),
         (["rollout", "--episodes", "0"], "--episodes must be at least 1"),
-        (["rollout", "--policy", "clever"], "unknown policy 'clever'"),
+        (["rollout", "--policy", "clever"], "--policy must be one of random, scripted, not 'clever'"),
         (["no-such-command"], "No such command"),
         (["rollout", "--gif", "/proc/no-such-folder/x.gif"], "cannot write /proc/no-such-folder/x.gif"),
     ],

@@ -13,7 +13,6 @@ from rich.console import Console
 from smallctl.core.errors import ConfigError
 from smallctl.core.workspace import Workspace
 from smallctl.language.config import LanguageConfig, parse_variant, resolve_family, variant_name, variant_set, with_set
-from smallctl.language.models.cross_encoder import CrossEncoderConfig
 from smallctl.language.models.label_classifier import LabelClassifier, LabelClassifierConfig
 from smallctl.language.pipeline import build
 from smallctl.language.prompts import label_questions, parse_condensed
@@ -89,12 +88,6 @@ def test_a_named_constraint_set_is_the_variants_suffix() -> None:
         LanguageConfig(constraint_set="../escape")
 
 
-def test_the_chains_epoch_defaults_are_the_models_own() -> None:
-    """LanguageConfig repeats the judges' epoch defaults (so the CLI needs no model import); they must agree."""
-    assert LanguageConfig().labeler_epochs == LabelClassifierConfig().max_epochs
-    assert LanguageConfig().verifier_epochs == CrossEncoderConfig().max_epochs
-
-
 def test_families_resolve_from_env_ids_and_bad_values_are_config_errors() -> None:
     assert resolve_family("grid") == "grid" and resolve_family("grid-onepath") == "grid"
     with pytest.raises(ConfigError, match="unknown env id"):
@@ -106,7 +99,7 @@ def test_families_resolve_from_env_ids_and_bad_values_are_config_errors() -> Non
     for rate in (-0.1, 1.0):
         with pytest.raises(ConfigError, match="--encoder-dropout must be in"):
             LanguageConfig(encoder_dropout=rate)
-        with pytest.raises(ConfigError, match="the labeler's dropout must be in"):
+        with pytest.raises(ConfigError, match="LabelClassifierConfig.dropout must be in"):
             LabelClassifierConfig(dropout=rate)
 
 

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from smallctl.core.constraint_sets import ConstraintRecord, constraint_set, normalise_text
+from smallctl.core.errors import ConfigError
 from smallctl.core.memo import Memo
 from smallctl.envs.vocabulary import family_descriptions
 from smallctl.language.config import LanguageConfig
@@ -87,7 +88,7 @@ def test_the_verifier_trains_with_its_configured_dropout_and_refuses_a_bad_one()
         assert dropouts and {m.p for m in dropouts} == {rate}
     assert CrossEncoderConfig().dropout == 0.0
     for bad in (-0.1, 1.0):
-        with pytest.raises(ValueError, match="invalid cross-encoder config"):
+        with pytest.raises(ConfigError, match="CrossEncoderConfig.dropout must be in"):
             CrossEncoderConfig(dropout=bad)
 
 

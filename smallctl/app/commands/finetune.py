@@ -12,7 +12,6 @@ from rich.table import Table
 from smallctl.app.commands.language_options import (
     Constraints,
     Force,
-    Seed,
     constraint_paths,
     print_timings,
     with_model_options,
@@ -21,60 +20,32 @@ from smallctl.language.config import LanguageConfig, resolve_family
 from smallctl.language.pipeline import build
 from smallctl.language.stages.judges import JUDGES, JudgeResult
 
-_DEFAULTS = LanguageConfig()
 
-
-@with_model_options("encoder", "llm")
+@with_model_options(
+    "encoder",
+    "llm",
+    "corpus_size",
+    "labeler_epochs",
+    "verifier_epochs",
+    "margin",
+    "rounds",
+    "triplets_per_round",
+    "learning_rate",
+    "encoder_dropout",
+    "eval_triplets",
+    "seed",
+)
 def finetune(
     ctx: typer.Context,
     env: Annotated[str, typer.Option("--env", help="Env id or family (grid, goal) whose corpus to train on.")] = "grid",
     constraints: Constraints = None,
-    language: LanguageConfig = _DEFAULTS,
-    corpus_size: Annotated[
-        int, typer.Option("--corpus-size", help="Generated constraints in the finetune corpus.")
-    ] = _DEFAULTS.corpus_size,
-    labeler_epochs: Annotated[
-        int, typer.Option("--labeler-epochs", help="Most labeler epochs (the best on validation is kept).")
-    ] = _DEFAULTS.labeler_epochs,
-    verifier_epochs: Annotated[
-        int, typer.Option("--verifier-epochs", help="Most verifier epochs (the best on validation is kept).")
-    ] = _DEFAULTS.verifier_epochs,
-    margin: Annotated[float, typer.Option(help="Triplet-loss margin on the cosine distance.")] = _DEFAULTS.margin,
-    rounds: Annotated[
-        int, typer.Option(help="Encoder fine-tuning rounds (one optimiser step each).")
-    ] = _DEFAULTS.rounds,
-    triplets_per_round: Annotated[
-        int, typer.Option("--triplets-per-round", help="Triplets sampled per round.")
-    ] = _DEFAULTS.triplets_per_round,
-    learning_rate: Annotated[
-        float, typer.Option("--learning-rate", help="AdamW learning rate of the encoder.")
-    ] = _DEFAULTS.learning_rate,
-    encoder_dropout: Annotated[
-        float, typer.Option("--encoder-dropout", help="Dropout rate of the encoder while it trains.")
-    ] = _DEFAULTS.encoder_dropout,
-    eval_triplets: Annotated[
-        int, typer.Option("--eval-triplets", help="Test triplets for triplet accuracy (0 skips).")
-    ] = _DEFAULTS.eval_triplets,
-    seed: Seed = _DEFAULTS.seed,
+    language: LanguageConfig = LanguageConfig(),
     force: Force = False,
 ) -> None:
     """Build the finetune corpus, fine-tune the encoder and train the offline labeler and verifier."""
     console = ctx.obj.console
     family = resolve_family(env)
-    config = replace(
-        language,
-        constraints=constraint_paths(constraints),
-        corpus_size=corpus_size,
-        labeler_epochs=labeler_epochs,
-        verifier_epochs=verifier_epochs,
-        margin=margin,
-        rounds=rounds,
-        triplets_per_round=triplets_per_round,
-        learning_rate=learning_rate,
-        encoder_dropout=encoder_dropout,
-        eval_triplets=eval_triplets,
-        seed=seed,
-    )
+    config = replace(language, constraints=constraint_paths(constraints))
     targets = ("encoder", *JUDGES) if config.offline else ("encoder",)
     results = build(targets, config, ctx.obj.workspace, family=family, force=targets if force else (), console=console)
     m = results["encoder"].metrics
@@ -94,8 +65,7 @@ def finetune(
                 else f"validation balanced accuracy, {group} (threshold {report.thresholds[group]:.2f})"
             )
             table.add_row(judge, what, cell(accuracy))
-        size = getattr(report, "train_pairs", None) or getattr(report, "train_constraints", 0)
-        table.add_row(judge, "epoch kept / examples per epoch", f"{report.epoch} / {size}")
+        table.add_row(judge, "epoch kept / examples per epoch", f"{report.epoch} / {report.train_examples}")
     console.print(table)
     print_timings(console, m.seconds, "encoder fine-tuning steps (of the run that computed it)")
     for judge in JUDGES if config.offline else ():

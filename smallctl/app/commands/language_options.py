@@ -5,6 +5,7 @@ from __future__ import annotations
 import functools
 import inspect
 from collections.abc import Callable, Mapping
+from dataclasses import fields
 from pathlib import Path
 from typing import Annotated
 
@@ -12,83 +13,51 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from smallctl.core.config import flag, help_of, typer_parameters
 from smallctl.core.cost_model import DetectionScores
 from smallctl.core.errors import ConfigError
 from smallctl.language.config import LanguageConfig, check_set_name
 
-Constraints = Annotated[
-    list[Path] | None,
-    typer.Option(
-        "--constraints", help="Constraint JSONL file (repeat for several); default: the env family's shipped sets."
-    ),
-]
-SetName = Annotated[
-    str | None,
-    typer.Option(
-        "--name",
-        help="With --constraints: the name of your constraint set, whose tables go beside the shipped set's (default: "
-        "the first file's stem).",
-    ),
-]
-Encoder = Annotated[
-    str,
-    typer.Option(
-        "--encoder", help="Base sentence encoder: 'default' (all-MiniLM-L6-v2) or a sentence-transformers folder."
-    ),
-]
-LLM = Annotated[
-    str,
-    typer.Option(
-        "--llm",
-        help="Yes/No model: offline (the trained cross-encoders), or a zero-shot decoder: smollm2, hf:PATH or "
-        "openai:BASE_URL\\[#MODEL].",
-    ),
-]
+Constraints = Annotated[list[Path] | None, typer.Option("--constraints", help=help_of(LanguageConfig, "constraints"))]
+SetName = Annotated[str | None, typer.Option("--name", help=help_of(LanguageConfig, "constraint_set"))]
 Force = Annotated[bool, typer.Option("--force", help="Recompute even if the output is up to date.")]
-Seed = Annotated[int, typer.Option("--seed", help="Seed of every sampling step.")]
-NoFinetune = Annotated[
-    bool, typer.Option("--no-finetune", help="Ablation: the base encoder instead of the fine-tuned one.")
-]
-NoCondense = Annotated[bool, typer.Option("--no-condense", help="Ablation: embed and verify the raw constraint text.")]
-NoVerify = Annotated[bool, typer.Option("--no-verify", help="Ablation: v = 1 (no Yes/No query), so cost = sim.")]
 
-_MODEL_OPTIONS = {
-    "encoder": Encoder,
-    "llm": LLM,
-    "no_finetune": NoFinetune,
-    "no_condense": NoCondense,
-    "no_verify": NoVerify,
-}
-"""The options :func:`with_model_options` can add: the models of the chain and the ablations of the cost table."""
+MODEL_OPTIONS = ("encoder", "llm", "no_finetune", "no_condense", "no_verify")
+"""The models of the chain and the ablations of the cost table: :func:`with_model_options`'s default."""
+
+_OPTIONS = frozenset(f.name for f in fields(LanguageConfig)) - {"constraints", "constraint_set"}
+"""The LanguageConfig fields a command may take as options (files and set names have their own)."""
+
+_ABLATION_FLAGS = frozenset(name for name in _OPTIONS if name.startswith("no_"))
+"""Fields spelled as one flag, ``--no-verify``, never ``--no-no-verify``."""
 
 
 def with_model_options(*names: str) -> Callable[[Callable[..., None]], Callable[..., None]]:
-    """A decorator giving a typer command the model options ``names`` (default: all five of
-    --encoder, --llm, --no-finetune, --no-condense, --no-verify).
+    """A decorator giving a typer command the LanguageConfig options ``names`` (default:
+    :data:`MODEL_OPTIONS`), each built from its field's default and help.
 
     The command declares a parameter ``language: LanguageConfig`` where the options go (in
     ``--help`` too); it receives a :class:`LanguageConfig` with those fields set from the
-    command line and every other field at its default. Option defaults are LanguageConfig's.
+    command line and every other field at its default.
 
     Raises:
-        ValueError: for a name that is not a model option.
+        ValueError: for a name that is not a LanguageConfig option.
     """
-    unknown = set(names) - set(_MODEL_OPTIONS)
+    unknown = set(names) - _OPTIONS
     if unknown:
-        raise ValueError(f"not model options: {sorted(unknown)}; known: {sorted(_MODEL_OPTIONS)}")
-    chosen = {name: _MODEL_OPTIONS[name] for name in names} if names else dict(_MODEL_OPTIONS)
+        raise ValueError(f"not model options: {sorted(unknown)}; known: {sorted(_OPTIONS)}")
+    chosen = names or MODEL_OPTIONS
+    flags = {
+        name: (Annotated[bool, typer.Option(flag(name), help=help_of(LanguageConfig, name))], False)
+        for name in chosen
+        if name in _ABLATION_FLAGS
+    }
 
     def decorate(command: Callable[..., None]) -> Callable[..., None]:
         signature = inspect.signature(command, eval_str=True)
         if "language" not in signature.parameters:
             raise TypeError(f"{command.__name__} has no 'language' parameter to put the model options in")
-        defaults = LanguageConfig()
-        options = [
-            inspect.Parameter(
-                name, inspect.Parameter.POSITIONAL_OR_KEYWORD, default=getattr(defaults, name), annotation=option
-            )
-            for name, option in chosen.items()
-        ]
+        options = typer_parameters(LanguageConfig, chosen, kind=inspect.Parameter.POSITIONAL_OR_KEYWORD, options=flags)
         parameters = [
             added for p in signature.parameters.values() for added in (options if p.name == "language" else [p])
         ]

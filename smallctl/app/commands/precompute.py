@@ -12,9 +12,9 @@ from typing import Annotated
 import typer
 
 from smallctl.app.commands.language_options import (
+    MODEL_OPTIONS,
     Constraints,
     Force,
-    Seed,
     SetName,
     constraint_options,
     print_scores,
@@ -24,42 +24,19 @@ from smallctl.app.commands.language_options import (
 from smallctl.language.config import LanguageConfig
 from smallctl.language.pipeline import build
 
-_DEFAULTS = LanguageConfig()
 
-
-@with_model_options()
+@with_model_options(*MODEL_OPTIONS, "no_descriptor", "raw_text_episodes", "raw_texts_per_description", "seed")
 def precompute(
     ctx: typer.Context,
     env: Annotated[str, typer.Option("--env", help="Env id (see 'smallctl envs').")] = "grid-onepath",
     constraints: Constraints = None,
     name: SetName = None,
-    language: LanguageConfig = _DEFAULTS,
-    no_descriptor: Annotated[
-        bool,
-        typer.Option(
-            "--no-descriptor", help="Ablation: raw texted observations (from seeded rollouts) instead of descriptions."
-        ),
-    ] = False,
-    raw_text_episodes: Annotated[
-        int, typer.Option("--raw-text-episodes", help="With --no-descriptor: rollout episodes collecting raw texts.")
-    ] = _DEFAULTS.raw_text_episodes,
-    raw_texts_per_description: Annotated[
-        int,
-        typer.Option("--raw-texts-per-description", help="With --no-descriptor: raw texts kept per description id."),
-    ] = _DEFAULTS.raw_texts_per_description,
-    seed: Seed = _DEFAULTS.seed,
+    language: LanguageConfig = LanguageConfig(),
     force: Force = False,
 ) -> None:
     """Cost every constraint against every description of the env; writes artifacts/<env>/<variant>/."""
     console = ctx.obj.console
-    config = replace(
-        language,
-        **constraint_options(constraints, name),
-        no_descriptor=no_descriptor,
-        raw_text_episodes=raw_text_episodes,
-        raw_texts_per_description=raw_texts_per_description,
-        seed=seed,
-    )
+    config = replace(language, **constraint_options(constraints, name))
     results = build(
         "cost_table",
         config,

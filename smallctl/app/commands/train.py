@@ -17,8 +17,7 @@ import inspect
 import json
 import math
 import signal
-import typing
-from dataclasses import MISSING, fields, replace
+from dataclasses import replace
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -26,6 +25,7 @@ import typer
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
+from smallctl.core.config import flag, help_of, typer_parameters
 from smallctl.core.errors import ConfigError
 from smallctl.language.config import with_set
 from smallctl.rl.algos.config import PRESETS, TrainConfig, preset_values
@@ -48,32 +48,11 @@ def parse_count(value: Any) -> int:
     return int(number)
 
 
-def _flag(name: str) -> str:
-    return "--" + name.replace("_", "-")
-
-
 def config_parameters() -> list[inspect.Parameter]:
-    """One keyword parameter per TrainConfig field, annotated with its typer option."""
-    hints = typing.get_type_hints(TrainConfig)
-    parameters = []
-    for f in fields(TrainConfig):
-        help_text, default, kind = f.metadata["help"], f.default, hints[f.name]
-        if f.name == "env_kwargs":
-            option, kind, default = typer.Option(_flag(f.name), help=help_text), str, "{}"
-        elif kind is bool:
-            option = typer.Option(f"{_flag(f.name)}/--no-{f.name.replace('_', '-')}", help=help_text)
-        elif kind is int:
-            option = typer.Option(_flag(f.name), help=help_text, parser=parse_count, metavar="INTEGER")
-        else:
-            option = typer.Option(_flag(f.name), help=help_text)
-        if default is MISSING:
-            raise TypeError(f"TrainConfig.{f.name} needs a default to be a CLI option")
-        parameters.append(
-            inspect.Parameter(
-                f.name, inspect.Parameter.KEYWORD_ONLY, default=default, annotation=Annotated[kind, option]
-            )
-        )
-    return parameters
+    """One keyword parameter per TrainConfig field, annotated with its typer option
+    (``--env-kwargs`` as a JSON string; counts may be written ``2e6``)."""
+    env_kwargs = Annotated[str, typer.Option("--env-kwargs", help=help_of(TrainConfig, "env_kwargs"))]
+    return typer_parameters(TrainConfig, options={"env_kwargs": (env_kwargs, "{}")}, parsers={int: parse_count})
 
 
 def config_from_options(
@@ -190,7 +169,7 @@ def train(ctx: typer.Context, resume: Path | None = None, preset: str = "default
         given = [name for name in ("preset", *options) if name != "steps" and _given(ctx, name)]
         if given:
             raise ConfigError(
-                f"{_flag(given[0])} cannot change a resumed run", "drop it; only --steps may be given with --resume"
+                f"{flag(given[0])} cannot change a resumed run", "drop it; only --steps may be given with --resume"
             )
         steps = options["steps"] if _given(ctx, "steps") else None
         description, total = f"resuming {Path(resume).name}", planned_steps(resume, steps)

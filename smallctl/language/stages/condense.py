@@ -36,15 +36,15 @@ the labeler first when it is missing. Every answer is memoised, so re-condensing
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 
 import pyarrow as pa
 from rich.console import Console
 
-from smallctl.core.artifacts import Artifact, ArtifactSpec, run_stage
+from smallctl.core.artifacts import ArtifactSpec, run_stage
 from smallctl.core.constraint_sets import ConstraintRecord
 from smallctl.core.memo import Memo
+from smallctl.core.stages import StageResult
 from smallctl.core.workspace import Workspace
 from smallctl.language.config import LanguageConfig, constraint_records, records_digest
 from smallctl.language.models.label_classifier import LabelClassifier, label_classifier_id, load_label_classifier
@@ -152,19 +152,6 @@ def _table(
     )
 
 
-@dataclass(frozen=True)
-class CondenseResult:
-    """What :func:`condense` made.
-
-    Attributes:
-        artifact: The ``condensed`` artifact.
-        computed: False when it was up to date and read back instead.
-    """
-
-    artifact: Artifact
-    computed: bool
-
-
 def condense(
     config: LanguageConfig,
     family: str,
@@ -173,7 +160,7 @@ def condense(
     records: Sequence[ConstraintRecord] | None = None,
     force: bool = False,
     console: Console | None = None,
-) -> CondenseResult:
+) -> StageResult:
     """Condense ``records`` (default: every record of the family's sets, or of ``config.constraints``).
 
     Skipped when the artifact is up to date: same records (content), same LLM (model id, so
@@ -210,4 +197,4 @@ def condense(
             force=force,
             console=console,
         )
-    return CondenseResult(artifact, computed)
+    return StageResult(artifact, computed)

@@ -38,10 +38,12 @@ from pathlib import Path
 import pyarrow as pa
 from rich.console import Console
 
-from smallctl.core.artifacts import Artifact, ArtifactSpec, read_artifact, run_stage
+from smallctl.core.artifacts import ArtifactSpec, read_artifact, run_stage
+from smallctl.core.config import at_least, attribute_label, setting, validate, within
 from smallctl.core.constraint_sets import ConstraintRecord, constraint_set, normalise_text
 from smallctl.core.errors import ConfigError
 from smallctl.core.hashing import stable_hash
+from smallctl.core.stages import StageResult
 from smallctl.core.workspace import Workspace
 from smallctl.language.config import records_digest
 from smallctl.language.corpus import GENERATOR_VERSION, generate_constraints
@@ -61,26 +63,20 @@ PARTS = ("train", "validation")
 
 @dataclass(frozen=True)
 class CorpusConfig:
-    """Settings of the corpus stage.
+    """Settings of the corpus stage; each field's help is its ``metadata["help"]``."""
 
-    Attributes:
-        size: Generated constraints per family (the hand-written finetune ones come on top).
-        validation_share: Share of each origin put in the validation part, in (0, 1).
-        seed: Seed of the generator and of the train/validation assignment.
-    """
-
-    size: int = 2000
-    validation_share: float = 0.2
-    seed: int = 0
+    size: int = setting(
+        2000, "Generated constraints per family (the hand-written finetune ones come on top).", rule=at_least(0)
+    )
+    validation_share: float = setting(
+        0.2,
+        "Share of each origin put in the validation part.",
+        rule=within(0, 1, low_open=True, high_open=True),
+    )
+    seed: int = setting(0, "Seed of the generator and of the train/validation assignment.")
 
     def __post_init__(self) -> None:
-        if self.size < 0:
-            raise ConfigError(f"corpus size must be 0 or more, not {self.size}", "pass e.g. size=2000")
-        if not 0 < self.validation_share < 1:
-            raise ConfigError(
-                f"validation share must lie strictly between 0 and 1, not {self.validation_share}",
-                "pass e.g. validation_share=0.2",
-            )
+        validate(self, attribute_label(CorpusConfig))
 
 
 @dataclass(frozen=True)
@@ -96,19 +92,6 @@ class CorpusEntry:
     record: ConstraintRecord
     origin: str
     part: str
-
-
-@dataclass(frozen=True)
-class CorpusResult:
-    """What :func:`build_corpus` made.
-
-    Attributes:
-        artifact: The ``corpus`` artifact.
-        computed: False when it was up to date and read back instead.
-    """
-
-    artifact: Artifact
-    computed: bool
 
 
 def corpus_path(workspace: Workspace, family: str) -> Path:
@@ -181,7 +164,7 @@ def _stage_config(config: CorpusConfig, family: str) -> dict[str, object]:
 
 def build_corpus(
     config: CorpusConfig, family: str, workspace: Workspace, *, force: bool = False, console: Console | None = None
-) -> CorpusResult:
+) -> StageResult:
     """Write the family's corpus artifact (:func:`corpus_path`) unless it is up to date.
 
     Skipped when the stored fingerprint matches: same config, generator version, hand-written
@@ -197,7 +180,7 @@ def build_corpus(
         force=force,
         console=console,
     )
-    return CorpusResult(artifact, computed)
+    return StageResult(artifact, computed)
 
 
 def read_corpus(workspace: Workspace, family: str, part: str | None = None) -> list[CorpusEntry]:

@@ -18,10 +18,8 @@ validation scores, in its ``judge.report`` schema metadata).
 - The **raw verifier**, the same kind of model, answers the same question about a *raw*
   constraint text, for the ``--no-condense`` ablation only: corpus texts against sampled
   descriptions, alternately violating and not where the constraint allows (group ``raw``).
-  Trained together with the condensed pairs, as one model, the raw pairs cost the verifier
-  its accuracy on the condensed ones and two thirds of its time (grid, validation part,
-  measured: balanced accuracy 0.981 after 576 s with them, 1.000 after 187 s without), so the
-  full model's verifier never sees them and the raw verifier is built only when asked for.
+  It is a model of its own, built only when asked for, so the full model's verifier never
+  sees raw pairs (why: ``docs/decisions.md``).
 
 Nothing here reads a ``train`` or ``test`` constraint: the corpus holds only generated
 constraints and the hand-written ``finetune`` split.
@@ -48,27 +46,19 @@ from smallctl.core.artifacts import (
     stored_fingerprint,
     write_artifact,
 )
+from smallctl.core.config import at_least, attribute_label, help_of, nested, setting, validate, within
 from smallctl.core.constraint_sets import HAZARDS, ConstraintRecord
 from smallctl.core.errors import ArtifactError
+from smallctl.core.families import Family
 from smallctl.core.hashing import stable_hash
 from smallctl.core.workspace import Workspace
 from smallctl.envs.vocabulary import family_descriptions
 from smallctl.language.ground_truth import violates
-from smallctl.language.models.cross_encoder import (
-    CrossEncoderConfig,
-    PairExample,
-    TrainingReport,
-    save_cross_encoder,
-    train_cross_encoder,
-)
-from smallctl.language.models.encoder import DEFAULT_ENCODER
+from smallctl.language.models.cross_encoder import PairExample, save_cross_encoder, train_cross_encoder
+from smallctl.language.models.encoder import DEFAULT_ENCODER, DEFAULT_LAYERS
 from smallctl.language.models.files import read_manifest
-from smallctl.language.models.label_classifier import (
-    LabelClassifierConfig,
-    LabelReport,
-    save_label_classifier,
-    train_label_classifier,
-)
+from smallctl.language.models.label_classifier import save_label_classifier, train_label_classifier
+from smallctl.language.models.training import CrossEncoderConfig, LabelClassifierConfig, TrainingReport
 from smallctl.language.prompts import PROMPT_VERSION, canonical_condensed, label_answers, label_questions
 from smallctl.language.stages.corpus import CORPUS_SPEC, corpus_path, read_corpus
 
@@ -102,70 +92,48 @@ def judge_folder(workspace: Workspace, family: str, judge: Judge) -> Path:
 
 @dataclass(frozen=True)
 class VerifierSize:
-    """A family's verifier model and learning rate.
+    """A family's verifier model and learning rate."""
 
-    Attributes:
-        layers: How many of MiniLM-L6's 6 transformer layers it keeps, from the bottom.
-        trainable_layers: How many of the top kept layers it trains.
-        learning_rate: Its peak learning rate.
-    """
-
-    layers: int
-    trainable_layers: int
-    learning_rate: float
+    layers: int = setting(DEFAULT_LAYERS, help_of(CrossEncoderConfig, "layers"))
+    trainable_layers: int = setting(DEFAULT_LAYERS, help_of(CrossEncoderConfig, "trainable_layers"))
+    learning_rate: float = setting(5e-5, help_of(CrossEncoderConfig, "learning_rate"))
 
 
 @dataclass(frozen=True)
 class JudgeConfig:
-    """How the judges are trained.
+    """How the judges are trained (the sizes and pair counts are chosen in ``docs/decisions.md``)."""
 
-    Attributes:
-        labeler: The labeler's training settings.
-        verifier: The training settings of the verifier and of the raw verifier, but for
-            their model and learning rate, which are the family's ``verifier_sizes``.
-        verifier_sizes: (family, :class:`VerifierSize`) pairs: each family's verifier model
-            and learning rate (a family not named keeps ``verifier``'s). Chosen on the verifier's
-            validation pairs, 2 epochs, by the worst condensed form's balanced accuracy (the
-            paper's goal constraints mostly condense to one form, so a weak form shows in their
-            score), training seconds on 2 cores, measured:
-
-            - grid: the bottom 4 layers with the top 3 trained at 2e-4, 1.000 in 76 s (all 4
-              trained: 1.000 in 82 s; 3 layers: 0.861; all 6 at 5e-5 for 3 epochs: 1.000 in
-              191 s);
-            - goal (6,000 pairs): all 6 layers with the top 3 trained at 1e-4, 1.000 on every
-              form in 197 s (the same at 5e-5 for 3 epochs: 1.000 in 295 s). 4 layers stopped
-              short: 0.994 overall and 0.978 on "Never touch a blue hazard. Never collide with
-              another agent." at 2e-4 (155 s), 0.994 and 0.946 after 3 epochs (235 s), 0.884
-              at 3e-4.
-        raw_pairs_per_constraint: Raw-verifier pairs per corpus constraint.
-        condensed_pairs: Most (condensed form, description) pairs the verifier sees, a seeded
-            sample of the family's label sets × descriptions (grid has 16 × 209, so all of
-            them; goal 8 × 931). On goal's validation pairs, 2 epochs of 3,000 gave balanced
-            accuracy 0.955 after 224 s of training, 2 epochs of 6,000 gave 0.990 after 431 s
-            (0.966 on its weakest form, "Never touch a blue hazard. Never collide with another
-            agent.", the one most of the paper's goal constraints condense to), 3 epochs of
-            6,000 gave 1.000 on every form after 612 s (2 cores, measured; all with the full
-            6-layer model at 5e-5, before the verifiers' present sizes). With goal's present
-            size (``verifier_sizes``), 2 epochs: 5,000 pairs gave 1.000 on every form after
-            154 s, 6,000 the same after 197 s.
-        condensed_validation_share: Share of those pairs held out to validate the verifier.
-        max_pairs: Most training examples per judge (constraints for the labeler, pairs for the
-            verifier; a seeded sample, 0 keeps all), and a quarter of that for validation; for
-            quick runs and tests.
-        seed: Seeds the sampling of verifier pairs and the held-out share.
-    """
-
-    labeler: LabelClassifierConfig = LabelClassifierConfig()
-    verifier: CrossEncoderConfig = CrossEncoderConfig()
-    verifier_sizes: tuple[tuple[str, VerifierSize], ...] = (
-        ("grid", VerifierSize(4, 3, 2e-4)),
-        ("goal", VerifierSize(6, 3, 1e-4)),
+    labeler: LabelClassifierConfig = nested(LabelClassifierConfig, "The labeler's training settings.")
+    verifier: CrossEncoderConfig = nested(
+        CrossEncoderConfig,
+        "The training settings of the verifier and of the raw verifier, but for their model and learning rate, "
+        "which are the family's verifier_sizes.",
     )
-    raw_pairs_per_constraint: int = 2
-    condensed_pairs: int = 5000
-    condensed_validation_share: float = 0.2
-    max_pairs: int = 0
-    seed: int = 0
+    verifier_sizes: tuple[tuple[Family, VerifierSize], ...] = setting(
+        (("grid", VerifierSize(4, 3, 2e-4)), ("goal", VerifierSize(6, 3, 1e-4))),
+        "(family, VerifierSize) pairs: each family's verifier model and learning rate (a family not named keeps "
+        "verifier's), ranked by the worst condensed form's validation balanced accuracy.",
+    )
+    raw_pairs_per_constraint: int = setting(2, "Raw-verifier pairs per corpus constraint.", rule=at_least(1))
+    condensed_pairs: int = setting(
+        5000,
+        "Most (condensed form, description) pairs the verifier sees, a seeded sample of the family's label sets x "
+        "descriptions (grid has 16 x 209, so all of them; goal 8 x 931).",
+        rule=at_least(1),
+    )
+    condensed_validation_share: float = setting(
+        0.2, "Share of those pairs held out to validate the verifier.", rule=within(0, 1, low_open=True, high_open=True)
+    )
+    max_pairs: int = setting(
+        0,
+        "Most training examples per judge (constraints for the labeler, pairs for the verifier; a seeded sample, 0 "
+        "keeps all), and a quarter of that for validation; for quick runs and tests.",
+        rule=at_least(0),
+    )
+    seed: int = setting(0, "Seeds the sampling of verifier pairs and the held-out share.")
+
+    def __post_init__(self) -> None:
+        validate(self, attribute_label(JudgeConfig))
 
 
 def verifier_config(family: str, config: JudgeConfig) -> CrossEncoderConfig:
@@ -285,16 +253,16 @@ class JudgeResult:
     judge: Judge
     artifact: Artifact
     folder: Path
-    report: LabelReport | TrainingReport
+    report: TrainingReport
     computed: bool
 
 
-def read_report(judge: Judge, artifact: Artifact) -> LabelReport | TrainingReport:
+def read_report(judge: Judge, artifact: Artifact) -> TrainingReport:
     """The training report stored in a judge artifact."""
     raw = (artifact.table.schema.metadata or {}).get(REPORT_KEY)
     if raw is None:
         raise ArtifactError(f"{artifact.path} has no training report", "rerun 'smallctl finetune --force'")
-    return (LabelReport if judge == "labeler" else TrainingReport)(**json.loads(raw))
+    return TrainingReport.from_dict(json.loads(raw))
 
 
 def stage_config(judge: Judge, family: str, config: JudgeConfig) -> dict[str, Any]:
@@ -365,7 +333,7 @@ def train_judge(
         "stage_fingerprint": expected,
         "training": asdict(training_config(judge, family, config)),
     }
-    report: LabelReport | TrainingReport
+    report: TrainingReport
     if judge == "labeler":
         rows, validation_rows = labeler_examples(train, family), labeler_examples(validation, family)
         if config.max_pairs:
