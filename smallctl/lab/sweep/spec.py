@@ -47,7 +47,7 @@ import typing
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from smallctl.core.errors import ConfigError
 from smallctl.envs.registry import env_spec
@@ -314,6 +314,8 @@ def _typed(checker: _Checker, kind: Any, value: Any, key: str) -> Any:
         type(None) in typing.get_args(kind) and len(optional) == 1
     ):  # ``float | None``: TOML has no null, so a value is given
         kind = optional[0]
+    if typing.get_origin(kind) is Literal:  # a closed set of strings, checked by TrainConfig itself
+        kind = str
     if kind is bool:
         if not isinstance(value, bool):
             raise checker.fail(key, f"must be true or false, not {value!r}", "write true or false")
