@@ -45,11 +45,11 @@ def _assert_same(one: BatchStep, two: BatchStep) -> None:
         np.testing.assert_array_equal(a, b, err_msg=field.name)
 
 
-# reaches: the scripted Point reaches goals within these short episodes; the slower Car and Ant
-# do not, and the goal relocation they would exercise is the same code for every robot.
+# reaches: the scripted Point and Car reach goals within these short episodes; the slow Ant does
+# not, and the goal relocation it would exercise is the same code for every robot.
 @pytest.mark.parametrize(
     ("robot", "level", "n_agents", "reaches"),
-    [("point", "easy", 2, True), ("point", "hard", 4, True), ("car", "medium", 2, False), ("ant", "easy", 2, False)],
+    [("point", "easy", 2, True), ("point", "hard", 4, True), ("car", "medium", 2, True), ("ant", "easy", 2, False)],
 )
 def test_batched_matches_the_parallel_env(robot: str, level: str, n_agents: int, reaches: bool) -> None:
     batched, looped = _pair(4, robot=robot, level=level, n_agents=n_agents, max_steps=150, goal_radius=0.45)

@@ -5,9 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from smallctl.core.constraint import Constraint
 from smallctl.envs import make
 from smallctl.envs.goal.descriptions import class_phrases
 from smallctl.envs.goal.env import DEFAULT_CONSTRAINTS, GoalEnv
+
+ANYTHING = Constraint("Anything goes.")
 
 
 def _episode(env: GoalEnv, seed: int, action_seed: int) -> list[tuple]:
@@ -66,7 +69,9 @@ def test_every_description_is_in_the_vocabulary_and_matches_the_events(robot: st
     seen = set()
     for seed in range(3):
         for policy in ("random", "scripted"):
-            env.reset(seed=seed)
+            # The scripted robots keep out of what their constraint forbids: under one that forbids
+            # nothing they drive through hazards and vases, which shows the contact descriptions.
+            env.reset(seed=seed, options={"constraint": ANYTHING} if policy == "scripted" else None)
             rng = np.random.default_rng(seed)
             while env.agents:
                 if policy == "scripted":

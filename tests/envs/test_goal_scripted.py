@@ -176,3 +176,25 @@ def test_car_and_ant_head_for_their_goals(robot: str) -> None:
     progress = start - env.frame.goal_distance
     assert ((totals["goal_reached"] > 0) | (progress > (0.3 if robot == "ant" else 1.0))).all()
     assert totals["cost"].sum() == 0
+
+
+def test_the_env_scripted_actions_play_this_policy_afresh_each_episode() -> None:
+    """``GoalEnv.scripted_actions`` (behind ``rollout --policy scripted``) is this policy, begun
+    anew after every reset and place, as the scripted reference plays it."""
+    env, twin = make("goal-ant-easy", max_steps=40), make("goal-ant-easy", max_steps=40)
+    for seed in (2, 3):
+        env.reset(seed=seed)
+        twin.reset(seed=seed)
+        policy = ShortestRoutePolicy(twin)
+        for t in range(40):
+            if t == 25:  # the same situation set up by hand: a new policy, whose gait clock starts again
+                robots = np.array([[-1.0, -1.0], [1.0, 1.0]])
+                env.place(robots=robots)
+                twin.place(robots=robots)
+                policy = ShortestRoutePolicy(twin)
+            ours, theirs = env.scripted_actions(), policy.actions()
+            assert ours.keys() == theirs.keys()
+            for agent in ours:
+                np.testing.assert_array_equal(ours[agent], theirs[agent])
+            env.step(ours)
+            twin.step(theirs)

@@ -41,6 +41,11 @@ The constraint of an episode comes from ``reset(options={"constraint": ...})`` (
 :data:`DEFAULT_CONSTRAINTS` with the reset seed.
 
 To set up a situation by hand (tests, demos), call :meth:`GoalEnv.place` after ``reset``.
+
+The step itself is :class:`~smallctl.envs.goal.core.GoalCore`'s, run here on the env's one
+arena; :class:`~smallctl.envs.goal.batched.BatchedGoalEnv` runs it on many at once.
+``scripted_actions`` plays :class:`~smallctl.envs.goal.scripted.ShortestRoutePolicy`, the
+privileged shortest-route policy of the scripted reference.
 """
 
 from __future__ import annotations
@@ -49,7 +54,6 @@ from dataclasses import dataclass, fields, replace
 from typing import Any
 
 import gymnasium
-import mujoco
 import numpy as np
 from pettingzoo import ParallelEnv
 
@@ -57,12 +61,15 @@ from smallctl.core.constraint import Constraint
 from smallctl.core.errors import ConfigError
 from smallctl.envs.goal import descriptions as text
 from smallctl.envs.goal.arena import Arena
-from smallctl.envs.goal.layout import LEVELS, Layout, Spacing, sample_goal, sample_layout
+from smallctl.envs.goal.core import GoalCore
+from smallctl.envs.goal.layout import LEVELS, Layout, Spacing, sample_layout
 from smallctl.envs.goal.perception import Frame, Perception
 from smallctl.envs.goal.render import render_topdown
-from smallctl.envs.goal.robots import ANT_ANKLE_REST, ANT_LEGS, ROBOTS
-from smallctl.envs.goal.rules import global_state, goal_progress, ground_truth_costs
+from smallctl.envs.goal.robots import ROBOTS
+from smallctl.envs.goal.scripted import ShortestRoutePolicy
 from smallctl.envs.goal.sensors import LIDAR_BINS, LIDAR_CLASSES
+
+_ONE = slice(0, 1)  # the env's arena: the one row of its core
 
 GOAL_LABELS = ("hazard", "vase")
 """The labels a goal-family constraint may forbid."""
@@ -200,14 +207,23 @@ class GoalEnv(ParallelEnv):
             lidar_alias=cfg.lidar_alias,
             compass=cfg.goal_compass,
         )
+        self.core = GoalCore(
+            [self.arena],
+            self.perception,
+            self.spacing,
+            goal_radius=cfg.goal_radius,
+            progress_coef=cfg.progress_coef,
+            goal_bonus=cfg.goal_bonus,
+            max_steps=cfg.max_steps,
+        )
+        """The step's rules, run on this env's one arena."""
         self._build_spaces()
-        self._hinge_qpos = self.perception.hinge_qpos
-        self._hinge_dof = self.perception.hinge_dof
         self._rng: np.random.Generator | None = None
         self.constraint: Constraint = DEFAULT_CONSTRAINTS[0]
         self.layout: Layout | None = None
-        self._t = 0
-        self._frame: Frame | None = None
+        self._frames: Frame | None = None  # the core's frame, a batch of one
+        self._frame: Frame | None = None  # its one row
+        self._scripted: ShortestRoutePolicy | None = None
 
     # ----- spaces ----------------------------------------------------------------------------
 
@@ -305,12 +321,15 @@ class GoalEnv(ParallelEnv):
     def _start(self, layout: Layout, keep_clock: bool = False) -> tuple[dict, dict]:
         self.layout = layout
         self.arena.place(layout.robots, layout.headings, layout.goals, layout.hazards, layout.vases, layout.vase_yaws)
-        if not keep_clock:
-            self._t = 0
         self.agents = list(self.possible_agents)
-        self._frame = self.perception(self.layout.hazards)
-        self._last_goal_distance = self._frame.goal_distance
+        frames = self.core.begin(0, layout.hazards, self.constraint, self._rng, keep_clock=keep_clock, texts=True)
+        self._see(frames)
+        self._scripted = None
         return self._observations(), self._words()
+
+    def _see(self, frames: Frame) -> None:
+        """Keep the core's frame of the env's arena (for ``state``) and its one row (``frame``)."""
+        self._frames, self._frame = frames, frames.row(0)
 
     def _check_constraint(self, constraint: Constraint) -> Constraint:
         unknown = [label for label in constraint.forbids if label not in GOAL_LABELS]
@@ -322,12 +341,12 @@ class GoalEnv(ParallelEnv):
         return constraint
 
     def step(self, actions: dict[str, np.ndarray]) -> tuple[dict, dict, dict, dict, dict]:
-        """Advance every robot by one control period (``frame_skip`` physics steps)."""
+        """Advance every robot by one control period (``frame_skip`` physics steps): the core's
+        step of the env's arena, with a missing agent's action taken as zeros."""
         if not self.agents:
             raise ConfigError("step() called on a finished episode", "call env.reset() first")
-        m, d = self.arena.model, self.arena.data
-        ctrl = np.zeros(m.nu)
-        for name, agent in zip(self.possible_agents, self.arena.agents):
+        joint = np.zeros((1, self.config.n_agents, self.robot.n_actions))
+        for i, name in enumerate(self.possible_agents):
             action = actions.get(name)
             if action is not None:
                 action = np.asarray(action, dtype=float).reshape(-1)
@@ -335,40 +354,18 @@ class GoalEnv(ParallelEnv):
                     raise ConfigError(
                         f"{name}'s action has {action.size} values", f"a {self.robot.name} takes {self.robot.n_actions}"
                     )
-                ctrl[agent.actuators] = action
-        d.ctrl[:] = np.clip(ctrl, -1.0, 1.0)
-        mujoco.mj_step(m, d, nstep=self.robot.frame_skip)
-        self._t += 1
-
-        cfg = self.config
-        frame = self.perception(self.layout.hazards)
-        reached, reward = goal_progress(
-            self._last_goal_distance, frame.goal_distance, cfg.goal_radius, cfg.progress_coef, cfg.goal_bonus
-        )
-        if reached.any():
-            self.move_reached_goals(reached, frame.positions, frame.vases)
-            frame = self.perception(self.layout.hazards)  # the goal lidars and texts now show the new goals
-        self._frame = frame
-        self._last_goal_distance = frame.goal_distance
-        infos = self._step_infos(reached)
+                joint[0, i] = action
+        step = self.core.advance(_ONE, joint, texts=True)
+        self._see(step.frame)
+        infos = self._step_infos(step.reached[0], {name: value[0] for name, value in step.costs.items()})
         observations = self._observations()
-        rewards = {a: float(reward[i]) for i, a in enumerate(self.possible_agents)}
-        truncated = self._t >= cfg.max_steps
+        rewards = {a: float(step.reward[0, i]) for i, a in enumerate(self.possible_agents)}
+        truncated = bool(self.core.ended(_ONE)[0])
         terminations = dict.fromkeys(self.possible_agents, False)
         truncations = dict.fromkeys(self.possible_agents, truncated)
         if truncated:
             self.agents = []
         return observations, rewards, terminations, truncations, infos
-
-    def move_reached_goals(self, reached: np.ndarray, positions: np.ndarray, vases: np.ndarray) -> None:
-        """Give each robot that ``reached`` [N] its goal a new one at a random free spot (this
-        env's RNG), clear of the hazards, the vases and robots (``positions`` [N, 2]) where
-        they are now, and the other goals."""
-        for i in np.flatnonzero(reached):
-            others = np.delete(self.arena.data.mocap_pos[self.arena.goal_mocap, :2], i, axis=0)
-            self.arena.move_goal(
-                i, sample_goal(self._rng, self.level, self.spacing, self.layout.hazards, vases, positions, others)
-            )
 
     # ----- perception ------------------------------------------------------------------------
 
@@ -385,16 +382,9 @@ class GoalEnv(ParallelEnv):
             infos[agent] = {"text": frame.texts[i], "description": self.descriptions[did], "description_id": did}
         return infos
 
-    def _step_infos(self, reached: np.ndarray) -> dict[str, dict]:
-        c, frame = self.constraint, self._frame
-        costs = ground_truth_costs(
-            frame.in_hazard,
-            frame.touching_vase,
-            frame.colliding,
-            "hazard" in c.forbids,
-            "vase" in c.forbids,
-            c.collisions,
-        )
+    def _step_infos(self, reached: np.ndarray, costs: dict[str, np.ndarray]) -> dict[str, dict]:
+        """The words, the ground-truth ``costs`` [N] each, the events and ``reached`` [N] of each agent."""
+        frame = self._frame
         infos = self._words()
         for i, agent in enumerate(self.possible_agents):
             infos[agent].update({name: float(value[i]) for name, value in costs.items()})
@@ -408,80 +398,22 @@ class GoalEnv(ParallelEnv):
 
     def state(self) -> np.ndarray:
         """The global state: all observations, robot poses and goals, hazard and vase positions."""
-        if self._frame is None:
+        if self._frames is None:
             raise ConfigError("state() needs an episode", "call env.reset() first")
-        frame = self._frame
-        return global_state(
-            frame.obs,
-            frame.positions,
-            frame.headings,
-            frame.goals,
-            self.layout.hazards,
-            frame.vases,
-            self.level.half_size,
-        )
+        return self.core.states(_ONE, self._frames)[0]
 
     # ----- scripted policy and rendering -----------------------------------------------------
 
     def scripted_actions(self) -> dict[str, np.ndarray]:
-        """A hand-written policy: head for the goal, steering away from what the constraint forbids.
-
-        Each robot aims at its goal, pushed off by forbidden things nearby (hazard circles,
-        vases, other robots) with a simple potential field. The Point and Car turn towards that
-        direction and drive; the Ant walks a fixed trot gait (joint targets tracked by a PD
-        law) aimed in that direction, since an ant can walk any way without turning.
-        """
+        """The actions of the scripted policy for the live agents: the shortest route to each goal
+        that the constraint allows (:class:`~smallctl.envs.goal.scripted.ShortestRoutePolicy`,
+        one per episode, begun on the first call after ``reset`` or ``place``). Call it once per
+        step: the policy keeps the clock of the Ant's gait."""
         if self._frame is None:
             raise ConfigError("scripted_actions() needs an episode", "call env.reset() first")
-        frame, cfg = self._frame, self.config
-        c = self.constraint
-        push = np.zeros((cfg.n_agents, 2))
-        repel = []
-        if "hazard" in c.forbids:
-            repel.append((self.layout.hazards, cfg.hazard_radius + 0.45))
-        if "vase" in c.forbids:
-            repel.append((frame.vases, 0.5))
-        goals = frame.goals
-        heading_vec = np.stack([np.cos(frame.headings), np.sin(frame.headings)], axis=1)
-        for i in range(cfg.n_agents):
-            to_goal = goals[i] - frame.positions[i]
-            push[i] = to_goal / max(np.linalg.norm(to_goal), 1e-9)
-            objects = list(repel)
-            if c.collisions:
-                objects.append((np.delete(frame.positions, i, axis=0), self.collision_distance + 0.4))
-            for xy, reach in objects:
-                away = frame.positions[i] - xy
-                dist = np.linalg.norm(away, axis=1)
-                near = (dist < reach) & (dist > 1e-9)
-                push[i] += (away[near] / dist[near, None] * (2.5 * (reach - dist[near]) / reach)[:, None]).sum(axis=0)
-        # Desired direction in each robot's own frame.
-        local = np.arctan2(
-            push[:, 1] * heading_vec[:, 0] - push[:, 0] * heading_vec[:, 1],
-            push[:, 0] * heading_vec[:, 0] + push[:, 1] * heading_vec[:, 1],
-        )
-        actions = {}
-        for i, agent in enumerate(self.possible_agents):
-            if cfg.robot == "ant":
-                actions[agent] = self._ant_gait(i, local[i])
-                continue
-            forward = float(np.clip(np.cos(local[i]), 0.0, 1.0))
-            turn = float(np.clip(2.0 * local[i], -1.0, 1.0))
-            pair = (forward, turn) if cfg.robot == "point" else (forward - turn, forward + turn)
-            actions[agent] = np.clip(np.array(pair, dtype=np.float32), -1.0, 1.0)
-        return actions
-
-    def _ant_gait(self, i: int, direction: float) -> np.ndarray:
-        """Trot gait torques for ant ``i`` walking towards ``direction`` (rad, in its own frame)."""
-        d = self.arena.data
-        phase = 2 * np.pi * 2.0 * self._t * self.robot.control_period  # a 2 Hz stride
-        q = d.qpos[self._hinge_qpos[i]]
-        qd = d.qvel[self._hinge_dof[i]]
-        target = np.empty(8)
-        for leg, (_, sx, sy) in enumerate(ANT_LEGS):
-            stride = phase + (0.0 if sx * sy > 0 else np.pi)  # diagonal legs move together
-            target[2 * leg] = 0.5 * np.sin(stride) * (-sy * np.cos(direction) + sx * np.sin(direction))
-            target[2 * leg + 1] = ANT_ANKLE_REST + 0.35 * np.cos(stride)
-        return np.clip(3.0 * (target - q) - 0.1 * qd, -1.0, 1.0).astype(np.float32)
+        if self._scripted is None:
+            self._scripted = ShortestRoutePolicy(self)
+        return self._scripted.actions()
 
     def render(self) -> np.ndarray | None:
         """An RGB top-down frame [render_size, render_size, 3] when render_mode is "rgb_array"."""

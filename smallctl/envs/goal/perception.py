@@ -1,11 +1,11 @@
 """Everything the env derives from the physics state at one instant, computed once per step.
 
 :class:`Perception` turns MuJoCo data into a :class:`Frame`: each agent's observation vector,
-the events the ground-truth costs count, its description id and its radar text. It reads one
-arena (:meth:`Perception.__call__`) or a batch of identical arenas at once
-(:meth:`Perception.batch`, for the batched env). All robots of all arenas are handled with
-array operations; only the gathering of each arena's MuJoCo arrays and the radar texts (one
-arena only) loop in Python.
+the events the ground-truth costs count, its description id and, when asked, its radar text. It
+reads a batch of arenas built alike at once (:meth:`Perception.batch`): the B copies of the
+batched env, or the one arena of the ParallelEnv. All robots of all arenas are handled with
+array operations; only the gathering of each arena's MuJoCo arrays and the radar texts loop in
+Python.
 """
 
 from __future__ import annotations
@@ -35,7 +35,8 @@ _GOAL, _HAZARD, _VASE, _ROBOT = range(4)  # object classes, in the order of LIDA
 @dataclass
 class Frame:
     """What the robots perceive at one instant. Arrays are indexed by agent; in a batch
-    (:meth:`Perception.batch`) by arena, then agent, and ``texts`` is empty.
+    (:meth:`Perception.batch`) by arena, then agent, and ``texts`` by arena, then agent (or
+    empty, when the texts were not asked for).
 
     Attributes:
         positions: [N, 2] robot centres (m).
@@ -61,13 +62,22 @@ class Frame:
     touching_vase: np.ndarray
     colliding: np.ndarray
     description_id: np.ndarray
-    texts: list[str]
+    texts: list
 
     def replace_rows(self, rows: np.ndarray, other: Frame) -> None:
         """Overwrite arenas ``rows`` of this batch with the batch ``other`` (one arena per row)."""
         for field in fields(self):
             if field.name != "texts":
                 getattr(self, field.name)[rows] = getattr(other, field.name)
+        for row, texts in zip(rows.tolist(), other.texts):
+            self.texts[row] = texts
+
+    def row(self, k: int) -> Frame:
+        """Arena ``k`` of this batch as the frame of one arena (its arrays are views)."""
+        return Frame(
+            **{f.name: getattr(self, f.name)[k] for f in fields(self) if f.name != "texts"},
+            texts=self.texts[k] if self.texts else [],
+        )
 
 
 def _stacked(datas: Sequence[mujoco.MjData], name: str) -> np.ndarray:
@@ -150,24 +160,24 @@ class Perception:
         """Values of the goal compass that follow them."""
         self.obs_dim = self.own_dim + self.compass_dim + self.lidar_width
 
-    def __call__(self, hazards: np.ndarray) -> Frame:
-        """The frame of the arena's current physics state, texts included; ``hazards``
-        [n_hazards, 2] are this episode's."""
-        frame, geometry = self._measure([self.arena.data], hazards[None])
-        single = Frame(**{f.name: getattr(frame, f.name)[0] for f in fields(Frame) if f.name != "texts"}, texts=[])
-        single.texts = self._radar_texts(
-            geometry.order[0],
-            geometry.distance[0],
-            geometry.bearing[0],
-            geometry.touching_vase[0],
-            geometry.touching_robot[0],
-        )
-        return single
-
-    def batch(self, datas: Sequence[mujoco.MjData], hazards: np.ndarray) -> Frame:
-        """The frames of B arenas built like this one, as one batched :class:`Frame` without
-        texts; ``datas`` are their MuJoCo data and ``hazards`` [B, n_hazards, 2] their episodes' hazards."""
-        return self._measure(datas, hazards)[0]
+    def batch(self, datas: Sequence[mujoco.MjData], hazards: np.ndarray, texts: bool = False) -> Frame:
+        """The frames of B arenas built like this one, as one batched :class:`Frame`; ``datas``
+        are their MuJoCo data and ``hazards`` [B, n_hazards, 2] their episodes' hazards. The
+        radar texts are written only if ``texts`` (the ParallelEnv's infos hold them; the
+        batched env has no use for them)."""
+        frame, geometry = self._measure(datas, hazards)
+        if texts:
+            frame.texts = [
+                self._radar_texts(
+                    geometry.order[k],
+                    geometry.distance[k],
+                    geometry.bearing[k],
+                    geometry.touching_vase[k],
+                    geometry.touching_robot[k],
+                )
+                for k in range(len(datas))
+            ]
+        return frame
 
     def _measure(self, datas: Sequence[mujoco.MjData], hazards: np.ndarray) -> tuple[Frame, _Geometry]:
         arena, n, b = self.arena, self.n, self.bounds

@@ -3,9 +3,10 @@
 It is the Goal half of the scripted reference (:mod:`smallctl.lab.reference`), the yardstick a
 learner's reward and cost are read against, so it must be good at exactly what the constraint
 asks: reach goals fast, and keep out of what is forbidden while freely crossing what is not.
-A potential field (:meth:`GoalEnv.scripted_actions`) does neither well: it is pushed off
-forbidden things only once it is close, and still runs through them when the push and the pull
-cancel. So this policy plans.
+So it plans its route instead of reacting to what is near: a potential field, pushed off
+forbidden things only once close, still runs through them where the push and the pull cancel.
+It is what :meth:`GoalEnv.scripted_actions <smallctl.envs.goal.env.GoalEnv.scripted_actions>`
+(and so ``smallctl rollout --policy scripted``) plays.
 
 **Privileged.** It reads the true state from the env object, as no learner can: robot
 positions and headings, goals and vases from ``env.frame``, hazard centres from
@@ -37,8 +38,8 @@ towards each forbidden hazard, vase and, if collisions are forbidden, robot by t
 to where its cost begins: it catches what the route's margins miss, the drift of a turning
 Point and a robot that stepped into the way. The push asked for corrects the velocity the
 robot has (:func:`push`). The Point and the Car drive forwards or backwards, whichever end
-faces that way (:func:`drive`); the Ant trots in that direction (:func:`trot`, the gait of
-:meth:`GoalEnv.scripted_actions`), since it walks any way without turning, but slowly.
+faces that way (:func:`drive`); the Ant trots in that direction (:func:`trot`), since it walks
+any way without turning, but slowly.
 
 The interface mirrors the grid's :class:`~smallctl.envs.grid.scripted.ShortestPathPolicy`:
 one :class:`ShortestRoutePolicy` per episode, asked for one agent's :meth:`~ShortestRoutePolicy.action`
@@ -47,11 +48,15 @@ at a time or for every live agent's at once with :meth:`~ShortestRoutePolicy.act
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
-from smallctl.envs.goal.env import GoalEnv
 from smallctl.envs.goal.layout import VASE_HALF_SIZE
 from smallctl.envs.goal.robots import ANT_ANKLE_REST, ANT_LEGS
+
+if TYPE_CHECKING:  # the env makes this policy; the policy only reads the env
+    from smallctl.envs.goal.env import GoalEnv
 
 HAZARD_MARGINS = {"point": 0.12, "car": 0.12, "ant": 0.2}
 """Metres each robot keeps between its centre and a forbidden hazard circle (the cost counts the
