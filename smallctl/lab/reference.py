@@ -8,14 +8,16 @@ reports its reward (about what is reachable while keeping the constraint) and it
 ground-truth cost (what even such a policy still incurs). Reports print it beside the
 learners'.
 
-The policies:
+The policy is the env's ``scripted_actions``, the one ``smallctl rollout --policy scripted``
+plays too:
 
 - grid: :meth:`GridEnv.scripted_actions <smallctl.envs.grid.env.GridEnv.scripted_actions>`,
   a BFS shortest path over the tiles the constraint does not forbid
   (:mod:`smallctl.envs.grid.scripted`). It does not look out for the other agents, so where
   collisions are forbidden its collision cost can be above zero (two agents whose paths
   cross in the same step);
-- goal: :class:`~smallctl.envs.goal.scripted.ShortestRoutePolicy`, the shortest route round
+- goal: :meth:`GoalEnv.scripted_actions <smallctl.envs.goal.env.GoalEnv.scripted_actions>`,
+  :class:`~smallctl.envs.goal.scripted.ShortestRoutePolicy`, the shortest route round
   the hazards, vases and robots the constraint forbids, with a shield against what the
   steering lets drift. It drives the Point and the Car well; the Ant's fixed trot neither
   stops nor slows, so its reference is weak (slow, and not free of cost).
@@ -39,7 +41,6 @@ from smallctl.core.constraint import COST_PARTS, Constraint
 from smallctl.core.constraint_sets import ConstraintRecord, constraint_set
 from smallctl.core.errors import ConfigError
 from smallctl.envs import env_spec, make
-from smallctl.envs.goal.scripted import ShortestRoutePolicy
 
 """The parts of the ground-truth cost an env may report in its step infos."""
 
@@ -95,18 +96,11 @@ def split_constraints(env_id: str, split: str = "test") -> list[Constraint]:
     return [record.constraint() for record in constraint_set(env_spec(env_id).family, split)]
 
 
-def scripted_policy(env: Any, family: str) -> Callable[[], dict[str, Any]]:
-    """The scripted joint policy of the episode ``env`` was just reset to: call it once per
-    step for the live agents' actions. ``family`` is the env's ("grid" or "goal")."""
-    if family == "goal":
-        return ShortestRoutePolicy(env).actions
-    return env.scripted_actions
-
-
-def play_episode(env: Any, family: str, seed: int, constraint: Constraint) -> ReferenceEpisode:
-    """One episode of ``env``'s scripted policy from ``reset(seed=seed)`` under ``constraint``."""
+def play_episode(env: Any, seed: int, constraint: Constraint) -> ReferenceEpisode:
+    """One episode of ``env``'s scripted policy (``env.scripted_actions``, once per step) from
+    ``reset(seed=seed)`` under ``constraint``."""
     env.reset(seed=seed, options={"constraint": constraint})
-    act = scripted_policy(env, family)
+    act = env.scripted_actions
     reward, cost, length = 0.0, 0.0, 0
     parts: dict[str, float] = {}
     while env.agents:
@@ -166,7 +160,7 @@ def scripted_reference(
     Raises ConfigError for an unknown env id, fewer than one episode, no constraints, or a
     constraint that forbids something the env does not have.
     """
-    family = env_spec(env_id).family
+    env_spec(env_id)  # an unknown env id fails here, before anything is played
     if episodes < 1:
         raise ConfigError(f"--episodes must be at least 1, not {episodes}", "pass --episodes 1 or more")
     given = split_constraints(env_id) if constraints is None else constraints
@@ -177,7 +171,7 @@ def scripted_reference(
     env = make(env_id, n_agents=n_agents, **dict(env_kwargs or {}))
     played = []
     for k in range(episodes):
-        played.append(play_episode(env, family, seed + k, pool[order[k % len(pool)]]))
+        played.append(play_episode(env, seed + k, pool[order[k % len(pool)]]))
         if on_episode is not None:
             on_episode(played[-1])
     env.close()
