@@ -8,12 +8,15 @@ from dataclasses import fields
 import numpy as np
 import pytest
 
+from smallctl.core.constraint import COST_PARTS
 from smallctl.core.errors import ConfigError
 from smallctl.envs.batch_api import BatchStep
 from smallctl.envs.grid.batched import BatchedGridEnv
 from smallctl.envs.grid.constraints import DEFAULT_CONSTRAINTS
 from smallctl.envs.grid.env import GridEnv
 from smallctl.envs.grid.layouts import Layout
+from smallctl.envs.grid.rules import COSTS
+from smallctl.envs.registry import env_spec
 
 POOL = (
     *DEFAULT_CONSTRAINTS,
@@ -206,3 +209,12 @@ def test_state_dict_refuses_an_env_of_another_shape() -> None:
         BatchedGridEnv(num_envs=4, constraints=POOL, layout="onepath").load_state_dict(env.state_dict())
     with pytest.raises(ConfigError, match="not a BatchedGridEnv's"):
         env.load_state_dict({"rng": None})
+
+
+def test_the_grid_charges_the_cost_parts_its_spec_declares() -> None:
+    assert set(COSTS) <= set(COST_PARTS) and env_spec("grid-onepath").cost_parts == COSTS
+    env = BatchedGridEnv(num_envs=2, constraints=POOL)
+    env.reset(seed=0)
+    step = env.step(np.zeros((2, 2), dtype=np.int64))
+    for part in set(COST_PARTS) - set(COSTS):
+        assert not getattr(step, part).any()

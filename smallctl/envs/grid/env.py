@@ -54,35 +54,12 @@ from smallctl.envs.grid import world
 from smallctl.envs.grid.constraints import default_constraint
 from smallctl.envs.grid.layouts import Layout, LayoutSource, RouteFigures, constraint_rng, layout_rng, layout_source
 from smallctl.envs.grid.render import render_grid
+from smallctl.envs.grid.rules import DEFAULT_MAX_STEPS, check_max_steps, check_seed, forbidden_tiles
 from smallctl.envs.grid.scripted import ShortestPathPolicy
 
-DEFAULT_MAX_STEPS = 300
 _AGENT = float(world.AGENT_OBJECT)
 
-
-def forbidden_tiles(constraint: Constraint) -> np.ndarray:
-    """bool [n tile codes]: the tiles ``constraint`` forbids; unknown types are an error."""
-    unknown = sorted(set(constraint.forbids) - set(world.HAZARD_TYPES))
-    if unknown:
-        raise ConfigError(
-            f"constraint {constraint.id or constraint.text!r} forbids {unknown}, which are not grid tiles",
-            f"grid constraints may forbid only {', '.join(world.HAZARD_TYPES)}",
-        )
-    return np.array([name in constraint.forbids for name in world.TILE_NAMES])
-
-
-def check_max_steps(max_steps: Any) -> int:
-    """``max_steps`` as a positive int, or a one-line ConfigError."""
-    if isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer)) or max_steps < 1:
-        raise ConfigError(f"max_steps must be a positive integer, not {max_steps!r}", "pass e.g. max_steps=300")
-    return int(max_steps)
-
-
-def check_seed(seed: Any) -> int:
-    """A reset seed as a non-negative int, or a one-line ConfigError."""
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ConfigError(f"a reset seed must be a non-negative integer, not {seed!r}", "pass e.g. seed=0")
-    return int(seed)
+__all__ = ["DEFAULT_MAX_STEPS", "GridEnv", "check_max_steps", "check_seed", "forbidden_tiles"]
 
 
 class GridEnv(ParallelEnv):
