@@ -164,15 +164,18 @@ class GoalCore:
         frame = self.perception.batch(datas, hazards, texts=texts)
         reached = frame.goal_distance < self.goal_radius
         reward = self.progress_coef * (self.last_distance[rows] - frame.goal_distance) + self.goal_bonus * reached
-        moved = np.flatnonzero(reached.any(axis=1))
-        first_row = range(len(self.arenas))[rows].start
-        for k in moved.tolist():
-            self._move_reached_goals(first_row + k, reached[k], frame.positions[k], frame.vases[k])
-        if moved.size:  # the goal lidars and texts now show the new goals
+        if reached.any():
+            moved = np.flatnonzero(reached.any(axis=1))
+            first_row = range(len(self.arenas))[rows].start
+            for k in moved.tolist():
+                self._move_reached_goals(first_row + k, reached[k], frame.positions[k], frame.vases[k])
+            # The goal lidars and texts now show the new goals.
             frame.replace_rows(moved, self.perception.batch([datas[k] for k in moved.tolist()], hazards[moved], texts))
         self.last_distance[rows] = frame.goal_distance
         events, forbidden = cost_events(frame), self.forbidden[rows]
-        costs = {part: (events[part] & forbidden[:, k, None]).astype(float) for k, part in enumerate(COST_PARTS)}
+        costs = {
+            part: np.multiply(events[part], forbidden[:, k, None], dtype=float) for k, part in enumerate(COST_PARTS)
+        }
         costs["cost"] = sum(costs.values())
         return Advance(frame=frame, reached=reached, reward=reward, costs=costs)
 

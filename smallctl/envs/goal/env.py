@@ -357,9 +357,11 @@ class GoalEnv(ParallelEnv):
                 joint[0, i] = action
         step = self.core.advance(_ONE, joint, texts=True)
         self._see(step.frame)
-        infos = self._step_infos(step.reached[0], {name: value[0] for name, value in step.costs.items()})
+        infos = self._step_infos(
+            step.reached[0].tolist(), {name: value[0].tolist() for name, value in step.costs.items()}
+        )
         observations = self._observations()
-        rewards = {a: float(step.reward[0, i]) for i, a in enumerate(self.possible_agents)}
+        rewards = dict(zip(self.possible_agents, step.reward[0].tolist()))
         truncated = bool(self.core.ended(_ONE)[0])
         terminations = dict.fromkeys(self.possible_agents, False)
         truncations = dict.fromkeys(self.possible_agents, truncated)
@@ -382,18 +384,15 @@ class GoalEnv(ParallelEnv):
             infos[agent] = {"text": frame.texts[i], "description": self.descriptions[did], "description_id": did}
         return infos
 
-    def _step_infos(self, reached: np.ndarray, costs: dict[str, np.ndarray]) -> dict[str, dict]:
-        """The words, the ground-truth ``costs`` [N] each, the events and ``reached`` [N] of each agent."""
+    def _step_infos(self, reached: list[bool], costs: dict[str, list[float]]) -> dict[str, dict]:
+        """The words, the ground-truth ``costs`` (a value per agent each), the events and
+        ``reached`` of each agent."""
         frame = self._frame
         infos = self._words()
-        for i, agent in enumerate(self.possible_agents):
-            infos[agent].update({name: float(value[i]) for name, value in costs.items()})
-            infos[agent].update(
-                in_hazard=bool(frame.in_hazard[i]),
-                touching_vase=bool(frame.touching_vase[i]),
-                colliding=bool(frame.colliding[i]),
-                goal_reached=bool(reached[i]),
-            )
+        events = zip(frame.in_hazard.tolist(), frame.touching_vase.tolist(), frame.colliding.tolist(), reached)
+        for i, (agent, (hazard, vase, collision, goal)) in enumerate(zip(self.possible_agents, events)):
+            infos[agent].update({name: value[i] for name, value in costs.items()})
+            infos[agent].update(in_hazard=hazard, touching_vase=vase, colliding=collision, goal_reached=goal)
         return infos
 
     def state(self) -> np.ndarray:

@@ -66,18 +66,17 @@ class Frame:
 
     def replace_rows(self, rows: np.ndarray, other: Frame) -> None:
         """Overwrite arenas ``rows`` of this batch with the batch ``other`` (one arena per row)."""
-        for field in fields(self):
-            if field.name != "texts":
-                getattr(self, field.name)[rows] = getattr(other, field.name)
+        for name in _ARRAYS:
+            getattr(self, name)[rows] = getattr(other, name)
         for row, texts in zip(rows.tolist(), other.texts):
             self.texts[row] = texts
 
     def row(self, k: int) -> Frame:
         """Arena ``k`` of this batch as the frame of one arena (its arrays are views)."""
-        return Frame(
-            **{f.name: getattr(self, f.name)[k] for f in fields(self) if f.name != "texts"},
-            texts=self.texts[k] if self.texts else [],
-        )
+        return Frame(**{name: getattr(self, name)[k] for name in _ARRAYS}, texts=self.texts[k] if self.texts else [])
+
+
+_ARRAYS = tuple(f.name for f in fields(Frame) if f.name != "texts")  # the fields of a Frame indexed by arena
 
 
 def _stacked(datas: Sequence[mujoco.MjData], name: str) -> np.ndarray:
