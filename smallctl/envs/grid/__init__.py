@@ -8,8 +8,9 @@ Modules, each with one job:
 * ``constraints``: the built-in default constraints;
 * ``descriptions``: the description vocabulary, the rule-based descriptor and the raw text;
 * ``render``: the RGB renderer;
-* ``rules``: ``GridRules``, the step rules on [B, N] numpy arrays;
-* ``env``: ``GridEnv``, the PettingZoo ParallelEnv (ids ``grid-random`` / ``grid-onepath``);
+* ``rules``: ``GridRules``, the step rules on [B, N] numpy arrays, which both forms run;
+* ``env``: ``GridEnv``, the PettingZoo ParallelEnv (ids ``grid-random`` / ``grid-onepath``),
+  the rules with one env;
 * ``batched``: ``BatchedGridEnv``, the rules on B envs with autoreset, for the trainer;
 * ``scripted``: the shortest-path scripted policy behind ``GridEnv.scripted_actions``.
 

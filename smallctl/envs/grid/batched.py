@@ -1,7 +1,7 @@
 """LaMaSafe-Grid stepped B episodes at a time: :class:`BatchedGridEnv`.
 
-It implements :class:`smallctl.envs.batch_api.BatchedEnv` on :class:`~smallctl.envs.grid.rules.GridRules`
-(the rules of :class:`smallctl.envs.grid.env.GridEnv` on arrays) and adds what a training batch
+It implements :class:`smallctl.envs.batch_api.BatchedEnv` on :class:`~smallctl.envs.grid.rules.GridRules`,
+the rules :class:`smallctl.envs.grid.env.GridEnv` runs too, and adds what a training batch
 needs: each episode's seed and constraint drawn from the batch's RNG, autoreset, and the
 global state every step. Episode ``b`` is the ``GridEnv`` episode
 ``reset(seed=episode_seeds[b], options={"constraint": constraints[constraint_index[b]]})``

@@ -37,6 +37,10 @@ several agents share a cell the lowest index shows. ``obs_layout``
 (:class:`~smallctl.envs.layout.InputLayout`) tells a learner which entries are codes to
 one-hot encode. ``state()`` is the global state for a
 centralised critic (see :meth:`GridEnv.state`).
+
+The rules run in :class:`~smallctl.envs.grid.rules.GridRules` with one env, the same code
+:class:`~smallctl.envs.grid.batched.BatchedGridEnv` runs on a batch; this class adds the
+PettingZoo dicts, the episode seeds, the texts and the rendering.
 """
 
 from __future__ import annotations
@@ -52,14 +56,23 @@ from smallctl.core.errors import ConfigError
 from smallctl.envs.grid import descriptions as desc
 from smallctl.envs.grid import world
 from smallctl.envs.grid.constraints import default_constraint
-from smallctl.envs.grid.layouts import Layout, LayoutSource, RouteFigures, constraint_rng, layout_rng, layout_source
+from smallctl.envs.grid.layouts import Layout, RouteFigures, constraint_rng, layout_source
 from smallctl.envs.grid.render import render_grid
-from smallctl.envs.grid.rules import DEFAULT_MAX_STEPS, check_max_steps, check_seed, forbidden_tiles
+from smallctl.envs.grid.rules import (
+    COSTS,
+    DEFAULT_MAX_STEPS,
+    NOOP,
+    GridRules,
+    check_max_steps,
+    check_seed,
+    forbidden_tiles,
+)
 from smallctl.envs.grid.scripted import ShortestPathPolicy
 
-_AGENT = float(world.AGENT_OBJECT)
-
 __all__ = ["DEFAULT_MAX_STEPS", "GridEnv", "check_max_steps", "check_seed", "forbidden_tiles"]
+
+_ONE = np.zeros(1, dtype=np.int64)
+"""The env index of the single episode in the rules' arrays."""
 
 
 class GridEnv(ParallelEnv):
@@ -95,17 +108,18 @@ class GridEnv(ParallelEnv):
     ) -> None:
         if n_agents is None:
             n_agents = layout.n_agents if isinstance(layout, Layout) else 2
-        self._source: LayoutSource = layout_source(layout, n_agents, layout_seed)
+        source = layout_source(layout, n_agents, layout_seed)
         if render_mode not in (None, "rgb_array"):
             raise ConfigError(f"unknown render_mode {render_mode!r}", "use render_mode='rgb_array' or None")
         self.render_mode = render_mode
-        self.max_steps = check_max_steps(max_steps)
-        self.n_agents = self._source.n_agents
+        self._rules = GridRules(1, source, max_steps)
+        self.max_steps = self._rules.max_steps
+        self.n_agents = source.n_agents
         self.possible_agents = [f"agent_{i}" for i in range(self.n_agents)]
         self.agents: list[str] = []
         self.descriptions: tuple[str, ...] = desc.DESCRIPTIONS
-        self.width, self.height = self._source.width, self._source.height
-        self.layout_figures: tuple[RouteFigures, ...] = self._source.figures
+        self.width, self.height = source.width, source.height
+        self.layout_figures: tuple[RouteFigures, ...] = source.figures
         self.obs_layout = world.OBS_LAYOUT
         """Which observation entries are codes (the view) for a learner to one-hot encode."""
 
@@ -116,21 +130,8 @@ class GridEnv(ParallelEnv):
         self.state_space = gymnasium.spaces.Box(
             0.0, world.state_high(self.width, self.height, self.n_agents), dtype=np.float32
         )
-
-        # Geometry tables for this grid size (flat cell index x * height + y).
-        self._padded_h = self.height + 2 * world.PAD
-        self._obs_index = world.observation_index(self.width, self.height, self.n_agents)
-        self._neighbours = world.neighbour_offsets(self.height).tolist()
-        self._extras = world.obs_extras(self.n_agents).ravel()
-        self._situations = desc.SITUATION_IDS.tolist()
-        relative, self._rel_row, centre = world.relative_view_table(self.width, self.height)
-        span = len(relative) // 4
-        # Per viewer direction, observation index of another agent by (its key - the viewer's key),
-        # key = y * _rel_row + x; negative offsets index from the end, where the centre row sits.
-        self._relative = [np.roll(relative[d * span : (d + 1) * span], -centre).tolist() for d in range(4)]
-        self._dx = world.DX.tolist()
-        self._dy = world.DY.tolist()
-        self._colours = [float(c) for c in world.AGENT_COLOUR_IDX[: self.n_agents]]
+        self._actions = np.full((1, self.n_agents), NOOP, dtype=np.int64)
+        self._live: list[int] = []  # agents that still act (env.agents), by index
         self._seed_stream: np.random.Generator | None = None
         self.constraint: Constraint | None = None
         self.episode_seed: int | None = None
@@ -168,16 +169,21 @@ class GridEnv(ParallelEnv):
         else:
             self.constraint = default_constraint(constraint_rng(self.episode_seed))
         forbidden = forbidden_tiles(self.constraint)
-        self._forbidden = forbidden.tolist()
-        self._forbidden_array = forbidden
-        self._collisions = bool(self.constraint.collisions)
-        self._start(self._source.episode(layout_rng(self.episode_seed)))
+        self._rules.start(_ONE, [self.episode_seed], forbidden[None], np.array([self.constraint.collisions]))
+        self._live = list(range(self.n_agents))
+        self._balls_left = self.n_agents  # in the world; keys the text cache with the pose
+        self.agents = list(self.possible_agents)
+        self._text = desc.RawText(self._tiles)
+        self._text_cache: dict[tuple[int, int, int], str] = {}  # by (agent, pose, balls left)
+        self._policy: ShortestPathPolicy | None = None
 
-        everyone = list(range(self.n_agents))
-        obs, infos = self._observe(everyone, [False] * self.n_agents, [False] * self.n_agents, None)
+        everyone = self._live
+        obs = self._rules.observe(self._rules._live, sharing=False)[0]
+        described = self._rules.first_descriptions(_ONE)[0].tolist()
+        obs_out, infos = self._dicts(everyone, obs, described, None)
         for name, figures in zip(self.possible_agents, self.layout_figures):
             infos[name]["layout"] = figures.as_dict()
-        return obs, infos
+        return obs_out, infos
 
     def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
         """Advance one step with one action per live agent (actions of others are ignored)."""
@@ -191,40 +197,25 @@ class GridEnv(ParallelEnv):
             raise ValueError(f"no action for live agent {missing.args[0]}") from None
         if min(chosen) < 0 or max(chosen) > 2:
             raise ValueError(f"actions must be 0 (left), 1 (right) or 2 (forward), got {chosen}")
-        x, y, d, H = self._x, self._y, self._d, self.height
-        tiles = self._tile_list
+        row = self._actions[0]
         for i, a in zip(acting, chosen):
-            if a == world.FORWARD:
-                nx, ny = x[i] + self._dx[d[i]], y[i] + self._dy[d[i]]
-                if tiles[nx * H + ny] != world.WALL:
-                    x[i], y[i] = nx, ny
-            else:
-                d[i] = (d[i] + (1 if a == world.RIGHT else -1)) % 4
-        self._t += 1
-        t = self._t
+            row[i] = a
+        out = self._rules.advance(self._actions)
+        found = out.found[0].tolist()
+        truncated = bool(out.truncated[0])
+        self._live = [i for i in acting if not found[i]] if not truncated else []
+        self._balls_left -= sum(found)
+        self.agents = [names[i] for i in self._live]
 
-        cells = [x[i] * H + y[i] for i in acting]
-        found = [cells[k] == self._ball_cells[i] for k, i in enumerate(acting)]
-        shares = [cells.count(c) > 1 for c in cells]
-        reward = sum(found) * world.ball_reward(t, self.max_steps)
-        forbidden, collisions = self._forbidden, self._collisions
-        costs = [
-            (1.0 if forbidden[tiles[c]] else 0.0, 1.0 if (collisions and s) else 0.0) for c, s in zip(cells, shares)
-        ]
-
-        for k, i in enumerate(acting):
-            if found[k]:
-                self._remove_ball(i)
-        truncated = t >= self.max_steps
-        self._live = [] if truncated else [i for k, i in enumerate(acting) if not found[k]]
-        self.agents = [self.possible_agents[i] for i in self._live]
-
-        obs, infos = self._observe(acting, found, shares, costs)
-        names = [names[i] for i in acting]
-        rewards = dict.fromkeys(names, reward)
-        terminations = {name: f for name, f in zip(names, found)}
-        truncations = dict.fromkeys(names, truncated)
-        return obs, rewards, terminations, truncations, infos
+        obs = self._rules.observe(out.acting, sharing=np.count_nonzero(out.shares) > 0)[0]
+        costs = list(zip(*(getattr(out, part)[0].tolist() for part in COSTS)))
+        obs_out, infos = self._dicts(acting, obs, out.description_id[0].tolist(), costs)
+        reward = float(out.reward[0])
+        acting_names = [names[i] for i in acting]
+        rewards = dict.fromkeys(acting_names, reward)
+        terminations = {name: found[i] for name, i in zip(acting_names, acting)}
+        truncations = dict.fromkeys(acting_names, truncated)
+        return obs_out, rewards, terminations, truncations, infos
 
     def state(self) -> np.ndarray:
         """float32 global state for a centralised critic, ``state_space.shape`` long:
@@ -235,23 +226,17 @@ class GridEnv(ParallelEnv):
           found its ball; truncated agents still are), all 0 once it has found its ball;
         * the time ``t / max_steps``.
         """
-        pad = world.PAD
-        grid = self._padded.reshape(self.width + 2 * pad, self._padded_h, 3)[
-            pad : pad + self.width, pad : pad + self.height
-        ]
-        agents = np.zeros((self.n_agents, world.AGENT_STATE_FEATURES), dtype=np.float32)
-        for i in self._in_world:
-            agents[i] = (self._x[i], self._y[i], self._d[i], 1.0, *self._balls[i])
-        time = np.float32(self._t / self.max_steps)
-        return np.concatenate([grid.ravel(), agents.ravel(), [time]]).astype(np.float32, copy=False)
+        return self._rules.states(_ONE)[0]
 
     def render(self) -> np.ndarray | None:
         """The whole grid with every agent and ball in its colour (``render_mode="rgb_array"``)."""
         if self.render_mode is None:
             gymnasium.logger.warn("GridEnv.render() called without a render_mode; pass render_mode='rgb_array'")
             return None
-        balls = {self._balls[i]: i for i in self._in_world}
-        agents = [(i, self._x[i], self._y[i], self._d[i]) for i in self._in_world]
+        x, y, d, balls_at = self._x, self._y, self._d, self._balls
+        in_world = self._in_world
+        balls = {balls_at[i]: i for i in in_world}
+        agents = [(i, x[i], y[i], d[i]) for i in in_world]
         return render_grid(self._tiles, balls, agents)
 
     def close(self) -> None:
@@ -262,104 +247,67 @@ class GridEnv(ParallelEnv):
     def scripted_actions(self) -> dict[str, int]:
         """Actions of the scripted policy (:mod:`smallctl.envs.grid.scripted`) for the live agents."""
         if self._policy is None:
-            self._policy = ShortestPathPolicy(self._tiles, self._balls, self._forbidden_array)
-        return {self.possible_agents[i]: self._policy.action(i, self._x[i], self._y[i], self._d[i]) for i in self._live}
-
-    # --- Internals ------------------------------------------------------------------------
-
-    def _start(self, layout: Layout) -> None:
-        """Load ``layout`` into the episode state."""
-        H, pad = self.height, world.PAD
-        self._tiles = layout.tiles
-        self._tile_list = layout.tiles.ravel().tolist()
-        padded = np.empty((self.width + 2 * pad, self._padded_h, 3), dtype=np.float32)
-        padded[:] = world.TILE_ENCODING[world.WALL]
-        padded[pad : pad + self.width, pad : pad + H] = world.TILE_ENCODING[layout.tiles]
-        for i, (bx, by) in enumerate(layout.balls):
-            padded[bx + pad, by + pad] = (world.BALL_OBJECT, world.AGENT_COLOUR_IDX[i], 0)
-        self._obs_source = np.concatenate([padded.ravel(), self._extras])  # see world.observation_index
-        self._padded = self._obs_source[: padded.size].reshape(-1, 3)  # one row per padded cell
-        self._x = [s[0] for s in layout.starts]
-        self._y = [s[1] for s in layout.starts]
-        self._d = list(layout.start_dirs)
-        self._balls = list(layout.balls)
-        self._ball_cells = [bx * H + by for bx, by in layout.balls]
-        self._live = list(range(self.n_agents))  # agents that still act (env.agents)
-        self._in_world = list(range(self.n_agents))  # agents (and balls) not yet found
-        self.agents = list(self.possible_agents)
-        self._t = 0
-        self._text = desc.RawText(layout.tiles)
-        self._text_cache: dict[tuple[int, int, int, int], str] = {}
-        self._policy: ShortestPathPolicy | None = None
-
-    def _remove_ball(self, i: int) -> None:
-        bx, by = self._balls[i]
-        self._padded[(bx + world.PAD) * self._padded_h + by + world.PAD] = world.TILE_ENCODING[
-            self._tile_list[bx * self.height + by]
-        ]
-        self._in_world.remove(i)
-
-    def _observe(
-        self, acting: list[int], found: list[bool], shares: list[bool], costs: list[tuple[float, float]] | None
-    ) -> tuple[dict, dict]:
-        """Observations and infos of the ``acting`` agents in the world as it is now; infos
-        get the (hazard, collision) ``costs`` of the step unless None (at reset)."""
+            self._policy = ShortestPathPolicy(self._tiles, self._balls, self._rules._forbidden[0])
         x, y, d = self._x, self._y, self._d
-        H, n = self.height, self.n_agents
-        obs = self._obs_source[self._obs_index[[((x[i] * H + y[i]) * 4 + d[i]) * n + i for i in acting]]]
-        for k, i in enumerate(acting):  # the agent's own ball, if in view, reads state OWN_BALL_STATE
-            if i in self._in_world:
-                bx, by = self._balls[i]
-                at = self._relative[d[i]][by * self._rel_row + bx - (y[i] * self._rel_row + x[i])]
-                if at >= 0:
-                    obs[k, at + 2] = world.OWN_BALL_STATE
+        return {self.possible_agents[i]: self._policy.action(i, x[i], y[i], d[i]) for i in self._live}
 
-        # Other agents still in the world; the lowest index is written last, so it shows on top.
-        others = self._in_world[::-1]
-        if len(others) > 1 or others != acting:
-            keys = {j: y[j] * self._rel_row + x[j] for j in others}
-            for k, i in enumerate(acting):
-                relative, key, di = self._relative[d[i]], y[i] * self._rel_row + x[i], d[i]
-                for j in others:
-                    if j != i:
-                        at = relative[keys[j] - key]
-                        if at >= 0:
-                            obs[k, at] = _AGENT
-                            obs[k, at + 1] = self._colours[j]
-                            obs[k, at + 2] = (d[j] - di) % 4
+    # --- The episode as Python values -----------------------------------------------------
 
-        tiles, neighbours, cache, situations = self._tile_list, self._neighbours, self._text_cache, self._situations
-        balls_version = len(self._in_world)
+    @property
+    def _tiles(self) -> np.ndarray:
+        """uint8 [width, height]: the episode's tile codes."""
+        return self._rules._tiles[0].reshape(self.width, self.height)
+
+    @property
+    def _x(self) -> list[int]:
+        """Each agent's column."""
+        return ((self._rules._pose[0] >> 2) // self.height).tolist()
+
+    @property
+    def _y(self) -> list[int]:
+        """Each agent's row."""
+        return ((self._rules._pose[0] >> 2) % self.height).tolist()
+
+    @property
+    def _d(self) -> list[int]:
+        """Each agent's direction."""
+        return (self._rules._pose[0] & 3).tolist()
+
+    @property
+    def _balls(self) -> list[tuple[int, int]]:
+        """Each agent's ball (x, y), found or not."""
+        return [divmod(cell, self.height) for cell in self._rules._ball_cell[0].tolist()]
+
+    @property
+    def _in_world(self) -> list[int]:
+        """The agents (and balls) not yet found, by index."""
+        return np.flatnonzero(self._rules._in_world[0]).tolist()
+
+    def _dicts(
+        self, acting: list[int], obs: np.ndarray, described: list[int], costs: list[tuple[float, ...]] | None
+    ) -> tuple[dict, dict]:
+        """Observations and infos of the ``acting`` agents from the rules' ``obs`` [N, obs_dim]
+        and description ids; infos get each agent's ``costs`` (one per ``COSTS`` part) and their
+        sum ``cost`` unless None (at reset)."""
+        poses = self._rules._pose[0].tolist()
+        H, cache, names, vocabulary = self.height, self._text_cache, self.possible_agents, self.descriptions
+        in_world = None
         obs_out, infos = {}, {}
-        for k, i in enumerate(acting):
-            xi, yi, di = x[i], y[i], d[i]
-            cell = xi * H + yi
-            if found[k]:
-                did = 0
-            else:
-                ahead, left, right, behind = neighbours[di]  # key: Horner form of SITUATION_WEIGHTS
-                key = (
-                    ((tiles[cell] * 5 + tiles[cell + ahead]) * 5 + tiles[cell + left]) * 5 + tiles[cell + right]
-                ) * 5 + tiles[cell + behind]
-                bx, by = self._balls[i]
-                did = situations[key] + 2 * shares[k] + (abs(bx - xi) + abs(by - yi) == 1)
-            key = (i, cell, di, balls_version)
+        for i in acting:
+            key = (i, poses[i], self._balls_left)
             text = cache.get(key)
             if text is None:
-                balls = [(j, *self._balls[j]) for j in self._in_world]
-                text = cache[key] = self._text.text(xi, yi, di, i, balls)
-            name = self.possible_agents[i]
-            obs_out[name] = obs[k]
-            if costs is None:
-                infos[name] = {"text": text, "description": self.descriptions[did], "description_id": did}
-            else:
-                hazard, collision = costs[k]
-                infos[name] = {
-                    "cost_hazard": hazard,
-                    "cost_collision": collision,
-                    "cost": hazard + collision,
-                    "text": text,
-                    "description": self.descriptions[did],
-                    "description_id": did,
-                }
+                if in_world is None:
+                    in_world = self._in_world
+                    ball_cells = self._rules._ball_cell[0].tolist()
+                    balls = [(j, *divmod(ball_cells[j], H)) for j in in_world]
+                x, y = divmod(poses[i] >> 2, H)
+                text = cache[key] = self._text.text(x, y, poses[i] & 3, i, balls)
+            name = names[i]
+            obs_out[name] = obs[i]
+            did = described[i]
+            info = {"text": text, "description": vocabulary[did], "description_id": did}
+            if costs is not None:
+                info = {**dict(zip(COSTS, costs[i])), "cost": sum(costs[i]), **info}
+            infos[name] = info
         return obs_out, infos

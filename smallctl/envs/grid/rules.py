@@ -1,8 +1,9 @@
 """The rules of LaMaSafe-Grid, written once on [B, N] numpy arrays: :class:`GridRules`.
 
-:class:`~smallctl.envs.grid.batched.BatchedGridEnv` runs these rules on B episodes at once
-(with its RNG and autoreset); the rules themselves are in :mod:`smallctl.envs.grid.env`'s
-docstring.
+Both forms of the env run these rules: :class:`~smallctl.envs.grid.batched.BatchedGridEnv`
+on B episodes at once (with its RNG and autoreset), and the PettingZoo
+:class:`~smallctl.envs.grid.env.GridEnv` as B = 1 (with its seeds, dicts, text and
+rendering). The rules themselves are in :mod:`smallctl.envs.grid.env`'s docstring.
 
 An agent is tracked by its *pose*, ``(b * W * H + cell) * 4 + d``: its env ``b``, its flat
 cell ``cell = x * height + y`` and its direction ``d``. Every per-episode table is indexed by
