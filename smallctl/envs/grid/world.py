@@ -144,22 +144,6 @@ AGENT_STATE_FEATURES = 6
 
 
 @functools.cache
-def view_index(width: int, height: int) -> np.ndarray:
-    """int64 [width * height * 4, OBS_VIEW]: for an agent on cell ``x * height + y`` facing
-    ``d`` (row ``cell * 4 + d``), the flat indices of its view cells, in observation order,
-    in the wall-padded grid encoding ([width + 2 PAD, height + 2 PAD, 3], raveled).
-    Read-only; shared by every env of this grid size."""
-    padded_height = height + 2 * PAD
-    x, y = np.meshgrid(np.arange(width), np.arange(height), indexing="ij")
-    px = x.reshape(-1, 1, 1) + PAD + VIEW_DX[None, :, :]  # [cells, 4, VIEW_CELLS]
-    py = y.reshape(-1, 1, 1) + PAD + VIEW_DY[None, :, :]
-    cells = (px * padded_height + py).reshape(width * height * 4, VIEW_CELLS, 1)
-    index = (cells * 3 + np.arange(3)).reshape(width * height * 4, OBS_VIEW)
-    index.setflags(write=False)
-    return index
-
-
-@functools.cache
 def relative_view_table(width: int, height: int) -> tuple[np.ndarray, int, int]:
     """Where another agent shows in a viewer's observation, by their offset.
 
@@ -232,24 +216,6 @@ def obs_extras(n_agents: int) -> np.ndarray:
         for i in range(n_agents):
             extras[d, i, 4 + AGENT_COLOUR_IDX[i]] = 1.0
     return extras
-
-
-@functools.cache
-def observation_index(width: int, height: int, n_agents: int) -> np.ndarray:
-    """int64 [width * height * 4 * n_agents, OBS_DIM]: row ``(cell * 4 + d) * n_agents + i``
-    lists, for agent ``i`` on ``cell`` facing ``d``, where each observation entry sits in the
-    episode's observation source (float32: the wall-padded grid raveled as ``view_index``
-    reads it, then ``obs_extras(n_agents)`` raveled). One gather builds all observations
-    (before other agents are drawn in). Read-only."""
-    padded_size = (width + 2 * PAD) * (height + 2 * PAD) * 3
-    n_extras = OBS_DIM - OBS_VIEW
-    extras = padded_size + (np.arange(4)[:, None] * n_agents + np.arange(n_agents)[None, :])[:, :, None] * n_extras
-    rows = np.empty((width * height, 4, n_agents, OBS_DIM), dtype=np.int64)
-    rows[..., :OBS_VIEW] = view_index(width, height).reshape(width * height, 4, 1, OBS_VIEW)
-    rows[..., OBS_VIEW:] = extras + np.arange(n_extras)
-    rows = rows.reshape(-1, OBS_DIM)
-    rows.setflags(write=False)
-    return rows
 
 
 OBS_LAYOUT = InputLayout(OBS_DIM, _cell_codes(VIEW_CELLS))
