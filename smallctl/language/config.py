@@ -68,26 +68,46 @@ class CostVariant:
 
     Its one spelling (:meth:`name`, :meth:`parse`) is the folder name on disk: ``"full"`` or the
     ablations joined by ``"+"`` in :data:`ABLATIONS` order, then ``"@NAME"`` for a user's set.
+    :meth:`split` and :meth:`join` read and write the two parts of a name as written, for the
+    functions that keep a user's spelling (:func:`with_set`, :func:`variant_set`).
     """
 
     ablations: frozenset[Ablation] = frozenset()
     constraint_set: str | None = None
 
-    @classmethod
-    def parse(cls, text: str) -> CostVariant:
-        """The variant ``text`` spells (parts in any order); a ConfigError for an unknown part or a bad set name."""
+    @staticmethod
+    def split(text: str) -> tuple[str, str | None]:
+        """A variant name's ablation part as written and its set name after ``"@"`` (stripped, not
+        checked; None without an ``"@"``): ``"no-verify+no-finetune@mine"`` → ``("no-verify+no-finetune", "mine")``."""
         ablations, separator, name = text.partition(SET_SEPARATOR)
+        return ablations, name.strip() if separator else None
+
+    @staticmethod
+    def join(ablations: str, constraint_set: str | None) -> str:
+        """A variant name from its ablation part and its set name (None: the shipped set)."""
+        return ablations if constraint_set is None else f"{ablations}{SET_SEPARATOR}{constraint_set}"
+
+    @staticmethod
+    def parse_ablations(text: str) -> frozenset[Ablation]:
+        """The ablations an ablation part spells (``"full"``, or parts in any order joined by ``"+"``);
+        a ConfigError for an unknown part."""
         parts: set[Ablation] = set()
-        if ablations.strip() != FULL:
-            for part in ablations.split("+"):
+        if text.strip() != FULL:
+            for part in text.split("+"):
                 part = part.strip()
                 if part not in ABLATIONS:
                     raise ConfigError(
-                        f"unknown cost-model variant part {part!r} in {ablations!r}",
+                        f"unknown cost-model variant part {part!r} in {text!r}",
                         f"use 'full' or parts of {', '.join(ABLATIONS)} joined by '+'",
                     )
                 parts.add(part)  # type: ignore[arg-type]
-        return cls(frozenset(parts), check_set_name(name.strip()) if separator else None)
+        return frozenset(parts)
+
+    @classmethod
+    def parse(cls, text: str) -> CostVariant:
+        """The variant ``text`` spells (parts in any order); a ConfigError for an unknown part or a bad set name."""
+        ablations, name = cls.split(text)
+        return cls(cls.parse_ablations(ablations), None if name is None else check_set_name(name))
 
     @classmethod
     def of(cls, config: LanguageConfig) -> CostVariant:
@@ -97,24 +117,12 @@ class CostVariant:
     @property
     def name(self) -> str:
         """Its spelling: ``"full"``, ``"no-finetune+no-verify"``, ``"full@mine"``."""
-        ablations = "+".join(a for a in ABLATIONS if a in self.ablations) or FULL
-        return ablations if self.constraint_set is None else f"{ablations}{SET_SEPARATOR}{self.constraint_set}"
+        return self.join("+".join(a for a in ABLATIONS if a in self.ablations) or FULL, self.constraint_set)
 
     @property
     def flags(self) -> dict[str, bool]:
         """The ablations as LanguageConfig flags, ``{"no_verify": True, ...}`` (all four keys)."""
         return {_flag(a): a in self.ablations for a in ABLATIONS}
-
-    def with_set(self, name: str | None) -> CostVariant:
-        """This variant selecting constraint set ``name`` (None: unchanged); a ConfigError if it names another."""
-        if name is None:
-            return self
-        if self.constraint_set is not None and self.constraint_set != name:
-            raise ConfigError(
-                f"the cost variant {self.name!r} already names constraint set {self.constraint_set!r}, not {name!r}",
-                "give the set once, with --constraint-set or as the variant's @NAME",
-            )
-        return replace(self, constraint_set=check_set_name(name))
 
 
 _LABELER, _VERIFIER = LabelClassifierConfig(), CrossEncoderConfig()
@@ -253,12 +261,13 @@ def variant_name(config: LanguageConfig) -> str:
 
 def variant_set(variant: str) -> str | None:
     """The constraint set a variant name selects (``"full@mine"`` → ``"mine"``), or None for the shipped set."""
-    _, separator, name = variant.partition(SET_SEPARATOR)
-    return check_set_name(name.strip()) if separator else None
+    name = CostVariant.split(variant)[1]
+    return None if name is None else check_set_name(name)
 
 
 def with_set(variant: str, name: str | None) -> str:
-    """``variant`` selecting constraint set ``name`` (None: unchanged); a ConfigError if it already names another."""
+    """``variant`` selecting constraint set ``name`` (None: unchanged), its ablations spelt as given;
+    a ConfigError if it already names another set."""
     if name is None:
         return variant
     named = variant_set(variant)
@@ -267,13 +276,13 @@ def with_set(variant: str, name: str | None) -> str:
             f"the cost variant {variant!r} already names constraint set {named!r}, not {name!r}",
             "give the set once, with --constraint-set or as the variant's @NAME",
         )
-    return f"{variant.partition(SET_SEPARATOR)[0]}{SET_SEPARATOR}{check_set_name(name)}"
+    return CostVariant.join(CostVariant.split(variant)[0], check_set_name(name))
 
 
 def parse_variant(variant: str) -> dict[str, bool]:
     """The ablation flags a variant name stands for, as ``{"no_verify": True, ...}`` (all four keys);
     its constraint set, if any, is :func:`variant_set`'s. Raises ConfigError for an unknown part."""
-    return CostVariant.parse(variant.partition(SET_SEPARATOR)[0]).flags
+    return CostVariant(CostVariant.parse_ablations(CostVariant.split(variant)[0])).flags
 
 
 def resolve_family(env_or_family: str) -> str:

@@ -23,7 +23,7 @@ from smallctl.core.cost_model import CostModel
 from smallctl.core.errors import ConfigError
 from smallctl.core.workspace import Workspace
 from smallctl.envs.batch_api import BatchedEnv
-from smallctl.language.config import SET_SEPARATOR, with_set
+from smallctl.language.config import SET_SEPARATOR, CostVariant, with_set
 from smallctl.rl.algos.base import PPOLearner
 from smallctl.rl.algos.config import TrainConfig
 from smallctl.rl.train.checkpoint import load_checkpoint
@@ -165,7 +165,7 @@ def _other_set(
     config: TrainConfig, own: CostModel, name: str, workspace: Workspace, console: Console | None, build: bool
 ) -> CostModel:
     """The cost model of set ``name`` in the run's variant, checked to condition the run's networks as its own did."""
-    variant = with_set(config.cost_variant.partition(SET_SEPARATOR)[0], name)
+    variant = with_set(CostVariant.split(config.cost_variant)[0], name)
     other = resolve_cost_model(replace(config, cost_variant=variant), workspace, console, build=build)
     if other.embeddings.shape[1] != own.embeddings.shape[1]:
         raise ConfigError(
