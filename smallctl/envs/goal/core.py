@@ -98,8 +98,9 @@ class GoalCore:
         self.frame_skip = first.robot.frame_skip
         self.goal_radius, self.progress_coef, self.goal_bonus = goal_radius, progress_coef, goal_bonus
         self.max_steps = max_steps
-        self.actuators = np.stack([np.arange(a.actuators.start, a.actuators.stop) for a in first.agents])
-        """[N, n_actions] the control index of each agent's each action."""
+        controls = np.concatenate([np.arange(a.actuators.start, a.actuators.stop) for a in first.agents])
+        if not np.array_equal(controls, np.arange(first.model.nu)):
+            raise ValueError("an arena's controls must be its agents' actions, agent after agent")
         b, n = len(self.arenas), first.n_agents
         self.hazards = np.zeros((b, self.level.n_hazards, 2))
         self.forbidden = np.zeros((b, len(COST_PARTS)), bool)  # the parts each episode's constraint charges
@@ -146,14 +147,12 @@ class GoalCore:
     def advance(self, rows: slice, actions: np.ndarray, texts: bool = False) -> Advance:
         """Step arenas ``rows`` by one control period (``frame_skip`` physics steps).
 
-        ``actions`` [rows, N, n_actions] are clipped to [-1, 1] into each agent's controls. A
+        ``actions`` [rows, N, n_actions], clipped to [-1, 1], are the arenas' controls. A
         robot that reaches its goal gets a new one at a random free spot (its row's RNG), and
         the frame then shows it (the goal lidars and texts).
         """
         arenas = self.arenas[rows]
-        ctrl = np.zeros((len(arenas), arenas[0].model.nu))
-        ctrl[:, self.actuators] = actions
-        np.clip(ctrl, -1.0, 1.0, out=ctrl)
+        ctrl = np.clip(actions.reshape(len(arenas), -1), -1.0, 1.0)
         datas = []
         for arena, row_ctrl in zip(arenas, ctrl):
             arena.data.ctrl[:] = row_ctrl

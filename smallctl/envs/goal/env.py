@@ -357,11 +357,10 @@ class GoalEnv(ParallelEnv):
                 joint[0, i] = action
         step = self.core.advance(_ONE, joint, texts=True)
         self._see(step.frame)
-        infos = self._step_infos(
-            step.reached[0].tolist(), {name: value[0].tolist() for name, value in step.costs.items()}
-        )
+        costs = {name: value.tolist()[0] for name, value in step.costs.items()}
+        infos = self._step_infos(step.reached.tolist()[0], costs)
         observations = self._observations()
-        rewards = dict(zip(self.possible_agents, step.reward[0].tolist()))
+        rewards = dict(zip(self.possible_agents, step.reward.tolist()[0]))
         truncated = bool(self.core.ended(_ONE)[0])
         terminations = dict.fromkeys(self.possible_agents, False)
         truncations = dict.fromkeys(self.possible_agents, truncated)
