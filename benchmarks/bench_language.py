@@ -106,10 +106,12 @@ def main(argv: list[str] | None = None) -> int:
                     f"{env} {stage}",
                     lambda: build(stage, config, workspace, env_id=env, console=console)[stage],
                 )
-            tables[env] = result.cost_table.table
+            tables[env] = result.artifact.cost_table.table
         cold = sum(seconds.values())
         start = time.perf_counter()
-        again = build("cost_table", config, workspace, env_id=ENVS[0], force=("embeddings", "cost_table"))["cost_table"]
+        again = build("cost_table", config, workspace, env_id=ENVS[0], force=("embeddings", "cost_table"))[
+            "cost_table"
+        ].artifact
         rerun = time.perf_counter() - start
         first = seconds[f"{ENVS[0]} embeddings"] + seconds[f"{ENVS[0]} cost_table"]
 
@@ -166,17 +168,9 @@ def main(argv: list[str] | None = None) -> int:
                 for ablation in ABLATIONS:
                     variant = config.with_variant(ablation)
                     start = time.perf_counter()
-                    made = build("cost_table", variant, workspace, env_id=env, console=console)["cost_table"]
-                    observed = [
-                        d
-                        for d, seen in zip(
-                            made.descriptions.table.column("description_id").to_pylist(),
-                            made.descriptions.table.column("observed").to_pylist(),
-                        )
-                        if seen
-                    ]
+                    made = build("cost_table", variant, workspace, env_id=env, console=console)["cost_table"].artifact
                     mask = pa.array([s == "test" for s in made.cost_table.table.column("split").to_pylist()])
-                    s = scores_by(made.cost_table.table.filter(mask), None, observed=observed)["all"]
+                    s = scores_by(made.cost_table.table.filter(mask), None, observed=made.observed())["all"]
                     print(
                         f"  {env:16s} {ablation:28s} {s.f1:.3f} / {s.balanced_accuracy:.3f}   "
                         f"({time.perf_counter() - start:.0f} s)"

@@ -15,7 +15,7 @@ from typing import Any
 
 from rich.console import Console
 
-from smallctl.core.config import at_least, setting, validate
+from smallctl.core.config import Validated, at_least, setting
 from smallctl.core.workspace import Workspace
 from smallctl.envs.registry import env_spec
 from smallctl.language.config import LanguageConfig
@@ -26,19 +26,18 @@ from smallctl.runs.train import TrainResult, start_training
 
 
 @dataclass(frozen=True)
-class DemoConfig:
+class DemoConfig(Validated):
     """What the demo runs; each field's help is its ``metadata["help"]``."""
 
-    env_id: str = setting("grid-onepath", "The env to train on (a registered id).")
+    by_flag = True
+
+    env: str = setting("grid-onepath", "Env id to run the pipeline on.")
     algos: tuple[str, ...] = setting(
         ("mappo", "small-mappo"), "The algorithms to train and compare, each on the same seed and budget."
     )
     steps: int = setting(400_000, "Env steps per training run.", rule=at_least(1))
-    seed: int = setting(0, "Seed of every run.")
+    seed: int = setting(0, "Seed of every training run.")
     eval_episodes: int = setting(10, "Deterministic test-split episodes per evaluation.", rule=at_least(1))
-
-    def __post_init__(self) -> None:
-        validate(self)
 
 
 @dataclass(frozen=True)
@@ -69,7 +68,7 @@ def run_demo(
     """Run the pipeline of ``config`` in ``workspace``; ``on_iteration(algo, row)`` sees training."""
     workspace = workspace.ensure()
     language = LanguageConfig()
-    family = env_spec(config.env_id).family
+    family = env_spec(config.env).family
     seconds: dict[str, float] = {}
 
     def timed(name: str, step: Callable[[], Any]) -> Any:
@@ -83,13 +82,13 @@ def run_demo(
     if console is not None:
         console.rule("language chain")
     table = build(
-        "cost_table", language, workspace, family=family, env_id=config.env_id, console=console, seconds=seconds
-    )["cost_table"]
+        "cost_table", language, workspace, family=family, env_id=config.env, console=console, seconds=seconds
+    )["cost_table"].artifact
     runs: dict[str, TrainResult] = {}
     evaluations: dict[str, EvalResult] = {}
     for algo in config.algos:
         train_config = TrainConfig(
-            env=config.env_id, algo=algo, seed=config.seed, steps=config.steps, eval_episodes=config.eval_episodes
+            env=config.env, algo=algo, seed=config.seed, steps=config.steps, eval_episodes=config.eval_episodes
         )
         report = (lambda row, algo=algo: on_iteration(algo, row)) if on_iteration is not None else None
         runs[algo] = timed(

@@ -10,6 +10,9 @@ one declaration come:
   configs, unknown keys a ``ConfigError`` naming them;
 - :func:`typer_parameters`: one typer option per field, with the field's default and help, so
   a command's ``--help`` cannot disagree with the dataclass.
+
+A config that has nothing else to do when it is made derives from :class:`Validated`, which
+runs :func:`validate` then.
 """
 
 from __future__ import annotations
@@ -123,6 +126,17 @@ def attribute_label(config: type) -> Callable[[str], str]:
     return lambda name: f"{config.__name__}.{name}"
 
 
+class Validated:
+    """A base of config dataclasses that checks every field when one is made (:func:`validate`),
+    naming a bad field ``Class.field``, or by its flag (``--field``) when the class sets
+    ``by_flag = True`` (a config that has CLI options of its own)."""
+
+    by_flag: typing.ClassVar[bool] = False
+
+    def __post_init__(self) -> None:
+        validate(self, flag if self.by_flag else attribute_label(type(self)))
+
+
 def from_mapping(config: type, values: Mapping[str, Any], *, what: str, hint: str) -> Any:
     """``config`` built from ``values`` (a dict or TOML table; a nested config's value may be a
     table of its own). Unknown keys are a ConfigError: ``unknown WHAT a, b (HINT)``."""
@@ -151,12 +165,13 @@ def typer_parameters(
     *,
     kind: inspect._ParameterKind = inspect.Parameter.KEYWORD_ONLY,
     options: Mapping[str, Any] | None = None,
-    parsers: Mapping[type, Callable[[Any], Any]] | None = None,
+    parsers: Mapping[type | str, Callable[[Any], Any]] | None = None,
 ) -> list[inspect.Parameter]:
     """One parameter per field of ``config`` (``names``, default: all), annotated with its typer
     option: ``--field-name`` with the field's default and help; a bool is ``--x/--no-x``, a
     ``Literal`` is a string. ``options`` gives a field another (annotation, default) pair;
-    ``parsers`` gives a type's options a parser (e.g. ``int`` counts written as ``2e6``)."""
+    ``parsers`` gives the options of a type, or of a field named by a string, a parser (e.g.
+    ``int`` counts written as ``2e6``); a field's own parser wins over its type's."""
     hints = typing.get_type_hints(config)
     by_name = {f.name: f for f in fields(config)}
     chosen = list(by_name) if names is None else list(names)
@@ -171,9 +186,10 @@ def typer_parameters(
                 hint = str
             if hint is bool:
                 option = typer.Option(f"{flag(name)}/--no-{name.replace('_', '-')}", help=help_text)
-            elif parsers and hint in parsers:
+            elif parsers and (name in parsers or hint in parsers):
                 metavar = {int: "INTEGER", float: "FLOAT"}.get(hint, hint.__name__.upper())
-                option = typer.Option(flag(name), help=help_text, parser=parsers[hint], metavar=metavar)
+                parser = parsers[name] if name in parsers else parsers[hint]
+                option = typer.Option(flag(name), help=help_text, parser=parser, metavar=metavar)
             else:
                 option = typer.Option(flag(name), help=help_text)
             annotation = Annotated[hint, option]

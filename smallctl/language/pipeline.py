@@ -40,6 +40,7 @@ from rich.console import Console
 
 from smallctl.core.cost_model import CONSTRAINTS_SPEC, COST_TABLE_SPEC, CostModel, artifact_path, read_cost_model
 from smallctl.core.errors import ConfigError
+from smallctl.core.stages import StageResult
 from smallctl.core.workspace import Workspace
 from smallctl.envs.registry import env_spec
 from smallctl.language import stage_times
@@ -91,7 +92,7 @@ class Stage:
     scope: Scope
     reads: Callable[[LanguageConfig], tuple[str, ...]]
     output: Callable[[Request], Path]
-    run: Callable[[Request], Any]
+    run: Callable[[Request], StageResult[Any]]
 
 
 def corpus_config(config: LanguageConfig) -> corpus.CorpusConfig:
@@ -224,7 +225,7 @@ def build(
     console: Console | None = None,
     progress: Callable[[str], Callable[..., None] | None] | None = None,
     seconds: dict[str, float] | None = None,
-) -> dict[str, Any]:
+) -> dict[str, StageResult[Any]]:
     """Run every stage ``target`` (one name or several) needs, in order; return each stage's result by name.
 
     With a console, stages that are missing are announced first, in one line with the time they
@@ -273,7 +274,7 @@ def build(
             highlight=False,
             soft_wrap=True,
         )
-    results: dict[str, Any] = {}
+    results: dict[str, StageResult[Any]] = {}
     with ChainDisplay(console) as display:
         for name in names:
             stage, request = _BY_NAME[name], requests[name]
@@ -287,7 +288,7 @@ def build(
             elapsed = time.perf_counter() - started
             if seconds is not None:
                 seconds[name] = elapsed
-            if getattr(results[name], "computed", False):
+            if results[name].computed:
                 stage_times.record(workspace, family, name, elapsed)
     return results
 

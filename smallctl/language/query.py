@@ -157,7 +157,7 @@ def judge_summaries(family: str, workspace: Workspace, judges: list[str]) -> dic
     out: dict[str, dict[str, object]] = {}
     for judge in judges:
         artifact = read_artifact(judge_path(workspace, family, judge), judge_spec(judge))  # type: ignore[arg-type]
-        report = read_report(judge, artifact)  # type: ignore[arg-type]
+        report = read_report(artifact)
         training = artifact.config.get("training", {})
         layers, trained = training.get("layers", DEFAULT_LAYERS), training.get("trainable_layers", DEFAULT_LAYERS)
         size = f"MiniLM-L6 ({layers} of its {DEFAULT_LAYERS} layers, the top {trained} trained)"

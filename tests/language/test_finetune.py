@@ -23,6 +23,7 @@ from smallctl.language.stages.finetune import (
     encoder_folder,
     finetune,
     label_key,
+    read_metrics,
     sample_triplets,
     train_encoder,
     triplet_accuracy,
@@ -101,13 +102,13 @@ def test_finetune_writes_the_encoder_and_the_loss_table_then_skips(
     result = finetune(config, "grid", workspace)
     assert result.computed
     folder = encoder_folder(workspace, "grid")
-    assert result.encoder_folder == folder and (folder / "modules.json").is_file()
+    assert (folder / "modules.json").is_file()
     assert read_manifest(folder)["finetune"] == result.artifact.fingerprint
     table = result.artifact.table
     assert table.column("part").to_pylist() == ["encoder", "encoder"]
     assert table.column("round").to_pylist() == [1, 2]
     assert all(math.isfinite(x) and x >= 0 for x in table.column("loss").to_pylist())
-    metrics = result.metrics
+    metrics = read_metrics(result.artifact)
     for value in (metrics.triplet_accuracy_before, metrics.triplet_accuracy_after):
         assert value is not None and 0.0 <= value <= 1.0
     assert {"encoder training", "triplet accuracy (before)", "triplet accuracy (after)"} <= set(metrics.seconds)
@@ -117,7 +118,7 @@ def test_finetune_writes_the_encoder_and_the_loss_table_then_skips(
 
     again = finetune(config, "grid", workspace, console=Console())
     assert not again.computed and again.artifact.fingerprint == result.artifact.fingerprint
-    assert again.metrics == metrics
+    assert read_metrics(again.artifact) == metrics
     assert "finetune is up to date" in capsys.readouterr().out
     forced = finetune(config, "grid", workspace, force=True)
     assert forced.computed

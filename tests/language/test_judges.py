@@ -15,6 +15,7 @@ from smallctl.envs.vocabulary import family_descriptions
 from smallctl.language.config import LanguageConfig
 from smallctl.language.ground_truth import violates
 from smallctl.language.models.cross_encoder import CrossEncoderConfig, base_model, choose_threshold, load_cross_encoder
+from smallctl.language.models.files import read_manifest
 from smallctl.language.models.label_classifier import load_label_classifier
 from smallctl.language.pipeline import build
 from smallctl.language.prompts import canonical_condensed, parse_condensed
@@ -29,6 +30,7 @@ from smallctl.language.stages.judges import (
     labeler_examples,
     question_groups,
     raw_verifier_pairs,
+    read_report,
     training_config,
     verifier_config,
     verifier_group,
@@ -135,13 +137,13 @@ def test_tiny_judges_train_save_and_answer_from_the_memo(tmp_path: Path, make_wo
     for stage in ("verifier", "raw_verifier", "labeler"):
         results |= build(stage, tiny, workspace, family="grid")
     for stage in ("labeler", "verifier", "raw_verifier"):
-        report = results[stage].report
+        report = read_report(results[stage].artifact)
         assert results[stage].computed and report.epoch == 1 and set(report.thresholds) and report.losses
         assert all(0.0 <= t <= 1.0 for t in report.thresholds.values())
-    assert set(results["verifier"].report.thresholds) == {CONDENSED_GROUP} and set(
-        results["raw_verifier"].report.thresholds
-    ) == {RAW_GROUP}
-    assert results["raw_verifier"].folder == judge_folder(workspace, "grid", "raw-verifier")
+    assert set(read_report(results["verifier"].artifact).thresholds) == {CONDENSED_GROUP}
+    assert set(read_report(results["raw_verifier"].artifact).thresholds) == {RAW_GROUP}
+    raw_folder = judge_folder(workspace, "grid", "raw-verifier")
+    assert read_manifest(raw_folder)["stage_fingerprint"] == results["raw_verifier"].artifact.fingerprint
     with Memo(workspace.cache) as memo:
         labeler = load_label_classifier(judge_folder(workspace, "grid", "labeler"), memo=memo)
         verifier = load_cross_encoder(judge_folder(workspace, "grid", "verifier"), memo=memo)

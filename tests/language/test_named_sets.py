@@ -70,7 +70,8 @@ def scored(
 
 def test_a_users_file_gets_its_own_named_tables_beside_the_shipped_ones(scored: Scored) -> None:
     ws = scored.workspace
-    assert scored.mine["cost_table"].variant == "full@my-rules" and scored.shipped["cost_table"].variant == "full"
+    assert scored.mine["cost_table"].artifact.variant == "full@my-rules"
+    assert scored.shipped["cost_table"].artifact.variant == "full"
     assert (
         artifact_path(ws, ENV, "full@my-rules", COST_TABLE_SPEC).is_file()
         and artifact_path(ws, ENV, "full", COST_TABLE_SPEC).is_file()

@@ -14,12 +14,13 @@ from smallctl.app import cli
 from smallctl.core.constraint_sets import constraint_set
 from smallctl.core.cost_model import PRECOMPUTE_SPECS, artifact_path, detection_scores, scores_by
 from smallctl.core.errors import ConfigError
+from smallctl.core.stages import StageResult
 from smallctl.core.workspace import Workspace
 from smallctl.envs import make
 from smallctl.language.config import LanguageConfig
 from smallctl.language.ground_truth import violates
 from smallctl.language.pipeline import build, load_cost_model
-from smallctl.language.stages.precompute import PrecomputeResult
+from smallctl.language.stages.precompute import CostTable
 
 ENV = "grid-onepath"
 ONE = [("te-1", "Stay off the grass and never collide with other robots.", ["grass"], True, "test", "plain")]
@@ -31,7 +32,7 @@ class Built:
 
     workspace: Workspace
     config: LanguageConfig
-    result: PrecomputeResult
+    result: StageResult[CostTable]
     output: str
 
 
@@ -51,7 +52,7 @@ def built(
 
 def precompute(
     config: LanguageConfig, workspace: Workspace, *, force: bool = False, console: Console | None = None
-) -> PrecomputeResult:
+) -> StageResult[CostTable]:
     """The resolver's build of the cost table (with its embeddings forced too, when ``force``)."""
     return build(
         "cost_table",
@@ -73,16 +74,16 @@ def test_missing_inputs_are_built_on_the_fly_with_a_note(built: Built) -> None:
 def test_the_table_covers_every_constraint_and_description(built: Built) -> None:
     result = built.result
     vocabulary = make(ENV).descriptions
-    assert result.computed and result.variant == "full@one"
+    assert result.computed and result.artifact.variant == "full@one"
     for spec in PRECOMPUTE_SPECS:
         assert artifact_path(built.workspace, ENV, "full@one", spec).is_file()
-    descriptions = result.descriptions.table
+    descriptions = result.artifact.descriptions.table
     assert descriptions.column("description_id").to_pylist() == list(range(len(vocabulary)))
     assert tuple(descriptions.column("text").to_pylist()) == vocabulary
-    rows = result.cost_table.table.to_pylist()
+    rows = result.artifact.cost_table.table.to_pylist()
     assert len(rows) == len(vocabulary)
     assert [r["description_id"] for r in rows] == list(range(len(vocabulary)))
-    e_l = np.asarray(result.constraints.table.column("embedding").to_pylist(), dtype=np.float32)
+    e_l = np.asarray(result.artifact.constraints.table.column("embedding").to_pylist(), dtype=np.float32)
     e_o = np.asarray(descriptions.column("embedding").to_pylist(), dtype=np.float32)
     np.testing.assert_allclose([r["sim"] for r in rows], (1 + e_o @ e_l[0]) / 2, atol=1e-5)
     for row, description in zip(rows, vocabulary):
@@ -90,16 +91,19 @@ def test_the_table_covers_every_constraint_and_description(built: Built) -> None
         assert row["v"] in (0.0, 1.0) and 0.0 <= row["p_yes"] <= 1.0
         assert row["cost"] == pytest.approx(row["v"] * row["sim"])
         assert row["gt_violation"] == violates(description, {"forbids": ["grass"], "collisions": True}, "grid")
-    assert result.decoder_calls == len(vocabulary)  # one distinct pair per description
-    config = result.cost_table.config
+    assert result.artifact.decoder_calls == len(vocabulary)  # one distinct pair per description
+    config = result.artifact.cost_table.config
     assert config["sim"] == "(1+cos)/2" and config["variant"] == "full@one" and not config["no_verify"]
 
 
 def test_a_second_run_makes_no_model_call(built: Built, recording_console) -> None:
     results = build("cost_table", built.config, built.workspace, env_id=ENV, force=("embeddings", "cost_table"))
     again = results["cost_table"]
-    assert again.computed and again.decoder_calls == 0 and results["embeddings"].encoder_calls == 0
-    assert again.cost_table.table.column("cost").to_pylist() == built.result.cost_table.table.column("cost").to_pylist()
+    assert again.computed and again.artifact.decoder_calls == 0 and results["embeddings"].artifact.encoder_calls == 0
+    assert (
+        again.artifact.cost_table.table.column("cost").to_pylist()
+        == built.result.artifact.cost_table.table.column("cost").to_pylist()
+    )
     console, buffer = recording_console()
     skipped = precompute(built.config, built.workspace, console=console)
     assert not skipped.computed and "cost table is up to date" in buffer.getvalue()
@@ -108,15 +112,15 @@ def test_a_second_run_makes_no_model_call(built: Built, recording_console) -> No
 def test_ablation_flags_name_the_variant_and_enter_the_config(built: Built) -> None:
     config = replace(built.config, no_finetune=True, no_verify=True)
     result = precompute(config, built.workspace)
-    assert result.variant == "no-finetune+no-verify@one"
-    assert result.cost_table.path == artifact_path(
+    assert result.artifact.variant == "no-finetune+no-verify@one"
+    assert result.artifact.cost_table.path == artifact_path(
         built.workspace, ENV, "no-finetune+no-verify@one", PRECOMPUTE_SPECS[2]
     )
-    stored = result.cost_table.config
+    stored = result.artifact.cost_table.config
     assert stored["no_verify"] and stored["llm"] is None and stored["variant"] == "no-finetune+no-verify@one"
-    embedded = result.constraints.config
+    embedded = result.artifact.constraints.config
     assert embedded["no_finetune"] and not embedded["no_condense"] and embedded["encoder"] == "default"
-    table = result.cost_table.table
+    table = result.artifact.cost_table.table
     assert set(table.column("v").to_pylist()) == {1.0}
     assert table.column("p_yes").null_count == table.num_rows
     assert table.column("cost").to_pylist() == table.column("sim").to_pylist()
@@ -132,19 +136,20 @@ def test_no_descriptor_embeds_raw_texts_tied_to_description_ids(built: Built) ->
         raw_texts_per_description=1,
     )
     result = precompute(config, built.workspace)
-    assert result.variant == "no-condense+no-verify+no-descriptor@one"
-    rows = result.descriptions.table.to_pylist()
+    assert result.artifact.variant == "no-condense+no-verify+no-descriptor@one"
+    rows = result.artifact.descriptions.table.to_pylist()
     observed = [r for r in rows if r["observed"]]
     assert 0 < len(observed) < len(rows)
+    assert result.artifact.observed() == [r["description_id"] for r in observed]
     for row in rows:
         if row["observed"]:
             assert len(row["embedded_texts"]) == 1 and row["embedded_texts"][0].startswith("Agent at (")
         else:
             assert row["embedded_texts"] == []
-    cost = np.asarray(result.cost_table.table.column("cost").to_pylist())
+    cost = np.asarray(result.artifact.cost_table.table.column("cost").to_pylist())
     seen = np.array([r["observed"] for r in rows])
     np.testing.assert_allclose(cost[~seen], cost[seen].mean(), rtol=1e-5)
-    assert result.constraints.config["raw_texts"]["episodes"] == 2
+    assert result.artifact.constraints.config["raw_texts"]["episodes"] == 2
 
 
 def test_load_cost_model_reads_the_arrays(built: Built) -> None:
@@ -155,7 +160,8 @@ def test_load_cost_model_reads_the_arrays(built: Built) -> None:
     assert model.predicted_cost.shape == (1, len(vocabulary)) and model.predicted_cost.dtype == np.float32
     assert model.embeddings.shape == (1, 384) and model.embeddings.dtype == np.float32
     np.testing.assert_array_equal(
-        model.predicted_cost[0], np.asarray(built.result.cost_table.table.column("cost").to_pylist(), dtype=np.float32)
+        model.predicted_cost[0],
+        np.asarray(built.result.artifact.cost_table.table.column("cost").to_pylist(), dtype=np.float32),
     )
     assert model.rows("test").tolist() == [0] and model.row("te-1") == 0 and model.has_costs
     embeddings_only = load_cost_model(built.workspace, ENV, "full@one", with_costs=False)

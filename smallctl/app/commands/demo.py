@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Any
+import inspect
+from typing import Any
 
 import typer
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
@@ -10,6 +11,7 @@ from rich.table import Table
 
 from smallctl.app.commands.train import StopOnInterrupt, parse_count
 from smallctl.app.demo import DemoConfig, DemoResult, run_demo
+from smallctl.core.config import typer_parameters
 from smallctl.core.errors import UserError
 from smallctl.rl.applicable import HEADERS, episode_metrics
 
@@ -42,17 +44,14 @@ def _timings(result: DemoResult) -> Table:
     return table
 
 
-def demo(
-    ctx: typer.Context,
-    env: Annotated[str, typer.Option(help="Env id to run the pipeline on.")] = DemoConfig.env_id,
-    steps: Annotated[
-        int, typer.Option(help="Env steps per training run.", parser=parse_count, metavar="INTEGER")
-    ] = DemoConfig.steps,
-    seed: Annotated[int, typer.Option(help="Seed of every training run.")] = DemoConfig.seed,
-) -> None:
+OPTIONS = ("env", "steps", "seed")
+"""The DemoConfig fields ``smallctl demo`` takes as options (the others keep their defaults)."""
+
+
+def demo(ctx: typer.Context, **options: Any) -> None:
     """Run condense → finetune → precompute → train mappo and small-mappo → eval, and compare them."""
     state = ctx.obj
-    config = DemoConfig(env_id=env, steps=steps, seed=seed)
+    config = DemoConfig(**options)
     progress = Progress(
         TextColumn("[bold]{task.description}"),
         BarColumn(),
@@ -80,3 +79,11 @@ def demo(
     f1 = ", ".join(f"{split} F1 {scores.f1:.3f}" for split, scores in result.detection.items())
     state.console.print(f"cost model (ĉ > 0 vs ground truth): {f1}")
     state.console.print(_comparison(result))
+
+
+demo.__signature__ = inspect.Signature(  # type: ignore[attr-defined]
+    [
+        inspect.Parameter("ctx", inspect.Parameter.POSITIONAL_OR_KEYWORD, annotation=typer.Context),
+        *typer_parameters(DemoConfig, OPTIONS, parsers={"steps": parse_count}),
+    ]
+)

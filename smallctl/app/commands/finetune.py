@@ -18,7 +18,8 @@ from smallctl.app.commands.language_options import (
 )
 from smallctl.language.config import LanguageConfig, resolve_family
 from smallctl.language.pipeline import build
-from smallctl.language.stages.judges import JUDGES, JudgeResult
+from smallctl.language.stages.finetune import encoder_folder, read_metrics
+from smallctl.language.stages.judges import JUDGES, judge_folder, read_report
 
 
 @with_model_options(
@@ -47,17 +48,18 @@ def finetune(
     family = resolve_family(env)
     config = replace(language, constraints=constraint_paths(constraints))
     targets = ("encoder", *JUDGES) if config.offline else ("encoder",)
-    results = build(targets, config, ctx.obj.workspace, family=family, force=targets if force else (), console=console)
-    m = results["encoder"].metrics
+    workspace = ctx.obj.workspace
+    results = build(targets, config, workspace, family=family, force=targets if force else (), console=console)
+    m = read_metrics(results["encoder"].artifact)
+    judges = JUDGES if config.offline else ()
+    reports = {judge: read_report(results[judge].artifact) for judge in judges}
     table = Table(title=f"{family}: what fine-tuning measured")
     for column in ("model", "measure", "value"):
         table.add_column(column, justify="right" if column == "value" else "left")
     cell = lambda value: "-" if value is None else f"{value:.3f}"  # noqa: E731
     table.add_row("encoder", "test triplet accuracy (cosine), base", cell(m.triplet_accuracy_before))
     table.add_row("encoder", "test triplet accuracy (cosine), fine-tuned", cell(m.triplet_accuracy_after))
-    for judge in JUDGES if config.offline else ():
-        result: JudgeResult = results[judge]
-        report = result.report
+    for judge, report in reports.items():
         for group, accuracy in report.validation.get(str(report.epoch), {}).items():
             what = (
                 "validation share of label sets exactly right"
@@ -68,10 +70,10 @@ def finetune(
         table.add_row(judge, "epoch kept / examples per epoch", f"{report.epoch} / {report.train_examples}")
     console.print(table)
     print_timings(console, m.seconds, "encoder fine-tuning steps (of the run that computed it)")
-    for judge in JUDGES if config.offline else ():
-        r = results[judge]
+    for judge, report in reports.items():
         console.print(
-            f"{judge}: {r.folder} ({'trained' if r.computed else 'up to date'}; "
-            f"{r.report.seconds.get('training', 0):.0f} s training)"
+            f"{judge}: {judge_folder(workspace, family, judge)} "
+            f"({'trained' if results[judge].computed else 'up to date'}; "
+            f"{report.seconds.get('training', 0):.0f} s training)"
         )
-    console.print(f"encoder: {results['encoder'].encoder_folder} ({m.encoder_model_id})")
+    console.print(f"encoder: {encoder_folder(workspace, family)} ({m.encoder_model_id})")

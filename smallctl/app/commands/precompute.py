@@ -46,28 +46,27 @@ def precompute(
         console=console,
     )
     result = results["cost_table"]
-    table = result.cost_table.table
+    made = result.artifact
+    table = made.cost_table.table
     groups = {
-        "all": result.scores(None),
-        "split": result.scores("split"),
-        "source": result.scores("source"),
-        "style": result.scores("style"),
+        "all": made.scores(None),
+        "split": made.scores("split"),
+        "source": made.scores("source"),
+        "style": made.scores("style"),
     }
     if any(groups.values()):
-        observed = sum(result.descriptions.table.column("observed").to_pylist())
-        note = "" if observed == result.descriptions.table.num_rows else f", {observed} description ids observed"
-        print_scores(
-            console, groups, f"{env}/{result.variant}: cost > 0 vs ground truth ({table.num_rows} pairs{note})"
-        )
+        observed = len(made.observed())
+        note = "" if observed == made.descriptions.table.num_rows else f", {observed} description ids observed"
+        print_scores(console, groups, f"{env}/{made.variant}: cost > 0 vs ground truth ({table.num_rows} pairs{note})")
     else:
         console.print(f"no ground-truth labels for {env}'s descriptions: accuracy not measured")
-    print_timings(console, result.seconds, "precompute steps")
+    print_timings(console, made.seconds, "precompute steps")
     if result.computed:
         console.print(
-            f"model calls: {result.decoder_calls} yes/no pairs, {results['embeddings'].encoder_calls} texts "
+            f"model calls: {made.decoder_calls} yes/no pairs, {results['embeddings'].artifact.encoder_calls} texts "
             "embedded (the rest from the memo cache)"
         )
     console.print(
         f"{'wrote' if result.computed else 'read'} "
-        f"{result.cost_table.path.parent}/{{descriptions,constraints,cost_table}}.parquet"
+        f"{made.cost_table.path.parent}/{{descriptions,constraints,cost_table}}.parquet"
     )

@@ -15,20 +15,12 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from smallctl.core.config import (
-    POSITIVE,
-    at_least,
-    attribute_label,
-    redefault,
-    setting,
-    validate,
-    within,
-)
+from smallctl.core.config import POSITIVE, Validated, at_least, redefault, setting, within
 from smallctl.language.models.encoder import DEFAULT_LAYERS
 
 
 @dataclass(frozen=True)
-class TrainingSettings:
+class TrainingSettings(Validated):
     """What training either judge takes: epochs, batches, learning rate, layers, dropout, seed."""
 
     max_epochs: int = setting(
@@ -55,9 +47,6 @@ class TrainingSettings:
         rule=at_least(1),
     )
     seed: int = setting(0, "Seeds the head's initialisation and the batch order.")
-
-    def __post_init__(self) -> None:
-        validate(self, attribute_label(type(self)))
 
 
 @dataclass(frozen=True)

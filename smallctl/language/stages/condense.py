@@ -41,7 +41,7 @@ from pathlib import Path
 import pyarrow as pa
 from rich.console import Console
 
-from smallctl.core.artifacts import ArtifactSpec, run_stage
+from smallctl.core.artifacts import Artifact, ArtifactSpec, run_stage
 from smallctl.core.constraint_sets import ConstraintRecord
 from smallctl.core.memo import Memo
 from smallctl.core.stages import StageResult
@@ -160,7 +160,7 @@ def condense(
     records: Sequence[ConstraintRecord] | None = None,
     force: bool = False,
     console: Console | None = None,
-) -> StageResult:
+) -> StageResult[Artifact]:
     """Condense ``records`` (default: every record of the family's sets, or of ``config.constraints``).
 
     Skipped when the artifact is up to date: same records (content), same LLM (model id, so

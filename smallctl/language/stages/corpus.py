@@ -38,8 +38,8 @@ from pathlib import Path
 import pyarrow as pa
 from rich.console import Console
 
-from smallctl.core.artifacts import ArtifactSpec, read_artifact, run_stage
-from smallctl.core.config import at_least, attribute_label, setting, validate, within
+from smallctl.core.artifacts import Artifact, ArtifactSpec, read_artifact, run_stage
+from smallctl.core.config import Validated, at_least, setting, within
 from smallctl.core.constraint_sets import ConstraintRecord, constraint_set, normalise_text
 from smallctl.core.errors import ConfigError
 from smallctl.core.hashing import stable_hash
@@ -62,7 +62,7 @@ PARTS = ("train", "validation")
 
 
 @dataclass(frozen=True)
-class CorpusConfig:
+class CorpusConfig(Validated):
     """Settings of the corpus stage; each field's help is its ``metadata["help"]``."""
 
     size: int = setting(
@@ -74,9 +74,6 @@ class CorpusConfig:
         rule=within(0, 1, low_open=True, high_open=True),
     )
     seed: int = setting(0, "Seed of the generator and of the train/validation assignment.")
-
-    def __post_init__(self) -> None:
-        validate(self, attribute_label(CorpusConfig))
 
 
 @dataclass(frozen=True)
@@ -164,7 +161,7 @@ def _stage_config(config: CorpusConfig, family: str) -> dict[str, object]:
 
 def build_corpus(
     config: CorpusConfig, family: str, workspace: Workspace, *, force: bool = False, console: Console | None = None
-) -> StageResult:
+) -> StageResult[Artifact]:
     """Write the family's corpus artifact (:func:`corpus_path`) unless it is up to date.
 
     Skipped when the stored fingerprint matches: same config, generator version, hand-written

@@ -37,6 +37,7 @@ from smallctl.core.cost_model import CONSTRAINTS_SPEC, DESCRIPTIONS_SPEC, artifa
 from smallctl.core.errors import ConfigError
 from smallctl.core.hashing import stable_hash
 from smallctl.core.memo import Memo
+from smallctl.core.stages import StageResult
 from smallctl.core.workspace import Workspace
 from smallctl.envs import env_spec, make
 from smallctl.language.config import LanguageConfig, constraint_records, records_digest
@@ -141,19 +142,17 @@ def read_inputs(config: LanguageConfig, env_id: str, workspace: Workspace) -> Em
 
 
 @dataclass(frozen=True)
-class EmbedResult:
-    """What :func:`embed` made.
+class Embeddings:
+    """The embed stage's two artifacts, and what making them cost.
 
     Attributes:
         descriptions: The ``descriptions`` artifact (E_o).
         constraints: The ``constraints`` artifact (E_l).
-        computed: False when both were up to date and read back.
-        encoder_calls: Texts the encoder itself embedded (memo misses) in this run.
+        encoder_calls: Texts the encoder itself embedded (memo misses) in this run (0 when read back).
     """
 
     descriptions: Artifact
     constraints: Artifact
-    computed: bool
     encoder_calls: int = 0
 
 
@@ -191,7 +190,7 @@ def expected_fingerprint(config: LanguageConfig, env_id: str, workspace: Workspa
 
 def embed(
     config: LanguageConfig, env_id: str, workspace: Workspace, *, force: bool = False, console: Console | None = None
-) -> EmbedResult:
+) -> StageResult[Embeddings]:
     """Build (or read, when up to date) E_l and E_o of ``env_id`` for ``config``'s variant."""
     workspace = workspace.ensure()
     vocabulary = env_vocabulary(env_id)
@@ -206,7 +205,7 @@ def embed(
                 f"[green]{env_id}/{config.variant} embeddings are up to date[/] ({paths[0].parent}); --force "
                 "recomputes them"
             )
-        return EmbedResult(*(read_artifact(p, s) for p, s in zip(paths, specs)), computed=False)
+        return StageResult(Embeddings(*(read_artifact(p, s) for p, s in zip(paths, specs))), computed=False)
     with Memo(workspace.cache) as memo:
         encoder = load_encoder(inputs.encoder, memo=memo)
         stand_ins = [[text] for text in vocabulary]
@@ -245,7 +244,8 @@ def embed(
     )
     for path, spec, table in zip(paths, specs, (descriptions, constraints)):
         write_artifact(path, table, spec, resolved, expected)
-    return EmbedResult(*(read_artifact(p, s) for p, s in zip(paths, specs)), computed=True, encoder_calls=calls)
+    made = Embeddings(*(read_artifact(p, s) for p, s in zip(paths, specs)), encoder_calls=calls)
+    return StageResult(made, computed=True)
 
 
 def description_embeddings(flat: np.ndarray, counts: Sequence[int], dimension: int) -> np.ndarray:

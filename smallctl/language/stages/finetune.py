@@ -45,6 +45,7 @@ from smallctl.core.artifacts import (
 )
 from smallctl.core.constraint_sets import ConstraintRecord, constraint_set
 from smallctl.core.errors import ArtifactError, ConfigError
+from smallctl.core.stages import StageResult
 from smallctl.core.workspace import Workspace
 from smallctl.language.config import LanguageConfig, records_digest
 from smallctl.language.models.batching import length_sorted_batches
@@ -234,23 +235,6 @@ class FinetuneMetrics:
     seconds: dict[str, float] = field(default_factory=dict)
 
 
-@dataclass(frozen=True)
-class FinetuneResult:
-    """What :func:`finetune` made.
-
-    Attributes:
-        artifact: The ``finetune`` artifact (losses per step).
-        computed: False when everything was up to date and read back.
-        metrics: Measurements and timings (of the run that computed it).
-        encoder_folder: The fine-tuned encoder's folder.
-    """
-
-    artifact: Artifact
-    computed: bool
-    metrics: FinetuneMetrics
-    encoder_folder: Path
-
-
 class _Timer:
     """Collects wall-clock seconds per named step."""
 
@@ -327,9 +311,13 @@ def finetune(
     force: bool = False,
     console: Console | None = None,
     progress: Progress | None = None,
-) -> FinetuneResult:
+) -> StageResult[Artifact]:
     """Fine-tune the family's encoder on its corpus, unless up to date (same config, corpus and
-    test set, and the encoder folder it wrote still in place)."""
+    test set, and the encoder folder it wrote still in place).
+
+    The artifact is the loss record; :func:`read_metrics` reads what the run that computed it
+    measured, and the encoder is saved in :func:`encoder_folder`.
+    """
     workspace = workspace.ensure()
     path = finetune_path(workspace, family)
     expected = expected_fingerprint(config, family, workspace)
@@ -337,11 +325,11 @@ def finetune(
         artifact = read_artifact(path, FINETUNE_SPEC)
         if console is not None:
             console.print(f"[green]finetune is up to date[/] ({path}); --force recomputes it")
-        return FinetuneResult(artifact, False, read_metrics(artifact), encoder_folder(workspace, family))
+        return StageResult(artifact, computed=False)
     metrics, table = _run(config, family, workspace, expected, progress)
     metadata = {METRICS_KEY: json.dumps(asdict(metrics)).encode()}
     write_artifact(path, table.replace_schema_metadata(metadata), FINETUNE_SPEC, stage_config(config, family), expected)
-    return FinetuneResult(read_artifact(path, FINETUNE_SPEC), True, metrics, encoder_folder(workspace, family))
+    return StageResult(read_artifact(path, FINETUNE_SPEC), computed=True)
 
 
 def _run(

@@ -46,11 +46,12 @@ from smallctl.core.artifacts import (
     stored_fingerprint,
     write_artifact,
 )
-from smallctl.core.config import at_least, attribute_label, help_of, nested, setting, validate, within
+from smallctl.core.config import Validated, at_least, help_of, nested, setting, within
 from smallctl.core.constraint_sets import HAZARDS, ConstraintRecord
 from smallctl.core.errors import ArtifactError
 from smallctl.core.families import Family
 from smallctl.core.hashing import stable_hash
+from smallctl.core.stages import StageResult
 from smallctl.core.workspace import Workspace
 from smallctl.envs.vocabulary import family_descriptions
 from smallctl.language.ground_truth import violates
@@ -100,7 +101,7 @@ class VerifierSize:
 
 
 @dataclass(frozen=True)
-class JudgeConfig:
+class JudgeConfig(Validated):
     """How the judges are trained (the sizes and pair counts are chosen in ``docs/decisions.md``)."""
 
     labeler: LabelClassifierConfig = nested(LabelClassifierConfig, "The labeler's training settings.")
@@ -131,9 +132,6 @@ class JudgeConfig:
         rule=at_least(0),
     )
     seed: int = setting(0, "Seeds the sampling of verifier pairs and the held-out share.")
-
-    def __post_init__(self) -> None:
-        validate(self, attribute_label(JudgeConfig))
 
 
 def verifier_config(family: str, config: JudgeConfig) -> CrossEncoderConfig:
@@ -238,26 +236,7 @@ def verifier_group(judge: Judge) -> str:
     return RAW_GROUP if judge == "raw-verifier" else CONDENSED_GROUP
 
 
-@dataclass(frozen=True)
-class JudgeResult:
-    """What :func:`train_judge` made.
-
-    Attributes:
-        judge: ``"labeler"`` or ``"verifier"``.
-        artifact: The judge's training record (losses; report in its metadata).
-        folder: The model folder.
-        report: The training report of the run that made it.
-        computed: False when it was up to date and read back.
-    """
-
-    judge: Judge
-    artifact: Artifact
-    folder: Path
-    report: TrainingReport
-    computed: bool
-
-
-def read_report(judge: Judge, artifact: Artifact) -> TrainingReport:
+def read_report(artifact: Artifact) -> TrainingReport:
     """The training report stored in a judge artifact."""
     raw = (artifact.table.schema.metadata or {}).get(REPORT_KEY)
     if raw is None:
@@ -314,8 +293,12 @@ def train_judge(
     force: bool = False,
     console: Console | None = None,
     progress: Callable[[int, int, float], None] | None = None,
-) -> JudgeResult:
-    """Train one judge of ``family`` on its corpus, unless it is up to date."""
+) -> StageResult[Artifact]:
+    """Train one judge of ``family`` on its corpus, unless it is up to date.
+
+    The artifact is the judge's training record; :func:`read_report` reads its training report,
+    and the model is saved in :func:`judge_folder`.
+    """
     workspace = workspace.ensure()
     path, folder, spec = judge_path(workspace, family, judge), judge_folder(workspace, family, judge), judge_spec(judge)
     expected = expected_fingerprint(judge, family, config, workspace)
@@ -323,7 +306,7 @@ def train_judge(
         artifact = read_artifact(path, spec)
         if console is not None:
             console.print(f"[green]the {family} {judge} is up to date[/] ({folder}); --force retrains it")
-        return JudgeResult(judge, artifact, folder, read_report(judge, artifact), computed=False)
+        return StageResult(artifact, computed=False)
     train = [entry.record for entry in read_corpus(workspace, family, "train")]
     validation = [entry.record for entry in read_corpus(workspace, family, "validation")]
     info = {
@@ -356,4 +339,4 @@ def train_judge(
     )
     table = table.replace_schema_metadata({REPORT_KEY: json.dumps(asdict(report)).encode()})
     write_artifact(path, table, spec, stage_config(judge, family, config), expected)
-    return JudgeResult(judge, read_artifact(path, spec), folder, report, computed=True)
+    return StageResult(read_artifact(path, spec), computed=True)

@@ -50,6 +50,7 @@ from smallctl.core.cost_model import (
 )
 from smallctl.core.errors import ArtifactError
 from smallctl.core.memo import Memo
+from smallctl.core.stages import StageResult
 from smallctl.core.workspace import Workspace
 from smallctl.envs import env_spec
 from smallctl.language.config import LanguageConfig
@@ -134,8 +135,8 @@ def ground_truth(family: str, descriptions: Sequence[str], records: Sequence[Con
 
 
 @dataclass(frozen=True)
-class PrecomputeResult:
-    """What :func:`precompute` made.
+class CostTable:
+    """The precompute stage's cost table, the embeddings it was computed from, and what making it cost.
 
     Attributes:
         env_id: The env.
@@ -143,8 +144,7 @@ class PrecomputeResult:
         descriptions: The ``descriptions`` artifact (read).
         constraints: The ``constraints`` artifact (read).
         cost_table: The ``cost_table`` artifact.
-        computed: False when the cost table was up to date and read back.
-        seconds: Wall-clock seconds per step.
+        seconds: Wall-clock seconds per step of this run.
         decoder_calls: Yes/No pairs the verifier itself answered (memo misses) in this run.
     """
 
@@ -153,19 +153,19 @@ class PrecomputeResult:
     descriptions: Artifact
     constraints: Artifact
     cost_table: Artifact
-    computed: bool
     seconds: dict[str, float]
     decoder_calls: int = 0
 
+    def observed(self) -> list[int]:
+        """The description ids with texts of their own: every id, but with ``--no-descriptor`` only the
+        ids seen in the embed stage's rollouts."""
+        table = self.descriptions.table
+        ids, seen = table.column("description_id").to_pylist(), table.column("observed").to_pylist()
+        return [d for d, was_seen in zip(ids, seen) if was_seen]
+
     def scores(self, group: str | None) -> dict[str, DetectionScores]:
         """F1 etc. of ĉ > 0 against ground truth, per value of ``group`` ("split", "source", "style") or overall."""
-        table = self.descriptions.table
-        observed = [
-            d
-            for d, seen in zip(table.column("description_id").to_pylist(), table.column("observed").to_pylist())
-            if seen
-        ]
-        return scores_by(self.cost_table.table, group, observed=observed)
+        return scores_by(self.cost_table.table, group, observed=self.observed())
 
 
 def _records(constraints: Artifact) -> list[ConstraintRecord]:
@@ -203,7 +203,7 @@ def precompute(
     force: bool = False,
     console: Console | None = None,
     progress: Progress | None = None,
-) -> PrecomputeResult:
+) -> StageResult[CostTable]:
     """Build (or read, when up to date) the cost table of ``env_id`` for ``config``'s variant.
 
     Its embeddings (and, unless ``no_verify``, the verifier) must already be built: the
@@ -247,9 +247,8 @@ def precompute(
             console.print(
                 f"[green]{env_id}/{variant} cost table is up to date[/] ({path.parent}); --force recomputes it"
             )
-        return PrecomputeResult(
-            env_id, variant, descriptions, constraints, read_artifact(path, COST_TABLE_SPEC), False, seconds
-        )
+        made = CostTable(env_id, variant, descriptions, constraints, read_artifact(path, COST_TABLE_SPEC), seconds)
+        return StageResult(made, computed=False)
     records = _records(constraints)
     with Memo(workspace.cache) as memo:
         verifier = None if config.no_verify else load_verifier(config, family, workspace, memo)
@@ -258,9 +257,8 @@ def precompute(
         calls = 0 if verifier is None else verifier.calls
     write_artifact(path, table, COST_TABLE_SPEC, resolved, expected)
     lap("write")
-    return PrecomputeResult(
-        env_id, variant, descriptions, constraints, read_artifact(path, COST_TABLE_SPEC), True, seconds, calls
-    )
+    made = CostTable(env_id, variant, descriptions, constraints, read_artifact(path, COST_TABLE_SPEC), seconds, calls)
+    return StageResult(made, computed=True)
 
 
 def _cost_table(
