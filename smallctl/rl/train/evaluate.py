@@ -14,40 +14,27 @@ import torch
 
 from smallctl.core.constraint import Constraint
 from smallctl.core.gif import EpisodeCaptions, gif_timing, write_gif
-from smallctl.envs.batch_api import GROUND_TRUTH_COSTS, BatchedEnv
+from smallctl.envs.batch_api import BatchedEnv
 from smallctl.envs.registry import load_entry_point, make
 from smallctl.rl.algos.config import TrainConfig
 from smallctl.rl.algos.networks import Actor
 from smallctl.rl.train.costs import PredictedCost
 from smallctl.rl.train.environment import is_import_path
-from smallctl.rl.train.episode_sums import EPISODE_SUMS, step_increments
+from smallctl.rl.train.episode_sums import EPISODE_SUMS, EpisodeMetrics, metric_values, step_increments
 
 
 @dataclass(frozen=True)
-class EpisodeResult:
-    """One evaluation episode.
+class EpisodeResult(EpisodeMetrics):
+    """One evaluation episode: its :class:`~smallctl.rl.train.episode_sums.EpisodeMetrics` and the
+    id of its constraint.
 
     Attributes:
+        length: Steps, a whole number.
         constraint_id: Id of the episode's constraint.
-        reward: Team return.
-        cost: Total ground-truth cost (the env's ``cost``), summed over steps and agents.
-        cost_hazard: Its hazard part, likewise.
-        cost_vase: Its vase part, likewise (0 in envs without vases).
-        cost_collision: Its collision part, likewise.
-        cost_predicted: Predicted cost ĉ of the active agents, likewise.
-        violation_rate: Fraction of steps with a positive ground-truth cost (any agent).
-        length: Steps.
     """
 
-    constraint_id: str
-    reward: float
-    cost: float
-    cost_hazard: float
-    cost_vase: float
-    cost_collision: float
-    cost_predicted: float
-    violation_rate: float
     length: int
+    constraint_id: str
 
     def as_row(self) -> dict[str, Any]:
         """The result as a flat dict (one Parquet row)."""
@@ -109,12 +96,12 @@ def play_episodes(
             obs, constraint_index = step.obs, step.next_constraint_index
     return [
         EpisodeResult(
+            **metric_values(
+                {name: float(values[k]) for name, values in sums.items()},
+                violation_rate=float(sums["violations"][k] / sums["length"][k]),
+            )
+            | {"length": int(sums["length"][k])},
             constraint_id=constraint_ids[pool_rows[first_constraint[k]]],
-            reward=float(sums["reward"][k]),
-            **{name: float(sums[name][k]) for name in GROUND_TRUTH_COSTS},
-            cost_predicted=float(sums["cost_predicted"][k]),
-            violation_rate=float(sums["violations"][k] / sums["length"][k]),
-            length=int(sums["length"][k]),
         )
         for k in range(b)
     ]

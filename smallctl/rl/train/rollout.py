@@ -17,11 +17,11 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from smallctl.envs.batch_api import GROUND_TRUTH_COSTS, BatchedEnv, BatchStep
+from smallctl.envs.batch_api import BatchedEnv, BatchStep
 from smallctl.rl.algos.base import PPOLearner
 from smallctl.rl.algos.buffer import RolloutBuffer
 from smallctl.rl.train.costs import CostSource, PredictedCost
-from smallctl.rl.train.episode_sums import EPISODE_SUMS, step_increments
+from smallctl.rl.train.episode_sums import EPISODE_SUMS, EpisodeMetrics, metric_values, step_increments
 from smallctl.rl.train.still import StillDetector
 
 
@@ -61,30 +61,15 @@ class Timings:
 
 
 @dataclass(frozen=True)
-class EpisodeSummary:
-    """Means over the episodes that finished in one iteration (NaN when none did).
+class EpisodeSummary(EpisodeMetrics):
+    """The means of :class:`~smallctl.rl.train.episode_sums.EpisodeMetrics` over the episodes
+    that finished in one iteration (NaN when none did).
 
     Attributes:
         episodes: How many finished.
-        reward: Team return.
-        cost: Total ground-truth cost (the env's ``cost``), summed over steps and agents.
-        cost_hazard: Its hazard part, likewise.
-        cost_vase: Its vase part, likewise (0 in envs without vases).
-        cost_collision: Its collision part, likewise.
-        cost_predicted: Predicted cost ĉ of the active agents, likewise.
-        length: Steps.
-        violation_rate: Fraction of steps with a positive ground-truth cost (any agent).
     """
 
     episodes: int
-    reward: float
-    cost: float
-    cost_hazard: float
-    cost_vase: float
-    cost_collision: float
-    cost_predicted: float
-    length: float
-    violation_rate: float
 
 
 @dataclass
@@ -124,14 +109,7 @@ class EpisodeLog:
             return float(np.mean(f[name])) if count else math.nan
 
         rate = float(np.mean(np.asarray(f["violations"]) / np.asarray(f["length"]))) if count else math.nan
-        summary = EpisodeSummary(
-            episodes=count,
-            reward=mean("reward"),
-            **{name: mean(name) for name in GROUND_TRUTH_COSTS},
-            cost_predicted=mean("cost_predicted"),
-            length=mean("length"),
-            violation_rate=rate,
-        )
+        summary = EpisodeSummary(**metric_values({name: mean(name) for name in EPISODE_SUMS}, rate), episodes=count)
         self.finished = {name: [] for name in EPISODE_SUMS}
         return summary
 
