@@ -42,8 +42,6 @@ from smallctl.core.constraint_sets import ConstraintRecord, constraint_set
 from smallctl.core.errors import ConfigError
 from smallctl.envs import env_spec, make
 
-"""The parts of the ground-truth cost an env may report in its step infos."""
-
 
 @dataclass(frozen=True)
 class ReferenceEpisode:
