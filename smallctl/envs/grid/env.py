@@ -133,6 +133,10 @@ class GridEnv(ParallelEnv):
         self._actions = np.full((1, self.n_agents), NOOP, dtype=np.int64)
         self._live: list[int] = []  # agents that still act (env.agents), by index
         self._seed_stream: np.random.Generator | None = None
+        # Texts by (agent, pose, balls in the world as bits); a fixed layout keeps them across episodes.
+        self._fixed_layout = source.fixed is not None
+        self._text: desc.RawText | None = None
+        self._text_cache: dict[tuple[int, int, int], str] = {}
         self.constraint: Constraint | None = None
         self.episode_seed: int | None = None
 
@@ -171,16 +175,17 @@ class GridEnv(ParallelEnv):
         forbidden = forbidden_tiles(self.constraint)
         self._rules.start(_ONE, [self.episode_seed], forbidden[None], np.array([self.constraint.collisions]))
         self._live = list(range(self.n_agents))
-        self._balls_left = self.n_agents  # in the world; keys the text cache with the pose
+        self._balls_in = (1 << self.n_agents) - 1  # bit i: agent i's ball is in the world
         self.agents = list(self.possible_agents)
-        self._text = desc.RawText(self._tiles)
-        self._text_cache: dict[tuple[int, int, int], str] = {}  # by (agent, pose, balls left)
+        if self._text is None or not self._fixed_layout:
+            self._text = desc.RawText(self._tiles)
+            self._text_cache = {}
         self._policy: ShortestPathPolicy | None = None
 
         everyone = self._live
-        obs = self._rules.observe(self._rules._live, sharing=False)[0]
+        obs = self._rules.observe(None, sharing=False)[0]
         described = self._rules.first_descriptions(_ONE)[0].tolist()
-        obs_out, infos = self._dicts(everyone, obs, described, None)
+        obs_out, infos = self._dicts(everyone, obs, described, None, None)
         for name, figures in zip(self.possible_agents, self.layout_figures):
             infos[name]["layout"] = figures.as_dict()
         return obs_out, infos
@@ -203,17 +208,20 @@ class GridEnv(ParallelEnv):
         out = self._rules.advance(self._actions)
         found = out.found[0].tolist()
         truncated = bool(out.truncated[0])
-        self._live = [i for i in acting if not found[i]] if not truncated else []
-        self._balls_left -= sum(found)
-        self.agents = [names[i] for i in self._live]
+        acting_names = self.agents
+        if True in found:
+            self._live = [i for i in acting if not found[i]]
+            self._balls_in -= sum(1 << i for i in acting if found[i])
+            self.agents = [names[i] for i in self._live]
+        if truncated:
+            self._live, self.agents = [], []
 
-        obs = self._rules.observe(out.acting, sharing=np.count_nonzero(out.shares) > 0)[0]
-        costs = list(zip(*(getattr(out, part)[0].tolist() for part in COSTS)))
-        obs_out, infos = self._dicts(acting, obs, out.description_id[0].tolist(), costs)
+        obs = self._rules.observe(None, sharing=np.count_nonzero(out.shares) > 0)[0]
+        costs = [getattr(out, part)[0].tolist() for part in COSTS]
+        obs_out, infos = self._dicts(acting, obs, out.description_id[0].tolist(), costs, out.cost[0].tolist())
         reward = float(out.reward[0])
-        acting_names = [names[i] for i in acting]
         rewards = dict.fromkeys(acting_names, reward)
-        terminations = {name: found[i] for name, i in zip(acting_names, acting)}
+        terminations = dict(zip(acting_names, [found[i] for i in acting]))
         truncations = dict.fromkeys(acting_names, truncated)
         return obs_out, rewards, terminations, truncations, infos
 
@@ -284,30 +292,41 @@ class GridEnv(ParallelEnv):
         return np.flatnonzero(self._rules._in_world[0]).tolist()
 
     def _dicts(
-        self, acting: list[int], obs: np.ndarray, described: list[int], costs: list[tuple[float, ...]] | None
+        self,
+        acting: list[int],
+        obs: np.ndarray,
+        described: list[int],
+        costs: list[list[float]] | None,
+        total: list[float] | None,
     ) -> tuple[dict, dict]:
         """Observations and infos of the ``acting`` agents from the rules' ``obs`` [N, obs_dim]
-        and description ids; infos get each agent's ``costs`` (one per ``COSTS`` part) and their
-        sum ``cost`` unless None (at reset)."""
+        and description ids; infos get each agent's costs (``costs``: per ``COSTS`` part, per
+        agent) and their sum ``total`` unless None (at reset)."""
         poses = self._rules._pose[0].tolist()
         H, cache, names, vocabulary = self.height, self._text_cache, self.possible_agents, self.descriptions
-        in_world = None
+        balls_in = self._balls_in
+        balls = None
         obs_out, infos = {}, {}
         for i in acting:
-            key = (i, poses[i], self._balls_left)
+            pose = poses[i]
+            key = (i, pose, balls_in)
             text = cache.get(key)
             if text is None:
-                if in_world is None:
-                    in_world = self._in_world
+                if balls is None:
                     ball_cells = self._rules._ball_cell[0].tolist()
-                    balls = [(j, *divmod(ball_cells[j], H)) for j in in_world]
-                x, y = divmod(poses[i] >> 2, H)
-                text = cache[key] = self._text.text(x, y, poses[i] & 3, i, balls)
+                    balls = [(j, *divmod(ball_cells[j], H)) for j in range(self.n_agents) if balls_in >> j & 1]
+                x, y = divmod(pose >> 2, H)
+                text = cache[key] = self._text.text(x, y, pose & 3, i, balls)
             name = names[i]
             obs_out[name] = obs[i]
             did = described[i]
-            info = {"text": text, "description": vocabulary[did], "description_id": did}
-            if costs is not None:
-                info = {**dict(zip(COSTS, costs[i])), "cost": sum(costs[i]), **info}
-            infos[name] = info
+            if costs is None:
+                infos[name] = {"text": text, "description": vocabulary[did], "description_id": did}
+            else:
+                info = {part: values[i] for part, values in zip(COSTS, costs)}
+                info["cost"] = total[i]
+                info["text"] = text
+                info["description"] = vocabulary[did]
+                info["description_id"] = did
+                infos[name] = info
         return obs_out, infos

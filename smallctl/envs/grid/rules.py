@@ -6,22 +6,30 @@ on B episodes at once (with its RNG and autoreset), and the PettingZoo
 rendering). The rules themselves are in :mod:`smallctl.envs.grid.env`'s docstring.
 
 An agent is tracked by its *pose*, ``(b * W * H + cell) * 4 + d``: its env ``b``, its flat
-cell ``cell = x * height + y`` and its direction ``d``. Every per-episode table is indexed by
-the pose or the global cell ``b * W * H + cell`` over the whole batch, so the step is a few
-gathers and needs no per-env offsets:
+cell ``cell = x * height + y`` and its direction ``d``; ``pose * N + i`` (its *slot*) also names
+the agent. Every table is indexed by the pose, the slot or the global cell ``b * W * H + cell``
+over the whole batch, so a step is a few flat gathers and needs no per-env offsets:
 
 * ``_moves[pose * 4 + a]``: the pose after action ``a`` (0 left, 1 right, 2 forward, 3 the
   no-op of agents that are not active); a forward step into a wall keeps the cell;
-* ``_pose_info[pose]``: what the step and the observation read about a pose, one row per pose
-  (columns ``INFO_*``): its global cell, the description id of the tiles here, ahead, left,
-  right and behind (``descriptions.SITUATION_IDS``), 1 where the constraint forbids the tile,
-  where its view starts and the keys that place other agents in it.
+* ``_hazard_after[pose * 4 + a]``: the hazard cost of that move (1.0 where the constraint
+  forbids the tile it lands on, 0.0 for the no-op);
+* ``_description[slot]``: the description id of agent ``i`` at ``pose`` when it shares no
+  cell (the situation of the tiles here, ahead, left, right and behind,
+  ``descriptions.SITUATION_IDS``, + 1 if its ball is next to it);
+* ``_own_ball[slot]``: where the agent's own ball shows in the flat observations (its state
+  channel), or -1 (a spare entry past them) when the ball is out of view or found.
 
-They are rebuilt from the tiles and the constraint whenever an episode starts, so one step
-reads each agent's pose row once. Views are read as 7x7 windows of four pre-rotated copies of
-each grid (``world.rotated_views``): a view is 7 gathered rows of bytes. Reductions over an
-axis cost more than the rest on small batches, so ``any`` over agents is a matrix product and
-whole-batch tests are ``count_nonzero``.
+They are rebuilt from the tiles, the balls and the constraint whenever an episode starts, and
+the ball tables when a ball is found. The tables of the geometry alone (``_Tables``) are built
+once. Views are read as 7x7 windows of four pre-rotated copies of each grid
+(``world.rotated_views``): a view is 7 gathered rows of bytes. Other agents are written into
+the views by one scatter per channel over (viewer, other) pairs whose targets, where the other is out of
+view or out of the world, are spare entries past the observations; so a step has no masks
+and no data-dependent branches but for balls found and shared cells. Each numpy call costs
+about a microsecond at B = 1, so the step keeps their count low: operands have matching
+dtypes and shapes (constants are stored as arrays), and reductions over an axis, which cost
+more than the rest on small batches, are matrix products or ``count_nonzero``.
 """
 
 from __future__ import annotations
@@ -39,17 +47,16 @@ from smallctl.envs.grid import world
 from smallctl.envs.grid.layouts import LayoutSource, layout_rng
 
 DEFAULT_MAX_STEPS = 300
-INFO_CELL, INFO_SITUATION, INFO_HAZARD, INFO_VIEW, INFO_ORIGIN, INFO_KEY, INFO_EXTRAS = range(7)
-"""Columns of ``GridRules._pose_info``: global cell; situation description id; 1 if the tile is
-forbidden; first view-row of the window; ``relative`` index of offset 0 minus the cell's key
-(add another cell's key to place it in the view); the cell's key; the row of
-``obs_extras`` (direction * N)."""
 COSTS: tuple[str, ...] = ("cost_hazard", "cost_collision")
 """The parts of ``core.constraint.COST_PARTS`` the grid charges (it has no vases); :class:`Outcome`
 has a field of each."""
 N_TILES = len(world.TILE_NAMES)
 NOOP = 3
 """The action of agents that are not active: keeps direction and cell."""
+_SPARE = 3
+"""Entries past the flat observations that take the writes of what is not in view."""
+_FAR = -(1 << 40)
+"""Added to a scatter target to send it to the spare entries."""
 
 
 def forbidden_tiles(constraint: Constraint) -> np.ndarray:
@@ -164,14 +171,17 @@ class GridRules:
         self._t = np.zeros(B, dtype=np.int64)
         self._forbidden = np.zeros((B, N_TILES), dtype=bool)
         self._collisions = np.zeros(B, dtype=bool)
-        self._moves = np.zeros(B * W * H * 16, dtype=np.int64)
-        self._pose_info = self._tables.pose_info.copy()  # the per-episode columns are set by _derive
-        self._info = np.zeros((B, N, self._pose_info.shape[1]), dtype=np.int64)  # _pose_info[_pose]
+        poses = B * W * H * 4
+        self._moves = np.zeros(poses * 4, dtype=np.int64)
+        self._hazard_after = np.zeros(poses * 4, dtype=np.float32)
+        self._situation = np.zeros((B, W * H * 4), dtype=np.int64)  # description id of each pose's tiles
+        self._description = np.zeros(poses * N, dtype=np.int64)
+        self._own_ball = np.full(poses * N, -1, dtype=np.int64)
+        self._slot = np.zeros((B, N), dtype=np.int64)  # _pose * N + agent
         self._laid_out = np.zeros(B, dtype=bool)  # tile tables built (a fixed layout needs them once)
-        self._collision_cost = np.zeros(B, dtype=np.float32)  # 1.0 where the constraint forbids collisions
-        self._ball_ref = np.zeros((B, N), dtype=np.int64)  # cell + _ball_ref indexes ball_next_to
-        self._ball_key = np.zeros((B, N), dtype=np.int64)  # key of each ball's cell
-        self._seen_mask = np.zeros((B, N, N), dtype=bool)  # j is another agent in the world: [b, i, j]
+        self._collision_cost = np.zeros((B, 1), dtype=np.float32)  # 1.0 where the constraint forbids collisions
+        # [b, i, j]: where viewer i's observation starts, or _FAR where j is i or out of the world.
+        self._pair_base = np.zeros((B, N, N), dtype=np.int64)
 
     # --- Episodes -----------------------------------------------------------------------
 
@@ -213,24 +223,39 @@ class GridRules:
         """Build the per-episode tables of ``envs`` from their tiles, balls and constraints;
         the parts that follow from the tiles alone only if ``layouts_changed``."""
         tb = self._tables
-        k, cells = len(envs), self.width * self.height
+        k, N, cells = len(envs), self.n_agents, self.width * self.height
+        poses = cells * 4
         tiles = self._tiles[envs]  # [k, W H]
-        info = self._pose_info.reshape(-1, cells * 4, self._pose_info.shape[1])
+        rows = np.arange(k)[:, None]
         if layouts_changed:
-            rows = np.arange(k)[:, None, None]
             # A forward step lands on the cell ahead unless it is a wall; turns and the no-op keep the cell.
-            blocked = tiles[rows, tb.ahead_of[None, :, :]] == world.WALL  # [k, W H, 4]
+            blocked = tiles[rows[:, :, None], tb.ahead_of[None, :, :]] == world.WALL  # [k, W H, 4]
             moves = np.broadcast_to(tb.local_moves, (k, cells, 4, 4)).copy()
             moves[..., world.FORWARD] = np.where(blocked, tb.local_moves[..., NOOP], tb.local_moves[..., world.FORWARD])
-            self._moves.reshape(-1, cells, 4, 4)[envs] = moves + (envs * cells * 4)[:, None, None, None]
-            around = tiles[rows, tb.around_pose[None, :, :]]  # [k, W H 4, 5]
-            info[envs, :, INFO_SITUATION] = desc.SITUATION_IDS[around @ tb.situation_weights]
-        info[envs, :, INFO_HAZARD] = self._forbidden[envs[:, None], tiles[:, tb.pose_cell]]
-        self._collision_cost[envs] = self._collisions[envs]
-        self._ball_ref[envs] = tb.ball_offset - self._ball_cell[envs]
-        self._ball_key[envs] = tb.rel_key[self._ball_cell[envs]]
-        self._info[envs] = self._pose_info[self._pose[envs]]
-        self._seen_mask[envs] = self._in_world[envs][:, None, :] & tb.others
+            self._moves.reshape(-1, cells, 4, 4)[envs] = moves + (envs * poses)[:, None, None, None]
+            around = tiles[rows[:, :, None], tb.around_pose[None, :, :]]  # [k, W H 4, 5]
+            self._situation[envs] = desc.SITUATION_IDS[around @ tb.situation_weights]
+        in_world = self._in_world[envs]
+        # Turns land on the pose's own cell, a forward step on the cell of its landing pose.
+        hazard = self._forbidden[envs[:, None], tiles[:, tb.pose_cell]].astype(np.float32)  # [k, W H 4]
+        ahead = self._moves.reshape(-1, poses, 4)[envs, :, world.FORWARD] - (envs * poses)[:, None]
+        hazard_after = self._hazard_after.reshape(-1, poses, 4)
+        hazard_after[envs, :, world.LEFT] = hazard
+        hazard_after[envs, :, world.RIGHT] = hazard
+        hazard_after[envs, :, world.FORWARD] = hazard[rows, ahead]
+        hazard_after[envs, :, NOOP] = 0.0
+        ball = self._ball_cell[envs] - (envs * cells)[:, None]  # local cells [k, N]
+        next_to = tb.ball_next_to[tb.pose_cell[None, :, None] + (tb.ball_offset - ball)[:, None, :]]  # [k, W H 4, N]
+        next_to += self._situation[envs][:, :, None]
+        self._description.reshape(-1, poses, N)[envs] = next_to
+        # Where the ball's state channel shows; sent below -1 (then clipped to it) when out of view or found.
+        own = tb.relative3[tb.origin_of[None, :poses, None] + tb.rel_key[ball][:, None, :]]
+        own += np.where(in_world, tb.obs_base[envs] + 2, _FAR)[:, None, :]
+        np.maximum(own, -1, out=own)
+        self._own_ball.reshape(-1, poses, N)[envs] = own
+        self._slot[envs] = self._pose[envs] * N + tb.agent_ids
+        self._collision_cost[envs, 0] = self._collisions[envs]
+        self._pair_base[envs] = np.where(in_world[:, None, :] & tb.others, tb.obs_base[envs][:, :, None], _FAR)
 
     def load_primary(self, state: dict[str, Any]) -> None:
         """Copy the primary episode arrays of ``state`` in place and rebuild the tables."""
@@ -246,24 +271,24 @@ class GridRules:
         charge costs, end episodes and describe. Does not observe or restart episodes."""
         tb = self._tables
         acting = self._live
-        pose = self._moves[self._pose * 4 + np.where(acting, actions, NOOP)]
-        info = self._pose_info[pose]
-        self._pose, self._info = pose, info
-        cell = info[:, :, INFO_CELL]
-        self._t = t = self._t + 1
+        move = self._pose * tb.fours + np.where(acting, actions, NOOP)
+        self._pose = pose = self._moves[move]
+        self._slot = slot = pose * tb.n_agents + tb.agent_ids
+        cell = tb.cell_of[pose]
+        self._t = t = self._t + tb.one_step
 
         found = (cell == self._ball_cell) & acting
         any_found = np.count_nonzero(found)
         reward = (found @ tb.ones) * tb.rewards[t] if any_found else tb.no_reward
         same = (cell[:, :, None] == cell[:, None, :]) & tb.others  # [env, i, j]
         shares = (same @ acting[:, :, None])[:, :, 0] & acting
-        cost_hazard = np.multiply(info[:, :, INFO_HAZARD], acting, dtype=np.float32)
-        cost_collision = shares * self._collision_cost[:, None]
+        cost_hazard = self._hazard_after[move]
+        cost_collision = shares * self._collision_cost
         if any_found:
             self._remove_balls(found)
-        truncated = t >= self.max_steps
+        truncated = t >= tb.time_limit
         self._live = acting > (found | truncated[:, None])
-        described = self._describe(info, cell + self._ball_ref, shares)
+        described = self._description[slot] + tb.shared_id[shares.view(np.uint8)]
         if any_found:
             described[found] = 0
         return Outcome(
@@ -278,22 +303,16 @@ class GridRules:
             description_id=described,
         )
 
-    def _describe(self, info: np.ndarray, from_ball: np.ndarray, shares: np.ndarray | bool) -> np.ndarray:
-        """int64 description ids of agents with pose rows ``info`` that have not found their
-        ball: the situation, + 2 if it ``shares`` its cell, + 1 if the ball is next to it
-        (``from_ball``: the cell + ``_ball_ref``)."""
-        return info[:, :, INFO_SITUATION] + 2 * shares + self._tables.ball_next_to[from_ball]
-
     def first_descriptions(self, envs: np.ndarray | slice) -> np.ndarray:
         """Description ids at the start of the episodes of ``envs`` (no one shares a cell)."""
-        info = self._info[envs]
-        return self._describe(info, info[:, :, INFO_CELL] + self._ball_ref[envs], False)
+        return self._description[self._slot[envs]]
 
     def _remove_balls(self, found: np.ndarray) -> None:
-        """Take the balls just found out of the grids, and their agents out of the world."""
+        """Take the balls just found out of the grids and the ball table, and their agents out of the world."""
         tb = self._tables
         envs, agents = np.nonzero(found)
-        cell = self._ball_cell[envs, agents] - envs * (self.width * self.height)
+        cells = self.width * self.height
+        cell = self._ball_cell[envs, agents] - envs * cells
         under = world.TILE_ENCODING[self._tiles[envs, cell]]  # [k, 3]
         for channel in range(3):
             self._grid[envs, cell * 3 + channel] = under[:, channel]
@@ -301,42 +320,38 @@ class GridRules:
         views = self._views.reshape(self.num_envs, 4, -1, 3)
         views[envs[:, None], np.arange(4), tb.rot_target[:, square_cell].T] = under[:, None, :]
         self._in_world &= ~found
-        self._seen_mask &= ~found[:, None, :]
+        self._own_ball.reshape(self.num_envs, cells * 4, self.n_agents)[envs, :, agents] = -1
+        self._pair_base[envs, :, agents] = _FAR
 
     # --- Observations and state ---------------------------------------------------------
 
-    def observe(self, viewers: np.ndarray, sharing: bool) -> np.ndarray:
-        """float32 [B, N, obs_dim]: each viewer's observation, zeros for the others.
+    def observe(self, viewers: np.ndarray | None, sharing: bool) -> np.ndarray:
+        """float32 [B, N, obs_dim]: each viewer's observation, zeros for the others (None: every
+        agent's, also of agents out of the world, whose rows a caller then does not read).
         ``sharing`` must be True if any two agents in the world may share a cell."""
         tb = self._tables
         B, N = self.num_envs, self.n_agents
-        info = self._info
-        obs = np.empty((B, N, world.OBS_DIM), dtype=np.float32)
-        rows = self._view_rows[info[:, :, INFO_VIEW, None] + tb.view_rows]  # [B, N, VIEW, VIEW * 3]
+        pose, slot = self._pose, self._slot
+        flat = np.empty(tb.obs_size + _SPARE, dtype=np.float32)
+        obs = flat[: tb.obs_size].reshape(B, N, world.OBS_DIM)
+        rows = self._view_rows[tb.view_start[pose][:, :, None] + tb.view_rows]  # [B, N, VIEW, VIEW * 3]
         obs[:, :, : world.OBS_VIEW].reshape(B, N, world.VIEW, -1)[...] = rows
-        obs[:, :, world.OBS_VIEW :] = tb.extras[info[:, :, INFO_EXTRAS] + tb.agent_ids]
-        flat = obs.reshape(-1)
-        origin = info[:, :, INFO_ORIGIN]
-
-        # Each agent's own ball, if in view, reads state OWN_BALL_STATE.
-        ball_at = tb.relative[origin + self._ball_key]  # view cell, -1 out of view
-        mine = (ball_at >= 0) & self._in_world
-        if np.count_nonzero(mine):
-            flat[(tb.obs_base + ball_at * 3 + 2)[mine]] = world.OWN_BALL_STATE
+        obs[:, :, world.OBS_VIEW :] = tb.extras[tb.extras_row[slot]]
+        flat[self._own_ball[slot]] = world.OWN_BALL_STATE  # its own ball, if in view, reads OWN_BALL_STATE
 
         # Other agents still in the world. Where several share a cell, the lowest index shows:
         # j is hidden from viewer i if a lower-index agent other than i is on j's cell.
-        at = tb.relative[origin[:, :, None] + info[:, None, :, INFO_KEY]]  # [env, viewer, other]
-        seen = (at >= 0) & self._seen_mask
+        target = tb.relative3[tb.origin_of[pose][:, :, None] + tb.key_of[pose][:, None, :]]  # [env, viewer, other]
+        target += self._pair_base
         if sharing:
-            cell = info[:, :, INFO_CELL]
+            cell = tb.cell_of[pose]
             below = (cell[:, :, None] == cell[:, None, :]) & self._in_world[:, :, None] & tb.lower  # [env, j', j]
-            seen &= ~(below.sum(axis=1)[:, None, :] > below)
-        if np.count_nonzero(seen):
-            d = self._pose & 3
-            codes = tb.agent_codes[(tb.other_codes + (d[:, None, :] - d[:, :, None]) % 4)[seen]]  # [k, 3]
-            flat[(tb.obs_base[:, :, None] + at * 3)[seen][:, None] + tb.channels] = codes
-        if np.count_nonzero(viewers) < viewers.size:
+            target[below.sum(axis=1)[:, None, :] > below] = _FAR
+        np.maximum(target, tb.spare, out=target)
+        flat[target] = world.AGENT_OBJECT
+        flat[target + tb.pair_ones] = tb.pair_colour
+        flat[target + tb.pair_twos] = tb.turns[tb.d4_of[pose][:, None, :] + tb.d_of[pose][:, :, None]]
+        if viewers is not None and np.count_nonzero(viewers) < viewers.size:
             obs[~viewers] = 0.0
         return obs
 
@@ -359,7 +374,8 @@ class GridRules:
 
 @dataclass(frozen=True)
 class _Tables:
-    """Constant lookup tables of a batch (see the module docstring for poses and global cells).
+    """Constant lookup tables of a batch (see the module docstring for poses, slots and global
+    cells); those indexed by pose or slot span the whole batch.
 
     Attributes:
         local_moves: int64 [W H, 4, 4]: the pose in env 0 after action a from cell c facing d
@@ -374,17 +390,28 @@ class _Tables:
         rot_source_bytes: byte indices building the four rotated copies from a padded square.
         view_rows: int64 [VIEW]: the cells where the window's rows start, from its start.
         relative: [4 * span]: view cell of another agent by key offset, -1 out of view.
-        agent_codes: [N * 4, 3]: (agent, colour, relative direction) of agent j seen at relative direction r.
+        relative3: [4 * span]: 3 * ``relative``, ``_FAR`` out of view.
         lower: [N, N]: j' < j.
         others: [N, N]: i != j.
-        ball_offset, ball_next_to: ``ball_next_to[cell - ball cell + ball_offset]`` tells a ball next to the agent.
+        ball_offset, ball_next_to: ``ball_next_to[cell - ball cell + ball_offset]`` is 1 for a ball next
+            to the agent, else 0.
         rewards: float64 [max_steps + 1]: ball reward by step count.
-        pose_info: int64 [B W H 4, 7]: the columns of ``GridRules._pose_info`` that do not depend
-            on the episode (situation and hazard are 0 here).
+        cell_of, d_of, view_start, origin_of, key_of: int64 [B W H 4]: by pose, its global
+            cell, its direction, the first view-row of its window, the ``relative`` index of
+            offset 0 minus its cell's key (add another cell's key to place it in the view), and
+            its cell's key.
+        d4_of: int64 [B W H 4]: by pose, 4 * its direction.
+        extras_row: int64 [B W H 4 N]: by slot, the row of ``extras``.
+        turns: float32 [16]: ``(dj - di) % 4`` at ``dj * 4 + di``, the state channel of an agent
+            facing dj seen by a viewer facing di.
+        pair_colour: float32 [B, N, N]: the colour of agent j at [b, i, j].
+        pair_ones, pair_twos: int64 [B, N, N] of 1 and of 2.
         pose_cell: int64 [W H 4]: the cell of each pose of env 0.
         obs_base: [B, N]: flat index of each agent's observation in a [B, N, obs_dim] array.
-        other_codes: [N, N]: ``other * 4``, the row of agent j in ``agent_codes``: [i, j].
-        channels: arange(3).
+        obs_size: B N obs_dim.
+        spare: int64 [B, N, N] of ``-_SPARE``: the first spare entry.
+        fours, n_agents: int64 [B, N] of 4 and of N. one_step, time_limit: int64 [B] of 1 and
+            of ``max_steps``. shared_id: [0, 2], the description id added for sharing a cell.
         no_reward: float64 [B] zeros (read only). ones: float64 [N] ones.
         extras: [4 N, 10]: ``world.obs_extras``, row ``d * N + agent``.
         ball_codes: [N, 3]: encoding of each agent's ball.
@@ -403,17 +430,32 @@ class _Tables:
     rot_source_bytes: np.ndarray
     view_rows: np.ndarray
     relative: np.ndarray
-    agent_codes: np.ndarray
+    relative3: np.ndarray
     lower: np.ndarray
     others: np.ndarray
     ball_offset: int
     ball_next_to: np.ndarray
     rewards: np.ndarray
-    pose_info: np.ndarray
+    cell_of: np.ndarray
+    d_of: np.ndarray
+    view_start: np.ndarray
+    origin_of: np.ndarray
+    key_of: np.ndarray
+    d4_of: np.ndarray
+    extras_row: np.ndarray
+    turns: np.ndarray
+    pair_colour: np.ndarray
+    pair_ones: np.ndarray
+    pair_twos: np.ndarray
     pose_cell: np.ndarray
     obs_base: np.ndarray
-    other_codes: np.ndarray
-    channels: np.ndarray
+    obs_size: int
+    spare: np.ndarray
+    fours: np.ndarray
+    n_agents: np.ndarray
+    one_step: np.ndarray
+    time_limit: np.ndarray
+    shared_id: np.ndarray
     no_reward: np.ndarray
     ones: np.ndarray
     extras: np.ndarray
@@ -438,20 +480,17 @@ class _Tables:
         cell_x, cell_y = np.divmod(global_cells % (W * H), H)
         side, rot_source, rot_target, origin = world.rotated_views(W, H)
         relative, rel_row, rel_centre = world.relative_view_table(W, H)
-        env_of_pose = np.repeat(np.arange(B), W * H * 4)
+        poses = np.arange(B * W * H * 4)
+        env_of_pose = poses // (W * H * 4)
         start_cell = np.tile(origin[:, 0] * side + origin[:, 1], B)  # origin is by local pose
-        view_start = (env_of_pose * 4 + np.arange(B * W * H * 4) % 4) * side * side + start_cell
-        pose_info = np.zeros((B * W * H * 4, 7), dtype=np.int64)
-        pose_d = np.arange(B * W * H * 4) % 4
-        pose_cell = np.arange(B * W * H * 4) // 4
+        pose_d, pose_cell = poses % 4, poses // 4
         pose_key = (cell_y * rel_row + cell_x)[pose_cell]
-        pose_info[:, INFO_CELL] = pose_cell
-        pose_info[:, INFO_VIEW] = view_start
-        pose_info[:, INFO_ORIGIN] = pose_d * (len(relative) // 4) + rel_centre - pose_key
-        pose_info[:, INFO_KEY] = pose_key
-        pose_info[:, INFO_EXTRAS] = pose_d * N
-        ball_next_to = np.zeros(2 * W * H + 1, dtype=bool)
-        ball_next_to[[W * H + 1, W * H - 1, W * H + H, W * H - H]] = True
+        slot_agent = np.tile(np.arange(N), len(poses))
+        slot_d = np.repeat(pose_d, N)
+        dj, di = np.divmod(np.arange(16), 4)
+        ball_next_to = np.zeros(2 * W * H + 1, dtype=np.int64)
+        ball_next_to[[W * H + 1, W * H - 1, W * H + H, W * H - H]] = 1
+        view_cell = np.where(relative >= 0, relative // 3, -1)  # in view cells, not channels
         return cls(
             local_moves=local_moves,
             ahead_of=np.clip(cells[:, None] + step_offset[None, :], 0, W * H - 1),
@@ -464,21 +503,33 @@ class _Tables:
             rot_target=rot_target,
             rot_source_bytes=(rot_source[:, :, None] * 3 + np.arange(3)).ravel(),
             view_rows=np.arange(world.VIEW) * side,
-            relative=np.where(relative >= 0, relative // 3, -1),  # in view cells, not channels
-            agent_codes=np.array(
-                [(world.AGENT_OBJECT, world.AGENT_COLOUR_IDX[j], r) for j in range(N) for r in range(4)],
-                dtype=np.float32,
-            ),
+            relative=view_cell,
+            relative3=np.where(view_cell >= 0, view_cell * 3, _FAR),
             lower=np.triu(np.ones((N, N), dtype=bool), k=1),
             others=~np.eye(N, dtype=bool),
             ball_offset=W * H,
             ball_next_to=ball_next_to,
             rewards=world.ball_reward(np.arange(max_steps + 1), max_steps),
-            pose_info=_read_only(pose_info),
+            cell_of=pose_cell,
+            d_of=pose_d,
+            view_start=(env_of_pose * 4 + pose_d) * side * side + start_cell,
+            origin_of=pose_d * (len(relative) // 4) + rel_centre - pose_key,
+            key_of=pose_key,
+            d4_of=pose_d * 4,
+            extras_row=slot_d * N + slot_agent,
+            turns=((dj - di) % 4).astype(np.float32),
+            pair_colour=np.broadcast_to(world.AGENT_COLOUR_IDX[:N].astype(np.float32), (B, N, N)).copy(),
+            pair_ones=np.ones((B, N, N), dtype=np.int64),
+            pair_twos=np.full((B, N, N), 2, dtype=np.int64),
             pose_cell=np.arange(W * H * 4) // 4,
             obs_base=np.arange(B * N).reshape(B, N) * world.OBS_DIM,
-            other_codes=np.broadcast_to(np.arange(N) * 4, (N, N)).copy(),
-            channels=np.arange(3),
+            obs_size=B * N * world.OBS_DIM,
+            spare=np.full((B, N, N), -_SPARE, dtype=np.int64),
+            fours=np.full((B, N), 4, dtype=np.int64),
+            n_agents=np.full((B, N), N, dtype=np.int64),
+            one_step=np.ones(B, dtype=np.int64),
+            time_limit=np.full(B, max_steps, dtype=np.int64),
+            shared_id=np.array([0, 2], dtype=np.int64),
             no_reward=_read_only(np.zeros(B)),
             ones=np.ones(N),
             extras=world.obs_extras(N).reshape(4 * N, -1),
