@@ -12,9 +12,9 @@ Importing this package sets ``HF_HUB_OFFLINE=1`` (unless the variable is already
 any Hugging Face library is imported through it: smallctl only ever loads local model files,
 and a load must fail at once rather than wait on the network. It also turns off the Hugging
 Face progress bars, and asks OpenMP threads to sleep rather than spin while they wait
-(``OMP_WAIT_POLICY=PASSIVE``): on a shared 2-core machine spinning threads made one forward
-pass of a decoder 40x slower (11 s instead of 0.3 s, measured). That setting only
-takes effect if torch has not been imported yet.
+(``OMP_WAIT_POLICY=PASSIVE``): on a shared 2-core machine spinning threads slow a decoder's
+forward pass many times over (docs/decisions.md). That setting only takes effect if torch has
+not been imported yet.
 """
 
 import os

@@ -1,10 +1,8 @@
 """Training batches of texts of similar length, so that a padded batch wastes little compute.
 
-A transformer batch is padded to its longest text. With random batches of the corpus's
-constraints (23 tokens on average, 51 at most) a third of every grid batch was padding:
-padded tokens / real tokens was 1.71 on the grid labeler's training constraints and 1.68 on
-goal's (random batches of 32, measured). On a CPU the cost of a step is close to proportional
-to the padded tokens, so those tokens were a third of the labeler's training time.
+A transformer batch is padded to its longest text, and on a CPU a step costs about in
+proportion to its padded tokens; random batches of the corpus's constraints are about a third
+padding (docs/decisions.md).
 
 :func:`length_grouped_batches` keeps batches random but length-homogeneous, as transformers'
 ``LengthGroupedSampler`` does: the indices are shuffled, cut into pools of ``pool`` batches,

@@ -1,19 +1,20 @@
 """The finetune stage: triplet fine-tuning of the sentence encoder on the finetune corpus.
 
 The paper's §4.2 and Appendix F: ``rounds`` rounds (95), each one AdamW step on
-``triplets_per_round`` (30) triplets sampled afresh from the hand-written ``finetune`` split
-(the train part of the family's corpus, :mod:`smallctl.language.stages.corpus`, that is not generated).
-Sampling from the whole corpus instead made a round about 5x slower on 2 CPU cores (its texts
-are longer and rarely repeat within a round), for an encoder that neither condenses nor
-verifies: it only grades ĉ (sim) and gives the policies E_l. In a triplet (l1, l2, l3) the anchor l1 and the positive l2
-forbid the same things (equal ``forbids`` and ``collisions`` labels) and the negative l3 does
-not. The loss is sentence-transformers' ``TripletLoss`` with ``TripletDistanceMetric.COSINE``:
-mean(max(0, α + (1 − cos(l1, l2)) − (1 − cos(l1, l3)))), α = ``margin``. The texts of a round are
-embedded once each, in chunks of similar length (:func:`embed_by_length`). The result is saved as a
-sentence-transformers folder, ``models/encoder-<family>``, atomically, with a manifest.
+``triplets_per_round`` (30) triplets sampled afresh from the hand-written ``finetune`` split (the
+train part of the family's corpus, :mod:`smallctl.language.stages.corpus`, that is not generated):
+the encoder neither condenses nor verifies, it only grades ĉ (sim) and gives the policies E_l, and
+the generated texts are longer and rarely repeat within a round (docs/decisions.md). In a triplet
+(l1, l2, l3) the anchor l1 and the positive l2 forbid the same things (equal ``forbids`` and
+``collisions`` labels) and the negative l3 does not. The loss is sentence-transformers'
+``TripletLoss`` with ``TripletDistanceMetric.COSINE``: mean(max(0, α + (1 − cos(l1, l2)) − (1 −
+cos(l1, l3)))), α = ``margin``. The texts of a round are embedded once each, in chunks of similar
+length (:func:`embed_by_length`). The result is saved as a sentence-transformers folder,
+``models/encoder-<family>``, atomically, with a manifest.
 
-**Measured, before and after** (never fitted): triplet accuracy on ``eval_triplets`` test
-triplets (cosine, as sentence-transformers' ``TripletEvaluator`` measures it; :func:`triplet_accuracy`).
+Before and after fine-tuning (never fitted on them) the stage measures triplet accuracy on
+``eval_triplets`` test triplets (cosine, as sentence-transformers' ``TripletEvaluator`` measures it;
+:func:`triplet_accuracy`).
 
 The ``finetune`` artifact, ``artifacts/<family>/finetune.parquet``, has one row per
 optimiser step: ``part`` ("encoder"), ``round`` (1-based) and ``loss``; the measurements and
@@ -178,12 +179,9 @@ def embed_by_length(model: Any, texts: Sequence[str], chunk: int = EMBED_CHUNK) 
     """The sentence embeddings of ``texts`` (a tensor, in their order, with gradients), computed
     in chunks of ``chunk`` texts of similar token length.
 
-    One padded batch of a round's texts was 1.73 times their real tokens (grid, 20 rounds,
-    measured); length-sorted chunks of 16 are 1.14 times. Padding is masked in attention and in
-    mean pooling, so the embeddings are the same either way. The gain is smaller than the
-    tokens saved, since small matrix products use two cores less well: a round's forward pass
-    took 0.61-0.68 s against 0.77 s, its backward pass about the same (1.0 s; 10 rounds each,
-    2 cores, measured).
+    Length-sorted chunks carry less padding than one batch of the round's texts (see
+    docs/decisions.md); padding is masked in attention and in mean pooling, so the embeddings
+    are the same either way.
     """
     import torch
 
