@@ -3,7 +3,9 @@
 Deterministic episodes (argmax / mean actions) on the run's ``eval_split`` (``test`` by
 default), or episodes whose actions are sampled from the policy as in training; the rows are
 added to the run's ``eval.parquet`` with ``origin = "eval"`` (``"eval-sampled"``) and the
-checkpoint's name, replacing an earlier evaluation of the same checkpoint and kind. With a
+checkpoint's name, replacing an earlier evaluation of the same checkpoint and kind. Episodes on
+another split than the run's ``eval_split`` have ``origin = "eval:SPLIT"`` (``"eval-sampled:SPLIT"``),
+so they never replace or mix with the eval split's. With a
 ``constraint_set`` the policy plays the constraints of a user's named set instead
 (:mod:`smallctl.language.stages.named_sets`), conditioned on their E_l from the same encoder; those
 rows have ``origin = "eval@NAME"`` (``"eval-sampled@NAME"``), so they never replace the run's
@@ -38,6 +40,8 @@ DETERMINISTIC_ORIGIN = "eval"
 """``eval.parquet``'s ``origin`` of the rows of ``smallctl eval``."""
 SAMPLED_ORIGIN = "eval-sampled"
 """Likewise, of ``smallctl eval --sample``."""
+SPLIT_SEPARATOR = ":"
+"""Joins an origin to the split its episodes played, when that is not the run's eval split."""
 
 
 @dataclass(frozen=True)
@@ -221,8 +225,10 @@ def evaluate_run(
         predicted=PredictedCost(cost_model.predicted_cost, loaded.rows),
         sample=sample,
     )
-    origin = (SAMPLED_ORIGIN if sample else DETERMINISTIC_ORIGIN) + (
-        "" if constraint_set is None else f"{SET_SEPARATOR}{constraint_set}"
+    origin = (
+        (SAMPLED_ORIGIN if sample else DETERMINISTIC_ORIGIN)
+        + ("" if split in (None, loaded.config.eval_split) else f"{SPLIT_SEPARATOR}{split}")
+        + ("" if constraint_set is None else f"{SET_SEPARATOR}{constraint_set}")
     )
     existing = [r for r in run.read_rows(EVAL_FILE) if not (r["origin"] == origin and r["checkpoint"] == path.name)]
     new_rows = [

@@ -65,6 +65,12 @@ def test_train_resume_and_eval_on_a_pettingzoo_env(tmp_path, capsys):
         r["reward"] for r in evaluated
     ]
 
+    code, out, err = run([*ws, "eval", str(run_dir), "--episodes", "2", "--split", "train"], capsys)
+    assert code == 0, err
+    rows = folder.read_rows(EVAL_FILE)
+    assert len([r for r in rows if r["origin"] == "eval:train"]) == 2
+    assert [r["reward"] for r in rows if r["origin"] == "eval"] == [r["reward"] for r in evaluated]
+
 
 @pytest.mark.parametrize(
     ("argv", "expected"),
