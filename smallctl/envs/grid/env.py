@@ -130,7 +130,7 @@ class GridEnv(ParallelEnv):
         self.state_space = gymnasium.spaces.Box(
             0.0, world.state_high(self.width, self.height, self.n_agents), dtype=np.float32
         )
-        self._actions = np.full((1, self.n_agents), NOOP, dtype=np.int64)
+        self._actions = np.full((1, self.n_agents), NOOP, dtype=np.int64)  # NOOP but for live agents
         self._live: list[int] = []  # agents that still act (env.agents), by index
         self._seed_stream: np.random.Generator | None = None
         # Texts by (agent, pose, balls in the world as bits); a fixed layout keeps them across episodes.
@@ -205,11 +205,14 @@ class GridEnv(ParallelEnv):
         row = self._actions[0]
         for i, a in zip(acting, chosen):
             row[i] = a
-        out = self._rules.advance(self._actions)
+        out = self._rules.advance(self._actions, masked=True)
         found = out.found[0].tolist()
         truncated = bool(out.truncated[0])
         acting_names = self.agents
         if True in found:
+            for i in acting:
+                if found[i]:
+                    row[i] = NOOP  # the actions of agents that are not live stay NOOP
             self._live = [i for i in acting if not found[i]]
             self._balls_in -= sum(1 << i for i in acting if found[i])
             self.agents = [names[i] for i in self._live]

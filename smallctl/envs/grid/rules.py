@@ -18,15 +18,17 @@ over the whole batch, so a step is a few flat gathers and needs no per-env offse
   cell (the situation of the tiles here, ahead, left, right and behind,
   ``descriptions.SITUATION_IDS``, + 1 if its ball is next to it);
 * ``_own_ball[slot]``: where the agent's own ball shows in the flat observations (its state
-  channel), or -1 (a spare entry past them) when the ball is out of view or found.
+  channel), or -1 (a spare entry, unused by the observations) when the ball is out of view or found.
 
 They are rebuilt from the tiles, the balls and the constraint whenever an episode starts, and
 the ball tables when a ball is found. The tables of the geometry alone (``_Tables``) are built
 once. Views are read as 7x7 windows of four pre-rotated copies of each grid
-(``world.rotated_views``): a view is 7 gathered rows of bytes. Other agents are written into
-the views by one scatter per channel over (viewer, other) pairs whose targets, where the other is out of
-view or out of the world, are spare entries past the observations; so a step has no masks
-and no data-dependent branches but for balls found and shared cells. Each numpy call costs
+(``world.rotated_views``, kept as float32 too): each run of 7 cells is one item of a void
+array, so a view is one 1-D gather of 7 items, copied into a standing observation buffer that
+``observe`` returns a copy of. Other agents are written into the views by one scatter per
+channel over (viewer, other) pairs whose targets, where the other is out of view or out of the
+world, are spare entries of the buffer that no observation holds; so a step has no masks, and
+branches only where balls are found, agents share cells or episodes end. Each numpy call costs
 about a microsecond at B = 1, so the step keeps their count low: operands have matching
 dtypes and shapes (constants are stored as arrays), and reductions over an axis, which cost
 more than the rest on small batches, are matrix products or ``count_nonzero``.
@@ -38,7 +40,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.lib.stride_tricks import as_strided
 
 from smallctl.core.constraint import Constraint
 from smallctl.core.errors import ConfigError
@@ -54,9 +55,14 @@ N_TILES = len(world.TILE_NAMES)
 NOOP = 3
 """The action of agents that are not active: keeps direction and cell."""
 _SPARE = 3
-"""Entries past the flat observations that take the writes of what is not in view."""
+"""The last entries of the observation buffer (no observation holds them), which take the
+writes of what is not in view."""
 _FAR = -(1 << 40)
 """Added to a scatter target to send it to the spare entries."""
+_ROW = np.dtype((np.void, world.VIEW * 3 * 4))
+"""One row of a view: VIEW cells of 3 float32 channels, as one item."""
+_AGENT_ROWS = world.VIEW + 1
+"""Rows of VIEW cells per agent in the observation buffer: the view and one for the rest."""
 
 
 def forbidden_tiles(constraint: Constraint) -> np.ndarray:
@@ -155,15 +161,22 @@ class GridRules:
         self._tiles = np.zeros((B, W * H), dtype=np.uint8)
         self._grid = np.zeros((B, W * H * 3), dtype=np.float32)
         self._views = np.zeros((B, 4, side, side, 3), dtype=np.uint8)
-        # Each run of VIEW cells along the second axis of a copy, as one row of bytes: a view is
-        # VIEW such rows. A read-only view of _views, which is therefore only ever written in place.
-        cells_in_views = self._views.size // 3
-        self._view_rows = as_strided(
-            self._views.reshape(-1),
-            shape=(cells_in_views - world.VIEW + 1, world.VIEW * 3),
-            strides=(3, 1),
-            writeable=False,
+        # _views as float32 (rebuilt with the tables), and each run of VIEW cells along the second
+        # axis of a copy as one item of a read-only void array: a view is VIEW such rows.
+        self._views_f = np.zeros(self._views.shape, dtype=np.float32)
+        self._view_rows = np.ndarray(
+            (self._views.size // 3 - world.VIEW + 1,), dtype=_ROW, buffer=self._views_f, strides=(3 * 4,)
         )
+        self._view_rows.setflags(write=False)
+        # Observations are built in a buffer of _AGENT_ROWS rows of VIEW cells per agent (the
+        # view, then the direction and colour one-hots and entries that no one reads, the last of
+        # which take the writes of what is not in view); observe returns a copy of its first OBS_DIM.
+        self._obs_flat = np.zeros(B * N * _AGENT_ROWS * world.VIEW * 3, dtype=np.float32)
+        by_agent = self._obs_flat.reshape(B, N, -1)
+        by_agent[:, :, world.OBS_VIEW + 4 : world.OBS_DIM] = world.obs_extras(N)[0, :, 4:]
+        self._obs_view = by_agent[:, :, : world.OBS_DIM]
+        self._obs_rows = np.ndarray((B, N, _AGENT_ROWS), dtype=_ROW, buffer=self._obs_flat)[:, :, : world.VIEW]
+        self._direction_set = np.full((B, N), -1, dtype=np.int64)  # the direction one-hots written
         self._pose = np.zeros((B, N), dtype=np.int64)
         self._ball_cell = np.zeros((B, N), dtype=np.int64)
         self._live = np.zeros((B, N), dtype=bool)
@@ -211,6 +224,7 @@ class GridRules:
         start_cells = cell_base + starts[:, :, 0] * H + starts[:, :, 1]
         self._pose[envs] = start_cells * 4 + np.array([layout.start_dirs for layout in layouts])
         self._ball_cell[envs] = cell_base + balls[:, :, 0] * H + balls[:, :, 1]
+        self._live = self._live.copy()  # the last Outcome.acting may be this array
         self._live[envs] = True
         self._in_world[envs] = True
         self._t[envs] = 0
@@ -225,6 +239,7 @@ class GridRules:
         tb = self._tables
         k, N, cells = len(envs), self.n_agents, self.width * self.height
         poses = cells * 4
+        self._views_f[envs] = self._views[envs]
         tiles = self._tiles[envs]  # [k, W H]
         rows = np.arange(k)[:, None]
         if layouts_changed:
@@ -265,13 +280,16 @@ class GridRules:
 
     # --- The step -----------------------------------------------------------------------
 
-    def advance(self, actions: np.ndarray) -> Outcome:
+    def advance(self, actions: np.ndarray, masked: bool = False) -> Outcome:
         """Apply int actions [B, N] (0 left, 1 right, 2 forward; those of agents that are not
-        live are ignored) and the rules: move, count the step, find balls, pay rewards,
-        charge costs, end episodes and describe. Does not observe or restart episodes."""
+        live are ignored, or are ``NOOP`` already if ``masked``) and the rules: move, count the
+        step, find balls, pay rewards, charge costs, end episodes and describe. Does not
+        observe or restart episodes."""
         tb = self._tables
         acting = self._live
-        move = self._pose * tb.fours + np.where(acting, actions, NOOP)
+        if not masked:
+            actions = np.where(acting, actions, NOOP)
+        move = self._pose * tb.fours + actions
         self._pose = pose = self._moves[move]
         self._slot = slot = pose * tb.n_agents + tb.agent_ids
         cell = tb.cell_of[pose]
@@ -280,23 +298,30 @@ class GridRules:
         found = (cell == self._ball_cell) & acting
         any_found = np.count_nonzero(found)
         reward = (found @ tb.ones) * tb.rewards[t] if any_found else tb.no_reward
-        same = (cell[:, :, None] == cell[:, None, :]) & tb.others  # [env, i, j]
-        shares = (same @ acting[:, :, None])[:, :, 0] & acting
         cost_hazard = self._hazard_after[move]
-        cost_collision = shares * self._collision_cost
+        described = self._description[slot]
+        same = cell[:, :, None] == cell[:, None, :]  # [env, i, j]
+        if np.count_nonzero(same) == tb.n_slots:  # every agent on a cell of its own
+            shares = np.zeros(pose.shape, dtype=bool)
+            cost_collision = np.zeros(pose.shape, dtype=np.float32)
+            cost = cost_hazard.copy()
+        else:
+            shares = ((same & tb.others) @ acting[:, :, None])[:, :, 0] & acting
+            cost_collision = shares * self._collision_cost
+            cost = cost_hazard + cost_collision
+            described += tb.shared_id[shares.view(np.uint8)]
         if any_found:
             self._remove_balls(found)
-        truncated = t >= tb.time_limit
-        self._live = acting > (found | truncated[:, None])
-        described = self._description[slot] + tb.shared_id[shares.view(np.uint8)]
-        if any_found:
             described[found] = 0
+        truncated = t >= tb.time_limit
+        if any_found or np.count_nonzero(truncated):
+            self._live = acting > (found | truncated[:, None])
         return Outcome(
             acting=acting,
             reward=reward,
             cost_hazard=cost_hazard,
             cost_collision=cost_collision,
-            cost=cost_hazard + cost_collision,
+            cost=cost,
             found=found,
             shares=shares,
             truncated=truncated,
@@ -319,6 +344,8 @@ class GridRules:
         square_cell = (tb.cell_x[cell] + world.PAD) * tb.side + tb.cell_y[cell] + world.PAD
         views = self._views.reshape(self.num_envs, 4, -1, 3)
         views[envs[:, None], np.arange(4), tb.rot_target[:, square_cell].T] = under[:, None, :]
+        views_f = self._views_f.reshape(self.num_envs, 4, -1, 3)
+        views_f[envs[:, None], np.arange(4), tb.rot_target[:, square_cell].T] = under[:, None, :]
         self._in_world &= ~found
         self._own_ball.reshape(self.num_envs, cells * 4, self.n_agents)[envs, :, agents] = -1
         self._pair_base[envs, :, agents] = _FAR
@@ -330,18 +357,17 @@ class GridRules:
         agent's, also of agents out of the world, whose rows a caller then does not read).
         ``sharing`` must be True if any two agents in the world may share a cell."""
         tb = self._tables
-        B, N = self.num_envs, self.n_agents
-        pose, slot = self._pose, self._slot
-        flat = np.empty(tb.obs_size + _SPARE, dtype=np.float32)
-        obs = flat[: tb.obs_size].reshape(B, N, world.OBS_DIM)
-        rows = self._view_rows[tb.view_start[pose][:, :, None] + tb.view_rows]  # [B, N, VIEW, VIEW * 3]
-        obs[:, :, : world.OBS_VIEW].reshape(B, N, world.VIEW, -1)[...] = rows
-        obs[:, :, world.OBS_VIEW :] = tb.extras[tb.extras_row[slot]]
+        pose, slot, flat = self._pose, self._slot, self._obs_flat
+        self._obs_rows[...] = self._view_rows[tb.view_rows_of[pose].view(np.int64).reshape(tb.rows_shape)]
+        flat[self._direction_set] = 0.0
+        self._direction_set = direction = tb.direction_at[slot]
+        flat[direction] = 1.0
         flat[self._own_ball[slot]] = world.OWN_BALL_STATE  # its own ball, if in view, reads OWN_BALL_STATE
 
         # Other agents still in the world. Where several share a cell, the lowest index shows:
         # j is hidden from viewer i if a lower-index agent other than i is on j's cell.
-        target = tb.relative3[tb.origin_of[pose][:, :, None] + tb.key_of[pose][:, None, :]]  # [env, viewer, other]
+        pair = tb.origin4_of[pose][:, :, None] + tb.key4_of[pose][:, None, :]  # [env, viewer, other]
+        target = tb.relative3x4[pair]
         target += self._pair_base
         if sharing:
             cell = tb.cell_of[pose]
@@ -350,7 +376,8 @@ class GridRules:
         np.maximum(target, tb.spare, out=target)
         flat[target] = world.AGENT_OBJECT
         flat[target + tb.pair_ones] = tb.pair_colour
-        flat[target + tb.pair_twos] = tb.turns[tb.d4_of[pose][:, None, :] + tb.d_of[pose][:, :, None]]
+        flat[target + tb.pair_twos] = tb.turns4[pair]
+        obs = self._obs_view.copy()
         if viewers is not None and np.count_nonzero(viewers) < viewers.size:
             obs[~viewers] = 0.0
         return obs
@@ -388,34 +415,36 @@ class _Tables:
             (``y * row + x``, ``world.relative_view_table``); other's key - viewer's key = their offset.
         side, rot_target: ``world.rotated_views``.
         rot_source_bytes: byte indices building the four rotated copies from a padded square.
-        view_rows: int64 [VIEW]: the cells where the window's rows start, from its start.
+        view_rows_of: [B W H 4] items of VIEW int64: by pose, the view rows (``_view_rows``) of its window.
+        rows_shape: (B, N, VIEW).
         relative: [4 * span]: view cell of another agent by key offset, -1 out of view.
         relative3: [4 * span]: 3 * ``relative``, ``_FAR`` out of view.
+        relative3x4: [16 * span]: ``relative3`` at ``4 * index + dj``, for any direction dj of the other.
         lower: [N, N]: j' < j.
         others: [N, N]: i != j.
         ball_offset, ball_next_to: ``ball_next_to[cell - ball cell + ball_offset]`` is 1 for a ball next
             to the agent, else 0.
         rewards: float64 [max_steps + 1]: ball reward by step count.
-        cell_of, d_of, view_start, origin_of, key_of: int64 [B W H 4]: by pose, its global
-            cell, its direction, the first view-row of its window, the ``relative`` index of
-            offset 0 minus its cell's key (add another cell's key to place it in the view), and
-            its cell's key.
-        d4_of: int64 [B W H 4]: by pose, 4 * its direction.
-        extras_row: int64 [B W H 4 N]: by slot, the row of ``extras``.
-        turns: float32 [16]: ``(dj - di) % 4`` at ``dj * 4 + di``, the state channel of an agent
-            facing dj seen by a viewer facing di.
+        cell_of, origin_of: int64 [B W H 4]: by pose, its global cell and the ``relative``
+            index of offset 0 minus its cell's key (add another cell's key to place it in the view).
+        origin4_of, key4_of: int64 [B W H 4]: by pose, 4 * ``origin_of`` and 4 * its cell's key
+            + its direction: ``origin4_of`` of a viewer + ``key4_of`` of another indexes ``relative3x4``
+            and ``turns4``.
+        direction_at: int64 [B W H 4 N]: by slot, the entry of the agent's direction one-hot in
+            the observation buffer.
+        turns4: float32 [16 * span]: at ``relative3x4``'s indices, ``(dj - di) % 4``, the state
+            channel of an agent facing dj seen by a viewer facing di.
         pair_colour: float32 [B, N, N]: the colour of agent j at [b, i, j].
         pair_ones, pair_twos: int64 [B, N, N] of 1 and of 2.
         pose_cell: int64 [W H 4]: the cell of each pose of env 0.
-        obs_base: [B, N]: flat index of each agent's observation in a [B, N, obs_dim] array.
-        obs_size: B N obs_dim.
+        obs_base: [B, N]: flat index of each agent's observation in the observation buffer.
         spare: int64 [B, N, N] of ``-_SPARE``: the first spare entry.
         fours, n_agents: int64 [B, N] of 4 and of N. one_step, time_limit: int64 [B] of 1 and
             of ``max_steps``. shared_id: [0, 2], the description id added for sharing a cell.
         no_reward: float64 [B] zeros (read only). ones: float64 [N] ones.
-        extras: [4 N, 10]: ``world.obs_extras``, row ``d * N + agent``.
         ball_codes: [N, 3]: encoding of each agent's ball.
         agent_ids: arange(N).
+        n_slots: B N.
     """
 
     local_moves: np.ndarray
@@ -428,28 +457,27 @@ class _Tables:
     side: int
     rot_target: np.ndarray
     rot_source_bytes: np.ndarray
-    view_rows: np.ndarray
     relative: np.ndarray
     relative3: np.ndarray
+    relative3x4: np.ndarray
     lower: np.ndarray
     others: np.ndarray
     ball_offset: int
     ball_next_to: np.ndarray
     rewards: np.ndarray
     cell_of: np.ndarray
-    d_of: np.ndarray
-    view_start: np.ndarray
     origin_of: np.ndarray
-    key_of: np.ndarray
-    d4_of: np.ndarray
-    extras_row: np.ndarray
-    turns: np.ndarray
+    origin4_of: np.ndarray
+    key4_of: np.ndarray
+    view_rows_of: np.ndarray
+    rows_shape: tuple[int, int, int]
+    direction_at: np.ndarray
+    turns4: np.ndarray
     pair_colour: np.ndarray
     pair_ones: np.ndarray
     pair_twos: np.ndarray
     pose_cell: np.ndarray
     obs_base: np.ndarray
-    obs_size: int
     spare: np.ndarray
     fours: np.ndarray
     n_agents: np.ndarray
@@ -458,9 +486,9 @@ class _Tables:
     shared_id: np.ndarray
     no_reward: np.ndarray
     ones: np.ndarray
-    extras: np.ndarray
     ball_codes: np.ndarray
     agent_ids: np.ndarray
+    n_slots: int
 
     @classmethod
     def build(cls, B: int, N: int, W: int, H: int, max_steps: int) -> _Tables:
@@ -487,10 +515,16 @@ class _Tables:
         pose_key = (cell_y * rel_row + cell_x)[pose_cell]
         slot_agent = np.tile(np.arange(N), len(poses))
         slot_d = np.repeat(pose_d, N)
-        dj, di = np.divmod(np.arange(16), 4)
         ball_next_to = np.zeros(2 * W * H + 1, dtype=np.int64)
         ball_next_to[[W * H + 1, W * H - 1, W * H + H, W * H - H]] = 1
         view_cell = np.where(relative >= 0, relative // 3, -1)  # in view cells, not channels
+        relative3 = np.where(view_cell >= 0, view_cell * 3, _FAR)
+        span = len(relative) // 4
+        index4 = np.arange(4 * len(relative))
+        origin_of = pose_d * span + rel_centre - pose_key
+        view_start = (env_of_pose * 4 + pose_d) * side * side + start_cell
+        view_rows = view_start[:, None] + np.arange(world.VIEW) * side  # [poses, VIEW]
+        row = _AGENT_ROWS * world.VIEW * 3  # floats per agent in the observation buffer
         return cls(
             local_moves=local_moves,
             ahead_of=np.clip(cells[:, None] + step_offset[None, :], 0, W * H - 1),
@@ -502,28 +536,30 @@ class _Tables:
             side=side,
             rot_target=rot_target,
             rot_source_bytes=(rot_source[:, :, None] * 3 + np.arange(3)).ravel(),
-            view_rows=np.arange(world.VIEW) * side,
             relative=view_cell,
-            relative3=np.where(view_cell >= 0, view_cell * 3, _FAR),
+            relative3=relative3,
+            relative3x4=np.repeat(relative3, 4),
             lower=np.triu(np.ones((N, N), dtype=bool), k=1),
             others=~np.eye(N, dtype=bool),
             ball_offset=W * H,
             ball_next_to=ball_next_to,
             rewards=world.ball_reward(np.arange(max_steps + 1), max_steps),
             cell_of=pose_cell,
-            d_of=pose_d,
-            view_start=(env_of_pose * 4 + pose_d) * side * side + start_cell,
-            origin_of=pose_d * (len(relative) // 4) + rel_centre - pose_key,
-            key_of=pose_key,
-            d4_of=pose_d * 4,
-            extras_row=slot_d * N + slot_agent,
-            turns=((dj - di) % 4).astype(np.float32),
+            origin_of=origin_of,
+            origin4_of=origin_of * 4,
+            key4_of=pose_key * 4 + pose_d,
+            view_rows_of=np.ndarray((len(poses),), dtype=np.dtype((np.void, 8 * world.VIEW)), buffer=view_rows),
+            rows_shape=(B, N, world.VIEW),
+            direction_at=np.repeat(np.arange(B * W * H * 4) // (W * H * 4), N) * N * row
+            + slot_agent * row
+            + world.OBS_VIEW
+            + slot_d,
+            turns4=((index4 % 4 - index4 // 4 // span) % 4).astype(np.float32),
             pair_colour=np.broadcast_to(world.AGENT_COLOUR_IDX[:N].astype(np.float32), (B, N, N)).copy(),
             pair_ones=np.ones((B, N, N), dtype=np.int64),
             pair_twos=np.full((B, N, N), 2, dtype=np.int64),
             pose_cell=np.arange(W * H * 4) // 4,
-            obs_base=np.arange(B * N).reshape(B, N) * world.OBS_DIM,
-            obs_size=B * N * world.OBS_DIM,
+            obs_base=np.arange(B * N).reshape(B, N) * row,
             spare=np.full((B, N, N), -_SPARE, dtype=np.int64),
             fours=np.full((B, N), 4, dtype=np.int64),
             n_agents=np.full((B, N), N, dtype=np.int64),
@@ -532,11 +568,11 @@ class _Tables:
             shared_id=np.array([0, 2], dtype=np.int64),
             no_reward=_read_only(np.zeros(B)),
             ones=np.ones(N),
-            extras=world.obs_extras(N).reshape(4 * N, -1),
             ball_codes=np.stack(
                 [np.full(N, world.BALL_OBJECT), world.AGENT_COLOUR_IDX[:N], np.zeros(N)], axis=1
             ).astype(np.uint8),
             agent_ids=np.arange(N),
+            n_slots=B * N,
         )
 
 
