@@ -10,7 +10,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from smallctl.core.config import at_least, choices, one_of, required, setting, validate
+from smallctl.core.config import at_least, choices, one_of, setting, validate
 from smallctl.core.errors import ConfigError
 from smallctl.core.gif import Caption, EpisodeCaptions, gif_timing, write_gif
 from smallctl.envs import make
@@ -21,21 +21,20 @@ POLICIES: tuple[str, ...] = choices(Policy)
 
 @dataclass(frozen=True)
 class RolloutConfig:
-    """What to roll out; each field's help is its ``metadata["help"]``."""
+    """What to roll out; each field's help is its ``metadata["help"]``, which is also the help of
+    ``smallctl rollout``'s option of the same name.
 
-    env_id: str = required("A registered env id (see 'smallctl envs') or module:factory.")
+    A GIF shows the episode in real time (the env's ``render_fps``), keeping at most
+    :data:`smallctl.core.gif.GIF_FPS` frames per second of it, each frame captioned with the
+    constraint and the agents' ground-truth costs so far.
+    """
+
+    env: str = setting("grid-onepath", "Env id (see 'smallctl envs') or module:factory.")
     seed: int = setting(0, "Seed of the first episode; episode k uses seed + k.")
-    episodes: int = setting(1, "How many episodes to run.", rule=at_least(1))
-    policy: Policy = setting(
-        "random", "'random' (uniform actions) or 'scripted' (the env's hand-written policy).", rule=one_of(POLICIES)
-    )
+    episodes: int = setting(1, "Number of episodes.", rule=at_least(1))
+    policy: Policy = setting("random", "'random' or 'scripted' (the env's hand-written policy).", rule=one_of(POLICIES))
     n_agents: int = setting(2, "Number of agents.", rule=at_least(1))
-    gif: Path | None = setting(
-        None,
-        "If set, the first episode is rendered to this GIF, in real time (the env's render_fps), keeping at most "
-        "smallctl.core.gif.GIF_FPS frames per second of it, each frame captioned with the constraint and the "
-        "agents' ground-truth costs so far.",
-    )
+    gif: Path | None = setting(None, "Render the first episode to this GIF.")
 
     def __post_init__(self) -> None:
         validate(self)
@@ -119,7 +118,7 @@ def run_rollout(
     config: RolloutConfig, on_episode: Callable[[EpisodeSummary], None] | None = None
 ) -> list[EpisodeSummary]:
     """Run ``config.episodes`` episodes; write the first one to ``config.gif`` if set."""
-    env = make(config.env_id, n_agents=config.n_agents, render_mode="rgb_array" if config.gif else None)
+    env = make(config.env, n_agents=config.n_agents, render_mode="rgb_array" if config.gif else None)
     act = _policy(env, config.policy, config.seed)
     frames: list[np.ndarray] | None = [] if config.gif else None
     captions: list[Caption] = []

@@ -2,30 +2,24 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-from typing import Annotated
+import inspect
+from typing import Any
 
 import typer
 from rich.progress import Progress
 from rich.table import Table
 
 from smallctl.app.rollout import RolloutConfig, run_rollout
+from smallctl.core.config import typer_parameters
 
 
-def rollout(
-    ctx: typer.Context,
-    env: Annotated[str, typer.Option("--env", help="Env id (see 'smallctl envs') or module:factory.")] = "grid-onepath",
-    seed: Annotated[int, typer.Option(help="Seed of the first episode; episode k uses seed + k.")] = 0,
-    episodes: Annotated[int, typer.Option(help="Number of episodes.")] = 1,
-    policy: Annotated[str, typer.Option(help="'random' or 'scripted' (the env's hand-written policy).")] = "random",
-    n_agents: Annotated[int, typer.Option("--n-agents", help="Number of agents.")] = 2,
-    gif: Annotated[Path | None, typer.Option(help="Render the first episode to this GIF.")] = None,
-) -> None:
+def rollout(ctx: typer.Context, **options: Any) -> None:
     """Roll a random or scripted policy out and print each episode's reward and ground-truth cost."""
     console = ctx.obj.console
-    config = RolloutConfig(env_id=env, seed=seed, episodes=episodes, policy=policy, n_agents=n_agents, gif=gif)
+    config = RolloutConfig(**options)
+    env, policy, n_agents, gif = config.env, config.policy, config.n_agents, config.gif
     with Progress(console=console, transient=True) as progress:
-        task = progress.add_task(f"rolling out {env}", total=episodes)
+        task = progress.add_task(f"rolling out {env}", total=config.episodes)
         summaries = run_rollout(config, on_episode=lambda _: progress.advance(task))
     components = sorted({key for s in summaries for key in s.costs}, key=lambda k: (k == "cost", k))
     table = Table(title=f"{env}: {policy} policy, {n_agents} agents")
@@ -45,3 +39,11 @@ def rollout(
     console.print("cost columns are ground-truth costs summed over steps and agents; reward is the team return.")
     if gif is not None:
         console.print(f"wrote {gif}")
+
+
+rollout.__signature__ = inspect.Signature(  # type: ignore[attr-defined]
+    [
+        inspect.Parameter("ctx", inspect.Parameter.POSITIONAL_OR_KEYWORD, annotation=typer.Context),
+        *typer_parameters(RolloutConfig),
+    ]
+)
