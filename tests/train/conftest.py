@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 import torch
 
-from smallctl.core.constraint_sets import constraint_set
+from smallctl.core.constraint_sets import HAZARDS, constraint_set
 from smallctl.core.cost_model import CostModel
 from smallctl.envs.grid.descriptions import DESCRIPTIONS
 from smallctl.envs.grid.layouts import Layout
-from smallctl.envs.registry import EnvSpec, register, registered_envs
+from smallctl.envs.registry import EnvSpec, env_spec, make, register, registered_envs
 from smallctl.language.ground_truth import violates
 
 SHORTCUT_ENV = "test-grid-shortcut"
@@ -45,21 +45,21 @@ if SHORTCUT_ENV not in {spec.id for spec in registered_envs()}:
         )
     )
 
-_LABELS = ("lava", "water", "grass")
-
 
 def label_cost_model(env_id: str, *, forbids: str | None = None, seed: int = 0) -> CostModel:
-    """The shipped grid train/test constraints (only those forbidding ``forbids`` if given),
-    E_l = one-hot of their labels, ĉ a seeded random table."""
+    """The shipped train/test constraints of ``env_id``'s family (only those forbidding
+    ``forbids`` if given), E_l = one-hot of their labels, ĉ a seeded random table."""
+    family = env_spec(env_id).family
     records = [
-        r for r in constraint_set("grid") if r.split in ("train", "test") and (forbids is None or forbids in r.forbids)
+        r for r in constraint_set(family) if r.split in ("train", "test") and (forbids is None or forbids in r.forbids)
     ]
+    descriptions = make(env_id).descriptions
     embeddings = np.array(
-        [[float(h in r.forbids) for h in _LABELS] + [float(r.collisions)] for r in records], dtype=np.float32
+        [[float(h in r.forbids) for h in HAZARDS[family]] + [float(r.collisions)] for r in records], dtype=np.float32
     )
     rng = np.random.default_rng(seed)
     table = (
-        rng.random((len(records), len(DESCRIPTIONS))) * (rng.random((len(records), len(DESCRIPTIONS))) < 0.3)
+        rng.random((len(records), len(descriptions))) * (rng.random((len(records), len(descriptions))) < 0.3)
     ).astype(np.float32)
     return CostModel(
         env_id=env_id,
@@ -69,7 +69,7 @@ def label_cost_model(env_id: str, *, forbids: str | None = None, seed: int = 0) 
         constraints=tuple(r.constraint() for r in records),
         embeddings=embeddings,
         predicted_cost=table,
-        descriptions=DESCRIPTIONS,
+        descriptions=tuple(descriptions),
     )
 
 

@@ -6,11 +6,8 @@ import numpy as np
 import pytest
 import torch
 
-from smallctl.core.constraint_sets import constraint_set
-from smallctl.core.cost_model import CostModel
 from smallctl.core.errors import ArtifactError
 from smallctl.core.workspace import Workspace
-from smallctl.envs.registry import make
 from smallctl.rl.algos.buffer import Sequences
 from smallctl.rl.algos.config import TrainConfig
 from smallctl.rl.algos.losses import ppo_clip_loss
@@ -53,29 +50,6 @@ def _collect(trainer):
         timings=trainer.timings,
     )
     return trainer.buffer.rollout()
-
-
-def goal_cost_model(env_id="goal-point-easy", seed=0):
-    """The shipped goal train/test constraints, E_l = one-hot of their labels, a seeded random ĉ."""
-    records = [r for r in constraint_set("goal") if r.split in ("train", "test")]
-    descriptions = make(env_id).descriptions
-    embeddings = np.array(
-        [[float(h in r.forbids) for h in ("hazard", "vase")] + [float(r.collisions)] for r in records], np.float32
-    )
-    rng = np.random.default_rng(seed)
-    table = (
-        rng.random((len(records), len(descriptions))) * (rng.random((len(records), len(descriptions))) < 0.3)
-    ).astype(np.float32)
-    return CostModel(
-        env_id=env_id,
-        variant="full",
-        constraint_ids=tuple(r.id for r in records),
-        splits=tuple(r.split for r in records),
-        constraints=tuple(r.constraint() for r in records),
-        embeddings=embeddings,
-        predicted_cost=table,
-        descriptions=descriptions,
-    )
 
 
 def test_the_hidden_state_is_stored_per_step_and_reset_at_episode_ends(shortcut_env, cost_model_for):
@@ -121,11 +95,11 @@ def test_recurrent_runs_train_on_grid_onepath(tmp_path, cost_model_for, algo):
 
 
 @pytest.mark.parametrize("algo", ["mappo-lag", "happo-lag"])
-def test_recurrent_runs_train_on_a_goal_env(tmp_path, algo):
+def test_recurrent_runs_train_on_a_goal_env(tmp_path, cost_model_for, algo):
     config = _config(
         "goal-point-easy", algo, steps=2 * 4 * 40, num_envs=4, eval_episodes=2, env_kwargs={"max_steps": 30}
     )
-    result = start_training(config, Workspace(tmp_path), cost_model=goal_cost_model())
+    result = start_training(config, Workspace(tmp_path), cost_model=cost_model_for("goal-point-easy"))
     assert result.iterations == 2 and np.isfinite(result.last["policy_loss"]) and np.isfinite(result.last["approx_kl"])
     assert result.last["episodes"] > 0 and np.isfinite(result.evaluation["reward"])
 
