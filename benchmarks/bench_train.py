@@ -27,6 +27,7 @@ encoder's) and a random sparse ĉ table: the same shapes, so the same speed.
 from __future__ import annotations
 
 import argparse
+import functools
 import os
 import time
 from pathlib import Path
@@ -186,7 +187,8 @@ def main() -> None:
     print(header)
     print("-" * len(header))
     for algo in args.algos.split(","):
-        feedforward = measure(
+        measure_algo = functools.partial(
+            measure,
             args.env,
             algo,
             model,
@@ -196,6 +198,7 @@ def main() -> None:
             args.minibatch_size,
             not args.sequential_update,
         )
+        feedforward = measure_algo()
         print(
             row(
                 algo,
@@ -205,30 +208,10 @@ def main() -> None:
             )
         )
         if args.recurrent:
-            gru = measure(
-                args.env,
-                algo,
-                model,
-                args.num_envs,
-                args.iterations,
-                args.threads,
-                args.minibatch_size,
-                not args.sequential_update,
-                recurrent=True,
-            )
+            gru = measure_algo(recurrent=True)
             print(row(f"{algo}+gru", gru, baseline, f"{gru['wall'] / feedforward['wall']:.2f}x the feedforward {algo}"))
         if args.raw_codes:
-            raw = measure(
-                args.env,
-                algo,
-                model,
-                args.num_envs,
-                args.iterations,
-                args.threads,
-                args.minibatch_size,
-                not args.sequential_update,
-                onehot_codes=False,
-            )
+            raw = measure_algo(onehot_codes=False)
             print(
                 row(f"{algo}-raw", raw, baseline, f"{raw['wall'] / feedforward['wall']:.2f}x {algo} with one-hot codes")
             )
