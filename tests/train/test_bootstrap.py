@@ -16,7 +16,6 @@ import torch
 
 from smallctl.envs import make
 from smallctl.rl.algos.config import TrainConfig
-from smallctl.rl.train.rollout import collect
 from smallctl.rl.train.trainer import Trainer
 
 MAX_STEPS = 20
@@ -56,17 +55,7 @@ def test_truncated_episodes_bootstrap_from_the_true_final_state(cost_model_for, 
     env = trainer.env
     seeds, picks = (env.episode_seeds, env.constraint_index) if native else (env._seeds, env._constraint)
     seeds, picks = seeds.copy(), picks.copy()
-    collect(
-        env,
-        trainer.learner,
-        trainer.buffer,
-        trainer.carry,
-        pool_rows=trainer.pool_rows,
-        cost_source=trainer.cost_source,
-        episode_log=trainer.episode_log,
-        training_episodes=trainer.training_episodes,
-        timings=trainer.timings,
-    )
+    trainer.collect_rollout()
     rollout = trainer.buffer.rollout()
     truncations = [
         (t, b, final) for t, b, final in _first_episode_ends(trainer, seeds, picks) if rollout.truncated[t, b]
@@ -108,17 +97,7 @@ def test_the_cost_gae_lambda_reaches_the_cost_advantages_only(cost_model_for):
         env="grid-onepath", algo="mappo-lag", seed=4, num_envs=6, rollout_steps=30, minibatch_size=64, torch_threads=1
     )
     trainer = Trainer(config, cost_model_for("grid-onepath"))
-    collect(
-        trainer.env,
-        trainer.learner,
-        trainer.buffer,
-        trainer.carry,
-        pool_rows=trainer.pool_rows,
-        cost_source=trainer.cost_source,
-        episode_log=trainer.episode_log,
-        training_episodes=trainer.training_episodes,
-        timings=trainer.timings,
-    )
+    trainer.collect_rollout()
     rollout = trainer.buffer.rollout()
     default, one_step = (copy.deepcopy(trainer.learner.critics) for _ in range(2))  # targets() moves the normalisers
     one_step.config = replace(config, cost_gae_lambda=0.0)

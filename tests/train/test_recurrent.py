@@ -13,7 +13,6 @@ from smallctl.rl.algos.config import TrainConfig
 from smallctl.rl.algos.losses import ppo_clip_loss
 from smallctl.rl.train.checkpoint import load_checkpoint
 from smallctl.rl.train.evaluate import render_episode
-from smallctl.rl.train.rollout import collect
 from smallctl.rl.train.trainer import Trainer
 from smallctl.runs.train import resume_training, start_training
 
@@ -38,17 +37,7 @@ def _config(env, algo, **fields):
 
 
 def _collect(trainer):
-    trainer.carry = collect(
-        trainer.env,
-        trainer.learner,
-        trainer.buffer,
-        trainer.carry,
-        pool_rows=trainer.pool_rows,
-        cost_source=trainer.cost_source,
-        episode_log=trainer.episode_log,
-        training_episodes=trainer.training_episodes,
-        timings=trainer.timings,
-    )
+    trainer.collect_rollout()
     return trainer.buffer.rollout()
 
 

@@ -161,9 +161,8 @@ class Trainer:
             "derived": {"batch_steps": self.config.batch_steps, "iterations": self.config.iterations},
         }
 
-    def train_iteration(self) -> dict[str, Any]:
-        """Collect one rollout and update; return the iteration's metrics row."""
-        start = time.perf_counter()
+    def collect_rollout(self) -> None:
+        """Fill the buffer with one iteration's experience, going on from where the last stopped."""
         self.carry = collect(
             self.env,
             self.learner,
@@ -176,6 +175,11 @@ class Trainer:
             timings=self.timings,
             still=self.still,
         )
+
+    def train_iteration(self) -> dict[str, Any]:
+        """Collect one rollout and update; return the iteration's metrics row."""
+        start = time.perf_counter()
+        self.collect_rollout()
         collected = time.perf_counter()
         mean_cost = self.training_episodes.drain() if self.training_episodes is not None else None
         episodes = self.episode_log.drain()
