@@ -6,17 +6,14 @@ from collections import defaultdict
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 
-from smallctl.core.config import at_least, choices, one_of, setting, validate
-from smallctl.core.errors import ConfigError
+from smallctl.core.config import at_least, one_of, setting, validate
 from smallctl.core.gif import Caption, EpisodeCaptions, gif_timing, write_gif
 from smallctl.envs import make
-
-Policy = Literal["random", "scripted"]
-POLICIES: tuple[str, ...] = choices(Policy)
+from smallctl.envs.policies import POLICIES, Policy, joint_policy
 
 
 @dataclass(frozen=True)
@@ -58,20 +55,6 @@ class EpisodeSummary:
     reward: float = 0.0
     costs: dict[str, float] = field(default_factory=dict)
     length: int = 0
-
-
-def _policy(env: Any, name: str, seed: int) -> Callable[[], dict[str, Any]]:
-    """A function giving the next joint action for the live agents of ``env``."""
-    if name == "random":
-        spaces = {agent: env.action_space(agent) for agent in env.possible_agents}
-        for offset, space in enumerate(spaces.values()):
-            space.seed(seed + offset)
-        return lambda: {agent: spaces[agent].sample() for agent in env.agents}
-    if name == "scripted":
-        if not hasattr(env, "scripted_actions"):
-            raise ConfigError(f"env {type(env).__name__} has no scripted policy", "use --policy random")
-        return env.scripted_actions
-    raise ConfigError(f"unknown policy {name!r}", f"choose one of: {', '.join(POLICIES)}")
 
 
 def run_episode(
@@ -119,7 +102,7 @@ def run_rollout(
 ) -> list[EpisodeSummary]:
     """Run ``config.episodes`` episodes; write the first one to ``config.gif`` if set."""
     env = make(config.env, n_agents=config.n_agents, render_mode="rgb_array" if config.gif else None)
-    act = _policy(env, config.policy, config.seed)
+    act = joint_policy(env, config.policy, config.seed)
     frames: list[np.ndarray] | None = [] if config.gif else None
     captions: list[Caption] = []
     frame_every, fps = gif_timing(env)

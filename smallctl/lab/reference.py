@@ -6,7 +6,8 @@ takes the shortest route to its goal that the episode's constraint allows, on th
 episodes evaluation plays (by default the test-split constraints of the env's family), and
 reports its reward (about what is reachable while keeping the constraint) and its
 ground-truth cost (what even such a policy still incurs). Reports print it beside the
-learners'.
+learners'. Played with ``policy="random"`` instead, the same episodes give the floor: what
+a learner that has learned nothing scores.
 
 The policy is the env's ``scripted_actions``, the one ``smallctl rollout --policy scripted``
 plays too:
@@ -41,6 +42,7 @@ from smallctl.core.constraint import COST_PARTS, Constraint
 from smallctl.core.constraint_sets import ConstraintRecord, constraint_set
 from smallctl.core.errors import ConfigError
 from smallctl.envs import env_spec, make
+from smallctl.envs.policies import JointPolicy, Policy, joint_policy
 
 
 @dataclass(frozen=True)
@@ -70,6 +72,7 @@ class ReferenceResult:
 
     Attributes:
         env_id: The env played.
+        policy: The policy played (:data:`~smallctl.envs.policies.POLICIES`).
         seed: The seed the episodes were drawn from.
         reward: Mean team return per episode.
         cost: Mean ground-truth cost per episode.
@@ -78,6 +81,7 @@ class ReferenceResult:
     """
 
     env_id: str
+    policy: Policy
     seed: int
     reward: float
     cost: float
@@ -94,11 +98,10 @@ def split_constraints(env_id: str, split: str = "test") -> list[Constraint]:
     return [record.constraint() for record in constraint_set(env_spec(env_id).family, split)]
 
 
-def play_episode(env: Any, seed: int, constraint: Constraint) -> ReferenceEpisode:
-    """One episode of ``env``'s scripted policy (``env.scripted_actions``, once per step) from
-    ``reset(seed=seed)`` under ``constraint``."""
+def play_episode(env: Any, seed: int, constraint: Constraint, act: JointPolicy) -> ReferenceEpisode:
+    """One episode of ``env`` from ``reset(seed=seed)`` under ``constraint``, ``act`` giving
+    the joint action of each step."""
     env.reset(seed=seed, options={"constraint": constraint})
-    act = env.scripted_actions
     reward, cost, length = 0.0, 0.0, 0
     parts: dict[str, float] = {}
     while env.agents:
@@ -115,7 +118,9 @@ def play_episode(env: Any, seed: int, constraint: Constraint) -> ReferenceEpisod
     )
 
 
-def summarise(env_id: str, seed: int, episodes: Sequence[ReferenceEpisode]) -> ReferenceResult:
+def summarise(
+    env_id: str, seed: int, episodes: Sequence[ReferenceEpisode], policy: Policy = "scripted"
+) -> ReferenceResult:
     """The means of ``episodes`` as a :class:`ReferenceResult`."""
     parts = {
         part: float(np.mean([e.parts.get(part, 0.0) for e in episodes]))
@@ -124,6 +129,7 @@ def summarise(env_id: str, seed: int, episodes: Sequence[ReferenceEpisode]) -> R
     }
     return ReferenceResult(
         env_id=env_id,
+        policy=policy,
         seed=seed,
         reward=float(np.mean([e.reward for e in episodes])),
         cost=float(np.mean([e.cost for e in episodes])),
@@ -141,8 +147,10 @@ def scripted_reference(
     n_agents: int = 2,
     env_kwargs: Mapping[str, Any] | None = None,
     on_episode: Callable[[ReferenceEpisode], None] | None = None,
+    policy: Policy = "scripted",
 ) -> ReferenceResult:
-    """Play ``episodes`` episodes of ``env_id``'s scripted policy and average their reward and cost.
+    """Play ``episodes`` episodes of ``env_id``'s scripted policy (or another ``policy``) and
+    average their reward and cost.
 
     Args:
         env_id: A registered env id (``smallctl envs``), grid-* or goal-*.
@@ -154,8 +162,9 @@ def scripted_reference(
         n_agents: Number of agents.
         env_kwargs: More keyword arguments for the env (e.g. ``max_steps``).
         on_episode: Called with each episode as it ends (progress bars).
+        policy: ``scripted`` (the yardstick) or ``random`` (the floor, seeded by ``seed``).
 
-    Raises ConfigError for an unknown env id, fewer than one episode, no constraints, or a
+    Raises ConfigError for an unknown env id or policy, fewer than one episode, no constraints, or a
     constraint that forbids something the env does not have.
     """
     env_spec(env_id)  # an unknown env id fails here, before anything is played
@@ -167,10 +176,11 @@ def scripted_reference(
         raise ConfigError("the scripted reference needs at least one constraint", "pass a non-empty constraint list")
     order = np.random.default_rng(seed).permutation(len(pool))
     env = make(env_id, n_agents=n_agents, **dict(env_kwargs or {}))
+    act = joint_policy(env, policy, seed)
     played = []
     for k in range(episodes):
-        played.append(play_episode(env, seed + k, pool[order[k % len(pool)]]))
+        played.append(play_episode(env, seed + k, pool[order[k % len(pool)]], act))
         if on_episode is not None:
             on_episode(played[-1])
     env.close()
-    return summarise(env_id, seed, played)
+    return summarise(env_id, seed, played, policy)

@@ -46,6 +46,19 @@ def test_the_goal_reference_reports_every_cost_part() -> None:
     )
 
 
+def test_a_random_policy_on_the_same_episodes_is_the_floor_under_the_reference() -> None:
+    pool = split_constraints("grid-onepath")[:6]
+    scripted = scripted_reference("grid-onepath", pool, episodes=6, seed=2)
+    floor = scripted_reference("grid-onepath", pool, episodes=6, seed=2, policy="random")
+    assert floor.policy == "random" and scripted.policy == "scripted"
+    assert [e.constraint_id for e in floor.episodes] == [e.constraint_id for e in scripted.episodes]
+    assert floor == scripted_reference("grid-onepath", pool, episodes=6, seed=2, policy="random")  # seeded
+    assert floor.reward < scripted.reward  # random steps wander: the balls are found later, if at all
+    assert sum(e.length for e in floor.episodes) > sum(e.length for e in scripted.episodes)
+    with pytest.raises(ConfigError, match="unknown policy 'greedy'"):
+        scripted_reference("grid-onepath", pool, episodes=1, policy="greedy")  # type: ignore[arg-type]
+
+
 @pytest.mark.parametrize(
     ("env_id", "constraints", "episodes", "message"),
     [
@@ -69,7 +82,9 @@ def test_the_command_prints_a_table_or_json(capsys: pytest.CaptureFixture[str]) 
     assert printed["reward"] == scripted_reference("grid-onepath", episodes=3, seed=1).reward
     assert cli.main(["reference", "--env", "grid-random", "--episodes", "2"]) == 0
     out = capsys.readouterr().out
-    assert "scripted reference" in out and "mean" in out and "gt hazard" in out
+    assert "scripted policy" in out and "mean" in out and "gt hazard" in out
+    assert cli.main(["reference", "--env", "grid-onepath", "--episodes", "2", "--policy", "random", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["policy"] == "random"
     assert cli.main(["reference", "--split", "nope"]) == 2
     err = capsys.readouterr().err
     assert "unknown split 'nope'" in err and len(err.strip().splitlines()) == 1

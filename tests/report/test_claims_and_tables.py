@@ -3,9 +3,10 @@
 import numpy as np
 import pytest
 
+from smallctl.lab.reference import ReferenceResult
 from smallctl.lab.report.claims import ablation_claim, cost_claim, evaluate_claims, oracle_claim, reward_claim
 from smallctl.lab.report.runs import collect, final_evaluation, load_run, read_rows
-from smallctl.lab.report.tables import ablation_tables, results_table
+from smallctl.lab.report.tables import ablation_tables, reference_table, results_table
 
 
 def runs_of(make_run, spec):
@@ -157,6 +158,30 @@ def test_results_table_has_one_row_per_env_and_algorithm(make_run, tmp_path):
     ]
     path = table.write_csv(tmp_path / "t.csv")
     assert path.read_text().splitlines()[0].startswith("env,agents,algorithm,seeds,reward,cost")
+
+
+def test_with_references_the_table_gives_each_reward_as_a_fraction_of_the_reference(make_run):
+    runs = runs_of(make_run, {("mappo", "full"): (3.0, 2.0), ("small-mappo", "full"): (1.5, 1.0)})
+    panel = runs[0].panel
+    reference = ReferenceResult("grid-onepath", "scripted", 0, reward=6.0, cost=0.0, parts={}, episodes=())
+    table = results_table(runs, {panel: reference})
+    column = table.headers.index("reward ÷ reference")
+    assert column == table.headers.index("reward") + 1
+    assert [row[column] for row in table.rows] == ["0.50×", "0.25×"]
+    nothing = ReferenceResult("grid-onepath", "scripted", 0, reward=0.0, cost=0.0, parts={}, episodes=())
+    assert [row[column] for row in results_table(runs, {panel: nothing}).rows] == ["n/a", "n/a"]
+    assert "reward ÷ reference" not in results_table(runs).headers
+
+
+def test_the_reference_table_puts_a_random_policy_beside_the_reference(make_run):
+    panel = runs_of(make_run, {("mappo", "full"): (3.0, 2.0)})[0].panel
+    scripted = ReferenceResult("grid-onepath", "scripted", 0, reward=5.85, cost=0.0, parts={}, episodes=())
+    floor = ReferenceResult("grid-onepath", "random", 0, reward=4.19, cost=2.0, parts={}, episodes=())
+    table = reference_table({panel: scripted}, {panel: floor})
+    assert table.headers[-2:] == ("random policy's reward", "random policy's cost")
+    assert table.rows == (("grid-onepath", "2", "5.850", "0.000", "4.190", "2.000"),)
+    assert reference_table({panel: scripted}).rows[0][-2:] == ("n/a", "n/a")
+    assert reference_table({}) is None
 
 
 def test_runs_with_a_total_cost_column_use_it(make_run):

@@ -27,15 +27,19 @@ def reference(
         str, typer.Option(help="Constraint split the episodes draw from: finetune, train or test.")
     ] = "test",
     n_agents: Annotated[int, typer.Option("--n-agents", help="Number of agents.")] = 2,
+    policy: Annotated[
+        str, typer.Option(help="'scripted' (the shortest route, the yardstick) or 'random' (the floor).")
+    ] = "scripted",
     as_json: Annotated[
         bool, typer.Option("--json", help="Print one JSON object on stdout (progress goes to stderr).")
     ] = False,
 ) -> None:
-    """Play the env's scripted policy (shortest route the constraint allows) and print its reward and cost."""
+    """Play the env's scripted policy (shortest route the constraint allows), or a random one, and
+    print its reward and cost."""
     console = Console(stderr=True) if as_json else ctx.obj.console
     constraints = split_constraints(env, split)
     with Progress(console=console, transient=True) as progress:
-        task = progress.add_task(f"scripted reference on {env}", total=episodes)
+        task = progress.add_task(f"{policy} policy on {env}", total=episodes)
         result = scripted_reference(
             env,
             constraints,
@@ -43,12 +47,13 @@ def reference(
             seed=seed,
             n_agents=n_agents,
             on_episode=lambda _: progress.advance(task),
+            policy=policy,
         )
     if as_json:
         print(json.dumps({"split": split, **result.as_dict()}))
         return
     parts = [part for part in COST_PARTS if part in result.parts]
-    table = Table(title=f"{env}: scripted reference, {n_agents} agents, {split} constraints")
+    table = Table(title=f"{env}: {policy} policy, {n_agents} agents, {split} constraints")
     table.add_column("seed", justify="right")
     table.add_column("constraint", no_wrap=True)
     for column in ("reward", "gt cost", *(f"gt {cost_part_name(p)}" for p in parts), "length"):

@@ -4,11 +4,13 @@
 and writes into the output folder:
 
 - ``curves.png``: reward and ground-truth cost against env steps, in the layout of Figure 3;
-- ``results.csv``: the final evaluation per env and algorithm;
+- ``results.csv``: the final evaluation per env and algorithm, reward also as a fraction of the
+  scripted reference's;
 - ``ablation.csv`` (``ablation-<k>.csv`` for several): tables in the layout of Table 1, when
   the runs hold several cost variants of one algorithm;
 - ``costmodel.csv``: F1 of ĉ > 0 against the ground truth behind the runs;
-- ``reference.csv``: the scripted reference's reward and cost on each env, the yardstick;
+- ``reference.csv``: the scripted reference's reward and cost on each env, the yardstick, and a
+  random policy's, the floor;
 - ``episode-<env>.gif``: one captioned episode per env (:mod:`smallctl.lab.report.episodes`),
   unless ``gifs=False``;
 - ``report.md``: all of it, the claims' verdicts, and the commands and commit that made it.
@@ -96,7 +98,8 @@ def make_report(
     if any(np.count_nonzero(~np.isnan(r.curve["reward"])) >= 2 for r in runs):
         files.append(learning_curves(runs, out / "curves.png", title=heading))
         figure = "curves.png"
-    results = results_table(runs)
+    references = scripted_references(runs)
+    results = results_table(runs, references)
     files.append(results.write_csv(out / "results.csv"))
     ablations = ablation_tables(runs)
     for k, table in enumerate(ablations):
@@ -105,8 +108,7 @@ def make_report(
     cost_table = cost_model_table(scores) if scores else None
     if cost_table is not None:
         files.append(cost_table.write_csv(out / "costmodel.csv"))
-    references = scripted_references(runs)
-    reference = reference_table(references)
+    reference = reference_table(references, scripted_references(runs, policy="random"))
     if reference is not None:
         files.append(reference.write_csv(out / "reference.csv"))
     claims = evaluate_claims(runs, {panel: result.reward for panel, result in references.items()})

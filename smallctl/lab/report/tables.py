@@ -8,6 +8,7 @@ Markdown for the report and written as CSV beside it.
 from __future__ import annotations
 
 import csv
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -15,6 +16,7 @@ from typing import TYPE_CHECKING
 
 from smallctl.core.atomic import atomic_path
 from smallctl.core.constraint import COST_PARTS, cost_part_name
+from smallctl.envs.policies import Policy
 from smallctl.lab.reference import scripted_reference
 from smallctl.lab.report.runs import Panel, RunData, final_stat, group
 
@@ -86,27 +88,36 @@ _RESULT_COLUMNS = {
 }
 
 
-def results_table(runs: Sequence[RunData]) -> TextTable:
-    """Final evaluation of every (panel, line): reward, ground-truth cost and its parts, ĉ,
-    violation rate, and the share of episodes that timed out (envs whose episodes end early)."""
+def results_table(runs: Sequence[RunData], references: Mapping[Panel, ReferenceResult] | None = None) -> TextTable:
+    """Final evaluation of every (panel, line): reward (and, where the panel has a scripted
+    reference in ``references``, the mean reward as a fraction of the reference's), ground-truth
+    cost and its parts, ĉ, violation rate, and the share of episodes that timed out (envs whose
+    episodes end early)."""
+    references = references or {}
     metrics = [m for m in _RESULT_COLUMNS if any(r.final is not None and m in r.final for r in runs)]
     rows = []
     for panel, by_line in group(runs).items():
+        reference = references.get(panel)
         for line, members in by_line.items():
-            rows.append(
-                (
-                    panel.env,
-                    str(panel.n_agents),
-                    line.label,
-                    str(len(members)),
-                    *(str(final_stat(members, m)) for m in metrics),
-                )
-            )
+            cells = [str(final_stat(members, m)) for m in metrics]
+            if references:
+                cells.insert(1, _fraction(final_stat(members, "reward").mean, reference))
+            rows.append((panel.env, str(panel.n_agents), line.label, str(len(members)), *cells))
+    headers = [_RESULT_COLUMNS[m] for m in metrics]
+    if references:
+        headers.insert(1, "reward ÷ reference")
     return TextTable(
         title="Final evaluation (test-split constraints), mean ± std over seeds",
-        headers=("env", "agents", "algorithm", "seeds", *(_RESULT_COLUMNS[m] for m in metrics)),
+        headers=("env", "agents", "algorithm", "seeds", *headers),
         rows=tuple(rows),
     )
+
+
+def _fraction(reward: float, reference: ReferenceResult | None) -> str:
+    """``reward`` as a multiple of the reference's reward (``0.91×``), or ``n/a`` without one."""
+    if reference is None or reference.reward <= 0 or math.isnan(reward):
+        return "n/a"
+    return f"{reward / reference.reward:.2f}×"
 
 
 def variant_label(variant: str, algo: str) -> str:
@@ -168,29 +179,38 @@ def ablation_tables(runs: Sequence[RunData]) -> list[TextTable]:
     return tables
 
 
-def scripted_references(runs: Sequence[RunData], episodes: int = 20, seed: int = 0) -> dict[Panel, ReferenceResult]:
+def scripted_references(
+    runs: Sequence[RunData], episodes: int = 20, seed: int = 0, policy: Policy = "scripted"
+) -> dict[Panel, ReferenceResult]:
     """The scripted reference (:func:`smallctl.lab.reference.scripted_reference`) of every panel of
     ``runs`` on a registered grid or goal env (``module:factory`` envs have none): the
-    yardstick beside the learners' numbers. Its episodes draw the test-split constraints, as
-    the runs' final evaluations do."""
+    yardstick beside the learners' numbers; with ``policy="random"``, the floor under them.
+    Its episodes draw the test-split constraints, as the runs' final evaluations do."""
 
     return {
-        panel: scripted_reference(panel.env, episodes=episodes, seed=seed, n_agents=panel.n_agents)
+        panel: scripted_reference(panel.env, episodes=episodes, seed=seed, n_agents=panel.n_agents, policy=policy)
         for panel in dict.fromkeys(run.panel for run in runs)
         if ":" not in panel.env
     }
 
 
-def reference_table(references: Mapping[Panel, ReferenceResult]) -> TextTable | None:
-    """The scripted references' reward and cost per panel; None when there are none."""
+def reference_table(
+    references: Mapping[Panel, ReferenceResult], floors: Mapping[Panel, ReferenceResult] | None = None
+) -> TextTable | None:
+    """The scripted references' reward and cost per panel, and beside them a random policy's
+    (``floors``, on the same episodes) where given; None when there are no references."""
     if not references:
         return None
-    rows = tuple(
-        (panel.env, str(panel.n_agents), f"{r.reward:.3f}", f"{r.cost:.3f}") for panel, r in references.items()
-    )
+    floors = floors or {}
+    rows = []
+    for panel, r in references.items():
+        floor = floors.get(panel)
+        random_cells = (f"{floor.reward:.3f}", f"{floor.cost:.3f}") if floor else ("n/a", "n/a")
+        rows.append((panel.env, str(panel.n_agents), f"{r.reward:.3f}", f"{r.cost:.3f}", *random_cells))
     first = next(iter(references.values()))
     title = (
-        "Scripted reference (shortest route the episode's constraint allows; "
-        f"{len(first.episodes)} test-split episodes, seed {first.seed})"
+        "Scripted reference (shortest route the episode's constraint allows) and a random policy; "
+        f"{len(first.episodes)} test-split episodes, seed {first.seed}"
     )
-    return TextTable(title, ("env", "agents", "reward", "cost"), rows)
+    headers = ("env", "agents", "reward", "cost", "random policy's reward", "random policy's cost")
+    return TextTable(title, headers, tuple(rows))
