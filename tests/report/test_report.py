@@ -184,6 +184,8 @@ def test_a_report_of_a_sweep_folder(make_run, tmp_path):
     assert "| SMALL's cost is well below MAPPO's and HAPPO's. | **held** |" in text
     assert "| s | grid-onepath__happo__full__n2__s0__0123456789 | failed | the worker was killed by SIGKILL |" in text
     assert "![Reward and ground-truth cost against env steps](curves.png)" in text
+    assert "| reward ÷ reference |" in text and "*reward ÷ reference* is the mean reward over seeds" in text
+    assert "| random policy's reward | random policy's cost |" in text
     assert {p.name for p in result.files} == {
         "curves.png",
         "results.csv",

@@ -158,6 +158,22 @@ def _unfinished(content: ReportContent) -> list[str]:
     return ["## Runs left out (not complete)", "", table.markdown(), ""]
 
 
+def _results_caption(results: TextTable) -> list[str]:
+    """What the final-evaluation table's less obvious columns mean, for those it has."""
+    notes = []
+    if "reward ÷ reference" in results.headers:
+        notes.append(
+            "*reward ÷ reference* is the mean reward over seeds divided by the scripted reference's on the same "
+            "env (table below)."
+        )
+    if "timeouts" in results.headers:
+        notes.append(
+            "*timeouts* is the share of the deterministic test episodes that reach the env's step limit before "
+            "every agent is done; it is n/a on envs whose episodes always run to the limit (goal)."
+        )
+    return [" ".join(notes), ""] if notes else []
+
+
 def render_report(content: ReportContent) -> str:
     """The Markdown text of ``report.md``."""
     out = _header(content) + _claims(content)
@@ -172,7 +188,7 @@ def render_report(content: ReportContent) -> str:
             "run's points; lines are means over seeds, bands ± one standard deviation.",
             "",
         ]
-    out += [f"## {content.results.title}", "", content.results.markdown(), ""]
+    out += [f"## {content.results.title}", "", content.results.markdown(), "", *_results_caption(content.results)]
     if content.reference is not None:
         out += [f"## {content.reference.title}", "", content.reference.markdown(), ""]
     for table in content.ablations:
