@@ -4,6 +4,7 @@ imports are a contract in pyproject.toml, checked by lint-imports)."""
 from __future__ import annotations
 
 import io
+import shutil
 from dataclasses import replace
 from pathlib import Path
 
@@ -11,6 +12,7 @@ import pytest
 from rich.console import Console
 
 from smallctl.core.errors import ConfigError
+from smallctl.core.workspace import Workspace
 from smallctl.language import pipeline
 from smallctl.language.config import LanguageConfig
 from smallctl.language.stages.judges import judge_folder
@@ -83,3 +85,16 @@ def test_embeddings_alone_build_without_a_verifier(
     assert not judge_folder(workspace, "grid", "verifier").exists()
     again = pipeline.build("embeddings", replace(tiny, constraints=(path,)), workspace, env_id="grid-onepath")
     assert not again["embeddings"].computed and not again["condensed"].computed
+
+
+def test_a_moved_workspace_keeps_its_chain_up_to_date(
+    tmp_path: Path, make_workspace, tiny: LanguageConfig, write_constraints
+) -> None:
+    path = write_constraints(
+        tmp_path / "one.jsonl", [("te-1", "Keep off the grass.", ["grass"], False, "test", "plain")]
+    )
+    config = replace(tiny, constraints=(path,))
+    pipeline.build("embeddings", config, make_workspace(tmp_path / "ws"), env_id="grid-onepath")
+    shutil.move(tmp_path / "ws", tmp_path / "moved")
+    again = pipeline.build("embeddings", config, Workspace(tmp_path / "moved"), env_id="grid-onepath")
+    assert [name for name, result in again.items() if result.computed] == []  # nothing records where the workspace was

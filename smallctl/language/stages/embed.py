@@ -95,6 +95,10 @@ def env_vocabulary(env_id: str) -> tuple[str, ...]:
         env.close()
 
 
+FINETUNED_ENCODER = "fine-tuned"
+"""What the embed stage's config records as the encoder when it is the workspace's fine-tuned one."""
+
+
 @dataclass(frozen=True)
 class EmbedInputs:
     """What the embed stage reads, resolved.
@@ -165,10 +169,13 @@ def stage_config(config: LanguageConfig, env_id: str, vocabulary: Sequence[str],
         "no_finetune": config.no_finetune,
         "no_condense": config.no_condense,
         "no_descriptor": config.no_descriptor,
-        "encoder": inputs.encoder,
+        # The fine-tuned encoder is named, not located: its identity is the finetune artifact's
+        # fingerprint (among the inputs), so a moved or copied workspace stays up to date.
+        "encoder": inputs.encoder if config.no_finetune else FINETUNED_ENCODER,
         "records": records_digest(inputs.records),
         "n_constraints": len(inputs.records),
-        "constraint_files": None if config.constraints is None else [str(p) for p in config.constraints],
+        # File names only: ``records`` digests their content, wherever the files are.
+        "constraint_files": None if config.constraints is None else [p.name for p in config.constraints],
         "descriptions": stable_hash(list(vocabulary)),
         "n_descriptions": len(vocabulary),
         "raw_texts": None
