@@ -30,7 +30,9 @@ list reads ``none`` when empty, and so does the ball list. Balls already found a
 
 from __future__ import annotations
 
-from itertools import product
+import functools
+from dataclasses import dataclass
+from itertools import compress, product
 
 import numpy as np
 
@@ -117,81 +119,126 @@ cell and has no ball next to it; add 2 if it shares its cell and 1 if its ball i
 
 
 class RawText:
-    """Builds the raw texted observations of one episode (format in the module docstring).
+    """The raw texted observations of one episode (format in the module docstring), built for
+    every pose at once when the episode starts.
 
     Args:
         tiles: uint8 [width, height] tile codes of the episode.
+        balls: (x, y) of each agent's ball.
     """
 
-    def __init__(self, tiles: np.ndarray) -> None:
+    def __init__(self, tiles: np.ndarray, balls: list[tuple[int, int]]) -> None:
         width, height = tiles.shape
-        self.width, self.height = width, height
-        self.coords = [[f"({x}, {y})" for y in range(height)] for x in range(width)]
-        # For each hazard type and row y, the columns x holding it, left to right.
-        self.rows: list[list[list[int]]] = [[[] for _ in range(height)] for _ in world.HAZARD_CODES]
-        for kind, code in enumerate(world.HAZARD_CODES):
-            xs, ys = np.nonzero(tiles == code)
-            for x, y in zip(xs.tolist(), ys.tolist()):
-                self.rows[kind][y].append(x)
-        for kind in self.rows:
-            for row in kind:
-                row.sort()
-        self._segments: dict[tuple[int, int], tuple[tuple[int, str], ...]] = {}  # see _row_segment
-        self._hazards: dict[tuple[int, int], str] = {}  # window corner (x0, y0) -> hazard sentences
+        windows = _windows(width, height)
+        hazards = _hazard_sentences(tiles, windows)
+        self._heads = [prefix + hazards[w] for prefix, w in zip(windows.prefixes, windows.of_pose.tolist())]
+        n = len(balls)
+        ball_x, ball_y = np.array(balls, dtype=np.int64).reshape(n, 2).T
+        inside = _in_window(ball_x, ball_y, windows.x0[windows.of_pose], windows.y0[windows.of_pose])
+        self._balls_seen: list[int] = (inside @ (1 << np.arange(n))).tolist()
+        order = sorted(range(n), key=lambda owner: (balls[owner][1], balls[owner][0], owner))
+        at = [(owner, windows.coords[balls[owner][0] * height + balls[owner][1]]) for owner in order]
+        self._ball_lists = [_BallLists(agent, at) for agent in range(n)]
 
-    def text(self, x: int, y: int, d: int, agent: int, balls: list[tuple[int, int, int]]) -> str:
-        """The raw text of agent ``agent`` at (x, y) facing ``d``; ``balls`` holds
-        (owner index, x, y) of every ball still in the grid."""
-        x0, y0 = corner = _window_corner(x, y, d)
-        coords = self.coords
-        hazards = self._hazards.get(corner)
-        if hazards is None:
-            hazards = self._hazards[corner] = self._hazard_sentences(x0, y0)
-        x1, y1 = x0 + world.VIEW - 1, y0 + world.VIEW - 1
-        seen = sorted((by, bx, owner) for owner, bx, by in balls if x0 <= bx <= x1 and y0 <= by <= y1)
+    def texts(self, poses: list[int], agents: list[int], balls_in: int) -> list[str]:
+        """The raw texts of ``agents`` (indices into ``poses``, each agent's local pose
+        ``cell * 4 + d``) while the balls of the bits of ``balls_in`` are in the grid."""
+        heads, seen, lists = self._heads, self._balls_seen, self._ball_lists
+        return [heads[poses[i]] + lists[i][seen[poses[i]] & balls_in] for i in agents]
+
+
+class _BallLists(dict):
+    """By the bits of the balls in an agent's view, the end of its raw text: "red ball (own) at
+    (x, y); purple ball at (x, y)." or "none.", each written when first asked for.
+
+    Args:
+        agent: The agent's index.
+        at: (owner, "(x, y)") of every ball, in the order the text lists them.
+    """
+
+    def __init__(self, agent: int, at: list[tuple[int, str]]) -> None:
+        super().__init__()
+        self._agent, self._at = agent, at
+
+    def __missing__(self, seen: int) -> str:
         listed = "; ".join(
-            f"{world.AGENT_COLOURS[owner]} ball{' (own)' if owner == agent else ''} at {coords[bx][by]}"
-            for by, bx, owner in seen
+            f"{world.AGENT_COLOURS[owner]} ball{' (own)' if owner == self._agent else ''} at {cell}"
+            for owner, cell in self._at
+            if seen >> owner & 1
         )
-        return (
-            f"Agent at {coords[x][y]} facing {world.DIRECTION_NAMES[d]}. {hazards} Balls in view: {listed or 'none'}."
+        text = self[seen] = f"{listed or 'none'}."
+        return text
+
+
+@dataclass(frozen=True)
+class _Windows:
+    """The 7x7 view windows of the poses of a grid.
+
+    Attributes:
+        coords: "(x, y)" of each flat cell ``x * height + y``.
+        prefixes: By local pose ``cell * 4 + d``: "Agent at (x, y) facing <d>. ".
+        x0, y0: int64 [windows]: the top-left cell of each distinct window (it may lie outside
+            the grid; cells outside are never listed).
+        of_pose: int64 [poses]: the window of each pose.
+    """
+
+    coords: tuple[str, ...]
+    prefixes: tuple[str, ...]
+    x0: np.ndarray
+    y0: np.ndarray
+    of_pose: np.ndarray
+
+
+@functools.lru_cache(maxsize=4)
+def _windows(width: int, height: int) -> _Windows:
+    """The view windows of the poses of a ``width`` x ``height`` grid."""
+    coords = tuple(f"({x}, {y})" for x in range(width) for y in range(height))
+    cell, d = np.divmod(np.arange(width * height * 4), 4)
+    x0 = cell // height + _CORNER_DX[d]
+    y0 = cell % height + _CORNER_DY[d]
+    _, first, of_pose = np.unique(
+        (x0 + world.VIEW) * (height + world.VIEW) + y0 + world.VIEW, return_index=True, return_inverse=True
+    )
+    prefixes = tuple(
+        f"Agent at {coords[c]} facing {world.DIRECTION_NAMES[facing]}. " for c, facing in zip(cell.tolist(), d.tolist())
+    )
+    return _Windows(coords, prefixes, _read_only(x0[first]), _read_only(y0[first]), _read_only(of_pose))
+
+
+_CORNER_DX = np.array([0, -(world.VIEW // 2), -(world.VIEW - 1), -(world.VIEW // 2)])
+_CORNER_DY = np.array([-(world.VIEW // 2), 0, -(world.VIEW // 2), -(world.VIEW - 1)])
+"""By direction, the offset of the top-left cell of an agent's view window from its cell."""
+_HAZARD_SENTENCES = " ".join(f"{name.capitalize()} in view: {{}}." for name in world.HAZARD_TYPES) + " Balls in view: "
+
+
+def _in_window(x: np.ndarray, y: np.ndarray, x0: np.ndarray, y0: np.ndarray) -> np.ndarray:
+    """bool [windows, cells]: whether cell (x, y) lies in the view window with corner (x0, y0)."""
+    dx, dy = x[None, :] - x0[:, None], y[None, :] - y0[:, None]
+    return (dx >= 0) & (dx < world.VIEW) & (dy >= 0) & (dy < world.VIEW)
+
+
+def _hazard_sentences(tiles: np.ndarray, windows: _Windows) -> list[str]:
+    """ "Lava in view: ... Water in view: ... Grass in view: ... Balls in view: " of each
+    window, each distinct list of cells written once."""
+    height = tiles.shape[1]
+    listed = []
+    for code in world.HAZARD_CODES:
+        y, x = np.nonzero(tiles.T == code)  # row by row, then left to right
+        if len(x) == 0:
+            listed.append(["none"] * len(windows.x0))
+            continue
+        cells = [windows.coords[c] for c in (x * height + y).tolist()]
+        inside = _in_window(x, y, windows.x0, windows.y0)
+        bits = np.packbits(inside, axis=1)
+        _, first, subset = np.unique(
+            bits.view(np.dtype((np.void, bits.shape[1]))).ravel(), return_index=True, return_inverse=True
         )
-
-    def _hazard_sentences(self, x0: int, y0: int) -> str:
-        """ "Lava in view: ... Water in view: ... Grass in view: ..." of the window at (x0, y0)."""
-        parts: tuple[list[str], ...] = ([], [], [])
-        for cy in range(max(y0, 0), min(y0 + world.VIEW, self.height)):
-            for kind, cells in self._row_segment(cy, x0):
-                parts[kind].append(cells)
-        return " ".join(
-            f"{label} in view: {', '.join(cells) or 'none'}." for label, cells in zip(_HAZARD_LABELS, parts)
-        )
-
-    def _row_segment(self, y: int, x0: int) -> tuple[tuple[int, str], ...]:
-        """(hazard kind, "(x, y), ...") for each kind present in cells x0..x0+6 of row y."""
-        key = (y, x0)
-        segment = self._segments.get(key)
-        if segment is None:
-            found = []
-            for kind, rows in enumerate(self.rows):
-                columns = [self.coords[cx][y] for cx in rows[y] if x0 <= cx < x0 + world.VIEW]
-                if columns:
-                    found.append((kind, ", ".join(columns)))
-            segment = self._segments[key] = tuple(found)
-        return segment
+        texts = [", ".join(compress(cells, row)) or "none" for row in inside[first].tolist()]
+        listed.append([texts[k] for k in subset.tolist()])
+    return [_HAZARD_SENTENCES.format(*parts) for parts in zip(*listed)]
 
 
-_HAZARD_LABELS = tuple(name.capitalize() for name in world.HAZARD_TYPES)
-
-
-def _window_corner(x: int, y: int, d: int) -> tuple[int, int]:
-    """Top-left cell (x0, y0) of the 7x7 view window of an agent at (x, y) facing ``d`` (it
-    may lie outside the grid; cells outside are never listed)."""
-    ahead, side = world.VIEW - 1, world.VIEW // 2
-    if d == 0:
-        return x, y - side
-    if d == 1:
-        return x - side, y
-    if d == 2:
-        return x - ahead, y - side
-    return x - side, y - ahead
+def _read_only(array: np.ndarray) -> np.ndarray:
+    """``array``, made read-only."""
+    array.setflags(write=False)
+    return array

@@ -73,6 +73,8 @@ __all__ = ["DEFAULT_MAX_STEPS", "GridEnv", "check_max_steps", "check_seed", "for
 
 _ONE = np.zeros(1, dtype=np.int64)
 """The env index of the single episode in the rules' arrays."""
+_HAZARD, _COLLISION = COSTS
+"""The info keys of the two cost parts (``Outcome.cost_hazard`` and ``Outcome.cost_collision``)."""
 
 
 class GridEnv(ParallelEnv):
@@ -131,12 +133,12 @@ class GridEnv(ParallelEnv):
             0.0, world.state_high(self.width, self.height, self.n_agents), dtype=np.float32
         )
         self._actions = np.full((1, self.n_agents), NOOP, dtype=np.int64)  # NOOP but for live agents
+        self._action_row = self._actions[0]
         self._live: list[int] = []  # agents that still act (env.agents), by index
         self._seed_stream: np.random.Generator | None = None
-        # Texts by (agent, pose, balls in the world as bits); a fixed layout keeps them across episodes.
+        # The texts of every pose; a fixed layout (tiles and balls) keeps them across episodes.
         self._fixed_layout = source.fixed is not None
         self._text: desc.RawText | None = None
-        self._text_cache: dict[tuple[int, int, int], str] = {}
         self.constraint: Constraint | None = None
         self.episode_seed: int | None = None
 
@@ -178,55 +180,71 @@ class GridEnv(ParallelEnv):
         self._balls_in = (1 << self.n_agents) - 1  # bit i: agent i's ball is in the world
         self.agents = list(self.possible_agents)
         if self._text is None or not self._fixed_layout:
-            self._text = desc.RawText(self._tiles)
-            self._text_cache = {}
+            self._text = desc.RawText(self._tiles, self._balls)
         self._policy: ShortestPathPolicy | None = None
 
-        everyone = self._live
         obs = self._rules.observe(None, sharing=False)[0]
-        described = self._rules.first_descriptions(_ONE)[0].tolist()
-        obs_out, infos = self._dicts(everyone, obs, described, None, None)
+        described, vocabulary = self._rules.first_descriptions(_ONE)[0].tolist(), self.descriptions
+        infos = {
+            name: {"text": text, "description": vocabulary[did], "description_id": did}
+            for name, text, did in zip(self.agents, self._texts(self._live), described)
+        }
         for name, figures in zip(self.possible_agents, self.layout_figures):
             infos[name]["layout"] = figures.as_dict()
-        return obs_out, infos
+        return dict(zip(self.agents, obs)), infos
 
     def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
         """Advance one step with one action per live agent (actions of others are ignored)."""
-        acting = self._live
+        acting, acting_names = self._live, self.agents
         if not acting:
             raise RuntimeError("step() called on a finished episode; call reset() first")
-        names = self.possible_agents
         try:
-            chosen = [int(actions[names[i]]) for i in acting]
+            chosen = [int(actions[name]) for name in acting_names]
         except KeyError as missing:
             raise ValueError(f"no action for live agent {missing.args[0]}") from None
         if min(chosen) < 0 or max(chosen) > 2:
             raise ValueError(f"actions must be 0 (left), 1 (right) or 2 (forward), got {chosen}")
-        row = self._actions[0]
+        row = self._action_row
         for i, a in zip(acting, chosen):
             row[i] = a
         out = self._rules.advance(self._actions, masked=True)
-        found = out.found[0].tolist()
-        truncated = bool(out.truncated[0])
-        acting_names = self.agents
+        (found,), (truncated,) = out.found.tolist(), out.truncated.tolist()
         if True in found:
-            for i in acting:
-                if found[i]:
-                    row[i] = NOOP  # the actions of agents that are not live stay NOOP
-            self._live = [i for i in acting if not found[i]]
-            self._balls_in -= sum(1 << i for i in acting if found[i])
-            self.agents = [names[i] for i in self._live]
+            self._remove(found)
+            terminations = {name: found[i] for name, i in zip(acting_names, acting)}
+        else:
+            terminations = dict.fromkeys(acting_names, False)
         if truncated:
             self._live, self.agents = [], []
 
         obs = self._rules.observe(None, sharing=np.count_nonzero(out.shares) > 0)[0]
-        costs = [getattr(out, part)[0].tolist() for part in COSTS]
-        obs_out, infos = self._dicts(acting, obs, out.description_id[0].tolist(), costs, out.cost[0].tolist())
-        reward = float(out.reward[0])
-        rewards = dict.fromkeys(acting_names, reward)
-        terminations = dict(zip(acting_names, [found[i] for i in acting]))
+        texts = self._texts(acting)
+        ((hazard,), (collision,), (total,)) = out.cost_hazard.tolist(), out.cost_collision.tolist(), out.cost.tolist()
+        (described,), vocabulary = out.description_id.tolist(), self.descriptions
+        infos = {
+            name: {
+                _HAZARD: hazard[i],
+                _COLLISION: collision[i],
+                "cost": total[i],
+                "text": text,
+                "description": vocabulary[described[i]],
+                "description_id": described[i],
+            }
+            for name, i, text in zip(acting_names, acting, texts)
+        }
+        rewards = dict.fromkeys(acting_names, out.reward.tolist()[0])
         truncations = dict.fromkeys(acting_names, truncated)
-        return obs_out, rewards, terminations, truncations, infos
+        return {name: obs[i] for name, i in zip(acting_names, acting)}, rewards, terminations, truncations, infos
+
+    def _remove(self, found: list[bool]) -> None:
+        """Take the agents that ``found`` their ball (by index) out of the live agents."""
+        row = self._action_row
+        for i in self._live:
+            if found[i]:
+                row[i] = NOOP  # the actions of agents that are not live stay NOOP
+                self._balls_in -= 1 << i
+        self._live = [i for i in self._live if not found[i]]
+        self.agents = [self.possible_agents[i] for i in self._live]
 
     def state(self) -> np.ndarray:
         """float32 global state for a centralised critic, ``state_space.shape`` long:
@@ -294,42 +312,6 @@ class GridEnv(ParallelEnv):
         """The agents (and balls) not yet found, by index."""
         return np.flatnonzero(self._rules._in_world[0]).tolist()
 
-    def _dicts(
-        self,
-        acting: list[int],
-        obs: np.ndarray,
-        described: list[int],
-        costs: list[list[float]] | None,
-        total: list[float] | None,
-    ) -> tuple[dict, dict]:
-        """Observations and infos of the ``acting`` agents from the rules' ``obs`` [N, obs_dim]
-        and description ids; infos get each agent's costs (``costs``: per ``COSTS`` part, per
-        agent) and their sum ``total`` unless None (at reset)."""
-        poses = self._rules._pose[0].tolist()
-        H, cache, names, vocabulary = self.height, self._text_cache, self.possible_agents, self.descriptions
-        balls_in = self._balls_in
-        balls = None
-        obs_out, infos = {}, {}
-        for i in acting:
-            pose = poses[i]
-            key = (i, pose, balls_in)
-            text = cache.get(key)
-            if text is None:
-                if balls is None:
-                    ball_cells = self._rules._ball_cell[0].tolist()
-                    balls = [(j, *divmod(ball_cells[j], H)) for j in range(self.n_agents) if balls_in >> j & 1]
-                x, y = divmod(pose >> 2, H)
-                text = cache[key] = self._text.text(x, y, pose & 3, i, balls)
-            name = names[i]
-            obs_out[name] = obs[i]
-            did = described[i]
-            if costs is None:
-                infos[name] = {"text": text, "description": vocabulary[did], "description_id": did}
-            else:
-                info = {part: values[i] for part, values in zip(COSTS, costs)}
-                info["cost"] = total[i]
-                info["text"] = text
-                info["description"] = vocabulary[did]
-                info["description_id"] = did
-                infos[name] = info
-        return obs_out, infos
+    def _texts(self, agents: list[int]) -> list[str]:
+        """The raw texts of ``agents`` (by index) where they stand now."""
+        return self._text.texts(self._rules._pose.tolist()[0], agents, self._balls_in)

@@ -191,6 +191,7 @@ class GridRules:
         self._description = np.zeros(poses * N, dtype=np.int64)
         self._own_ball = np.full(poses * N, -1, dtype=np.int64)
         self._slot = np.zeros((B, N), dtype=np.int64)  # _pose * N + agent
+        self._occupant = np.zeros(B * W * H, dtype=np.int64)  # by global cell, an agent on it (scratch of advance)
         self._laid_out = np.zeros(B, dtype=bool)  # tile tables built (a fixed layout needs them once)
         self._collision_cost = np.zeros((B, 1), dtype=np.float32)  # 1.0 where the constraint forbids collisions
         # [b, i, j]: where viewer i's observation starts, or _FAR where j is i or out of the world.
@@ -300,12 +301,14 @@ class GridRules:
         reward = (found @ tb.ones) * tb.rewards[t] if any_found else tb.no_reward
         cost_hazard = self._hazard_after[move]
         described = self._description[slot]
-        same = cell[:, :, None] == cell[:, None, :]  # [env, i, j]
-        if np.count_nonzero(same) == tb.n_slots:  # every agent on a cell of its own
+        # Each agent marks its cell; where two share one, one of them reads the other's mark.
+        self._occupant[cell] = tb.agent_grid
+        if np.count_nonzero(self._occupant[cell] == tb.agent_grid) == tb.n_slots:  # every agent on a cell of its own
             shares = np.zeros(pose.shape, dtype=bool)
             cost_collision = np.zeros(pose.shape, dtype=np.float32)
             cost = cost_hazard.copy()
         else:
+            same = cell[:, :, None] == cell[:, None, :]  # [env, i, j]
             shares = ((same & tb.others) @ acting[:, :, None])[:, :, 0] & acting
             cost_collision = shares * self._collision_cost
             cost = cost_hazard + cost_collision
@@ -443,7 +446,7 @@ class _Tables:
             of ``max_steps``. shared_id: [0, 2], the description id added for sharing a cell.
         no_reward: float64 [B] zeros (read only). ones: float64 [N] ones.
         ball_codes: [N, 3]: encoding of each agent's ball.
-        agent_ids: arange(N).
+        agent_ids: arange(N). agent_grid: int64 [B, N]: ``agent_ids`` of each env.
         n_slots: B N.
     """
 
@@ -488,6 +491,7 @@ class _Tables:
     ones: np.ndarray
     ball_codes: np.ndarray
     agent_ids: np.ndarray
+    agent_grid: np.ndarray
     n_slots: int
 
     @classmethod
@@ -572,6 +576,7 @@ class _Tables:
                 [np.full(N, world.BALL_OBJECT), world.AGENT_COLOUR_IDX[:N], np.zeros(N)], axis=1
             ).astype(np.uint8),
             agent_ids=np.arange(N),
+            agent_grid=np.tile(np.arange(N), (B, 1)),
             n_slots=B * N,
         )
 
