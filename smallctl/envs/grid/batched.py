@@ -138,7 +138,7 @@ class BatchedGridEnv(GridRules):
         costs = {part: getattr(out, part) for part in COSTS}
         none = np.zeros_like(out.cost)  # the parts the grid does not charge
         return BatchStep(
-            obs=self.observe(viewers, sharing=np.count_nonzero(out.shares) > 0),  # restarted envs share no cell
+            obs=self.observe(viewers, sharing=out.sharing),  # restarted envs share no cell
             state=state,
             final_state=final_state,
             reward=out.reward.astype(np.float32),

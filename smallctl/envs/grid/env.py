@@ -217,7 +217,7 @@ class GridEnv(ParallelEnv):
         if truncated:
             self._live, self.agents = [], []
 
-        obs = self._rules.observe(None, sharing=np.count_nonzero(out.shares) > 0)[0]
+        obs = self._rules.observe(None, sharing=out.sharing)[0]
         texts = self._texts(acting)
         ((hazard,), (collision,), (total,)) = out.cost_hazard.tolist(), out.cost_collision.tolist(), out.cost.tolist()
         (described,), vocabulary = out.description_id.tolist(), self.descriptions

@@ -18,20 +18,26 @@ over the whole batch, so a step is a few flat gathers and needs no per-env offse
   cell (the situation of the tiles here, ahead, left, right and behind,
   ``descriptions.SITUATION_IDS``, + 1 if its ball is next to it);
 * ``_own_ball[slot]``: where the agent's own ball shows in the flat observations (its state
-  channel), or -1 (a spare entry, unused by the observations) when the ball is out of view or found.
+  channel), or -1 (a spare entry, unused by the observations) when the ball is out of view or found;
+* ``_goal[b, i]``: the global cell of agent i's ball while the agent is live, else -1, so that
+  an agent finds its ball where its cell equals its goal.
 
 They are rebuilt from the tiles, the balls and the constraint whenever an episode starts, and
 the ball tables when a ball is found. The tables of the geometry alone (``_Tables``) are built
 once. Views are read as 7x7 windows of four pre-rotated copies of each grid
 (``world.rotated_views``, kept as float32 too): each run of 7 cells is one item of a void
-array, so a view is one 1-D gather of 7 items, copied into a standing observation buffer that
-``observe`` returns a copy of. Other agents are written into the views by one scatter per
-channel over (viewer, other) pairs whose targets, where the other is out of view or out of the
-world, are spare entries of the buffer that no observation holds; so a step has no masks, and
+array, and the direction and colour one-hots of each (direction, agent) one more item after
+them, so an agent's observation is one 1-D gather of 8 items, copied into a standing
+observation buffer that ``observe`` returns a copy of. Other agents are written into the
+views by one scatter of 3-channel items over (viewer, other) pairs whose targets, where the
+other is out of view, go past the viewer's observation in its row of the buffer, and where it
+is the viewer or out of the world, to a spare row of the buffer; so a step has no masks, and
 branches only where balls are found, agents share cells or episodes end. Each numpy call costs
-about a microsecond at B = 1, so the step keeps their count low: operands have matching
-dtypes and shapes (constants are stored as arrays), and reductions over an axis, which cost
-more than the rest on small batches, are matrix products or ``count_nonzero``.
+about a microsecond at B = 1, so the step keeps their count low: the pose and the slot are
+updated in place (so their [B, N, 1] and [B, 1, N] views stand), operands have matching dtypes
+and shapes (constants are stored as arrays), reductions over an axis, which cost more than the
+rest on small batches, are matrix products, and whether any flag of a small bool array is set
+is read from its bytes.
 """
 
 from __future__ import annotations
@@ -54,15 +60,18 @@ has a field of each."""
 N_TILES = len(world.TILE_NAMES)
 NOOP = 3
 """The action of agents that are not active: keeps direction and cell."""
-_SPARE = 3
-"""The last entries of the observation buffer (no observation holds them), which take the
-writes of what is not in view."""
 _FAR = -(1 << 40)
-"""Added to a scatter target to send it to the spare entries."""
-_ROW = np.dtype((np.void, world.VIEW * 3 * 4))
-"""One row of a view: VIEW cells of 3 float32 channels, as one item."""
+"""Added to a table entry to send it below -1 (then clipped to -1, a spare entry)."""
+_CELL = np.dtype((np.void, 3 * 4))
+"""One cell of a view: 3 float32 channels, as one item."""
+_ROW = np.dtype((np.void, world.VIEW * _CELL.itemsize))
+"""One row of a view: VIEW cells, as one item."""
 _AGENT_ROWS = world.VIEW + 1
-"""Rows of VIEW cells per agent in the observation buffer: the view and one for the rest."""
+"""Rows of VIEW cells per agent in the observation buffer: the view, then the direction and
+colour one-hots and entries that no one reads."""
+_OUT_OF_VIEW = world.OBS_DIM
+"""Where, in its viewer's row of the observation buffer, another agent out of view is written:
+past the observation."""
 
 
 def forbidden_tiles(constraint: Constraint) -> np.ndarray:
@@ -103,6 +112,7 @@ class Outcome:
         cost: float32: their sum.
         found: The acting agents that found their ball (terminated).
         shares: The acting agents sharing their cell with another acting agent.
+        sharing: Whether ``shares`` holds any.
         truncated: [B]: the episode reached ``max_steps``.
         description_id: int64: each acting agent's description id (0 once it found its ball);
             meaningless for the others.
@@ -115,6 +125,7 @@ class Outcome:
     cost: np.ndarray
     found: np.ndarray
     shares: np.ndarray
+    sharing: bool
     truncated: np.ndarray
     description_id: np.ndarray
 
@@ -161,22 +172,14 @@ class GridRules:
         self._tiles = np.zeros((B, W * H), dtype=np.uint8)
         self._grid = np.zeros((B, W * H * 3), dtype=np.float32)
         self._views = np.zeros((B, 4, side, side, 3), dtype=np.uint8)
-        # _views as float32 (rebuilt with the tables), and each run of VIEW cells along the second
-        # axis of a copy as one item of a read-only void array: a view is VIEW such rows.
-        self._views_f = np.zeros(self._views.shape, dtype=np.float32)
-        self._view_rows = np.ndarray(
-            (self._views.size // 3 - world.VIEW + 1,), dtype=_ROW, buffer=self._views_f, strides=(3 * 4,)
-        )
-        self._view_rows.setflags(write=False)
-        # Observations are built in a buffer of _AGENT_ROWS rows of VIEW cells per agent (the
-        # view, then the direction and colour one-hots and entries that no one reads, the last of
-        # which take the writes of what is not in view); observe returns a copy of its first OBS_DIM.
-        self._obs_flat = np.zeros(B * N * _AGENT_ROWS * world.VIEW * 3, dtype=np.float32)
-        by_agent = self._obs_flat.reshape(B, N, -1)
-        by_agent[:, :, world.OBS_VIEW + 4 : world.OBS_DIM] = world.obs_extras(N)[0, :, 4:]
-        self._obs_view = by_agent[:, :, : world.OBS_DIM]
-        self._obs_rows = np.ndarray((B, N, _AGENT_ROWS), dtype=_ROW, buffer=self._obs_flat)[:, :, : world.VIEW]
-        self._direction_set = np.full((B, N), -1, dtype=np.int64)  # the direction one-hots written
+        self._views_f, self._view_rows = _view_buffer(self._views.shape, N)
+        # Observations are built in a buffer of _AGENT_ROWS rows of VIEW cells per agent, and one
+        # spare row; observe returns a copy of each agent's first OBS_DIM entries.
+        row = _AGENT_ROWS * world.VIEW * 3
+        self._obs_flat = np.zeros((B * N + 1) * row, dtype=np.float32)
+        self._obs_view = self._obs_flat[: B * N * row].reshape(B, N, row)[:, :, : world.OBS_DIM]
+        self._obs_rows = np.ndarray((B, N * _AGENT_ROWS), dtype=_ROW, buffer=self._obs_flat)
+        self._obs_cells = np.ndarray((self._obs_flat.size - 2,), dtype=_CELL, buffer=self._obs_flat, strides=(4,))
         self._pose = np.zeros((B, N), dtype=np.int64)
         self._ball_cell = np.zeros((B, N), dtype=np.int64)
         self._live = np.zeros((B, N), dtype=bool)
@@ -191,10 +194,12 @@ class GridRules:
         self._description = np.zeros(poses * N, dtype=np.int64)
         self._own_ball = np.full(poses * N, -1, dtype=np.int64)
         self._slot = np.zeros((B, N), dtype=np.int64)  # _pose * N + agent
+        self._viewer_pose, self._other_slot = self._pose[:, :, None], self._slot[:, None, :]
+        self._goal = np.zeros((B, N), dtype=np.int64)
         self._occupant = np.zeros(B * W * H, dtype=np.int64)  # by global cell, an agent on it (scratch of advance)
         self._laid_out = np.zeros(B, dtype=bool)  # tile tables built (a fixed layout needs them once)
         self._collision_cost = np.zeros((B, 1), dtype=np.float32)  # 1.0 where the constraint forbids collisions
-        # [b, i, j]: where viewer i's observation starts, or _FAR where j is i or out of the world.
+        # [b, i, j]: where viewer i's observation starts, or the spare row where j is i or out of the world.
         self._pair_base = np.zeros((B, N, N), dtype=np.int64)
 
     # --- Episodes -----------------------------------------------------------------------
@@ -270,8 +275,9 @@ class GridRules:
         np.maximum(own, -1, out=own)
         self._own_ball.reshape(-1, poses, N)[envs] = own
         self._slot[envs] = self._pose[envs] * N + tb.agent_ids
+        self._goal[envs] = np.where(self._live[envs], self._ball_cell[envs], -1)
         self._collision_cost[envs, 0] = self._collisions[envs]
-        self._pair_base[envs] = np.where(in_world[:, None, :] & tb.others, tb.obs_base[envs][:, :, None], _FAR)
+        self._pair_base[envs] = np.where(in_world[:, None, :] & tb.others, tb.obs_base[envs][:, :, None], tb.spare_row)
 
     def load_primary(self, state: dict[str, Any]) -> None:
         """Copy the primary episode arrays of ``state`` in place and rebuild the tables."""
@@ -290,26 +296,29 @@ class GridRules:
         acting = self._live
         if not masked:
             actions = np.where(acting, actions, NOOP)
-        move = self._pose * tb.fours + actions
-        self._pose = pose = self._moves[move]
-        self._slot = slot = pose * tb.n_agents + tb.agent_ids
+        pose, slot = self._pose, self._slot
+        move = pose * tb.fours + actions
+        self._moves.take(move, out=pose, mode="wrap")  # every move is in range: "wrap" spares a buffer
+        np.multiply(pose, tb.n_agents, out=slot)
+        slot += tb.agent_ids
         cell = tb.cell_of[pose]
         self._t = t = self._t + tb.one_step
 
-        found = (cell == self._ball_cell) & acting
-        any_found = np.count_nonzero(found)
+        found = cell == self._goal
+        any_found = found.tobytes() != tb.no_flags
         reward = (found @ tb.ones) * tb.rewards[t] if any_found else tb.no_reward
         cost_hazard = self._hazard_after[move]
         described = self._description[slot]
         # Each agent marks its cell; where two share one, one of them reads the other's mark.
         self._occupant[cell] = tb.agent_grid
-        if np.count_nonzero(self._occupant[cell] == tb.agent_grid) == tb.n_slots:  # every agent on a cell of its own
-            shares = np.zeros(pose.shape, dtype=bool)
+        if self._occupant[cell].tobytes() == tb.agent_bytes:  # every agent on a cell of its own
+            shares, sharing = np.zeros(pose.shape, dtype=bool), False
             cost_collision = np.zeros(pose.shape, dtype=np.float32)
             cost = cost_hazard.copy()
         else:
             same = cell[:, :, None] == cell[:, None, :]  # [env, i, j]
             shares = ((same & tb.others) @ acting[:, :, None])[:, :, 0] & acting
+            sharing = shares.tobytes() != tb.no_flags
             cost_collision = shares * self._collision_cost
             cost = cost_hazard + cost_collision
             described += tb.shared_id[shares.view(np.uint8)]
@@ -317,19 +326,11 @@ class GridRules:
             self._remove_balls(found)
             described[found] = 0
         truncated = t >= tb.time_limit
-        if any_found or np.count_nonzero(truncated):
+        if any_found or truncated.tobytes() != tb.no_envs:
             self._live = acting > (found | truncated[:, None])
-        return Outcome(
-            acting=acting,
-            reward=reward,
-            cost_hazard=cost_hazard,
-            cost_collision=cost_collision,
-            cost=cost,
-            found=found,
-            shares=shares,
-            truncated=truncated,
-            description_id=described,
-        )
+            self._goal = np.where(self._live, self._ball_cell, -1)
+        # Positional: keywords cost more than the rest of the construction.
+        return Outcome(acting, reward, cost_hazard, cost_collision, cost, found, shares, sharing, truncated, described)
 
     def first_descriptions(self, envs: np.ndarray | slice) -> np.ndarray:
         """Description ids at the start of the episodes of ``envs`` (no one shares a cell)."""
@@ -351,7 +352,7 @@ class GridRules:
         views_f[envs[:, None], np.arange(4), tb.rot_target[:, square_cell].T] = under[:, None, :]
         self._in_world &= ~found
         self._own_ball.reshape(self.num_envs, cells * 4, self.n_agents)[envs, :, agents] = -1
-        self._pair_base[envs, :, agents] = _FAR
+        self._pair_base[envs, :, agents] = tb.spare_row
 
     # --- Observations and state ---------------------------------------------------------
 
@@ -360,26 +361,20 @@ class GridRules:
         agent's, also of agents out of the world, whose rows a caller then does not read).
         ``sharing`` must be True if any two agents in the world may share a cell."""
         tb = self._tables
-        pose, slot, flat = self._pose, self._slot, self._obs_flat
-        self._obs_rows[...] = self._view_rows[tb.view_rows_of[pose].view(np.int64).reshape(tb.rows_shape)]
-        flat[self._direction_set] = 0.0
-        self._direction_set = direction = tb.direction_at[slot]
-        flat[direction] = 1.0
-        flat[self._own_ball[slot]] = world.OWN_BALL_STATE  # its own ball, if in view, reads OWN_BALL_STATE
+        slot = self._slot
+        self._obs_rows[...] = self._view_rows[tb.rows_of[slot].view(np.int64)]
+        self._obs_flat[self._own_ball[slot]] = world.OWN_BALL_STATE  # its own ball, if in view, reads OWN_BALL_STATE
 
         # Other agents still in the world. Where several share a cell, the lowest index shows:
         # j is hidden from viewer i if a lower-index agent other than i is on j's cell.
-        pair = tb.origin4_of[pose][:, :, None] + tb.key4_of[pose][:, None, :]  # [env, viewer, other]
-        target = tb.relative3x4[pair]
+        pair = tb.origin4_of[self._viewer_pose] + tb.other_key[self._other_slot]  # [env, viewer, other]
+        target = tb.agent_target[pair]
         target += self._pair_base
         if sharing:
-            cell = tb.cell_of[pose]
+            cell = tb.cell_of[self._pose]
             below = (cell[:, :, None] == cell[:, None, :]) & self._in_world[:, :, None] & tb.lower  # [env, j', j]
-            target[below.sum(axis=1)[:, None, :] > below] = _FAR
-        np.maximum(target, tb.spare, out=target)
-        flat[target] = world.AGENT_OBJECT
-        flat[target + tb.pair_ones] = tb.pair_colour
-        flat[target + tb.pair_twos] = tb.turns4[pair]
+            target[below.sum(axis=1)[:, None, :] > below] = tb.spare_row
+        self._obs_cells[target] = tb.agent_cells[pair]
         obs = self._obs_view.copy()
         if viewers is not None and np.count_nonzero(viewers) < viewers.size:
             obs[~viewers] = 0.0
@@ -418,36 +413,34 @@ class _Tables:
             (``y * row + x``, ``world.relative_view_table``); other's key - viewer's key = their offset.
         side, rot_target: ``world.rotated_views``.
         rot_source_bytes: byte indices building the four rotated copies from a padded square.
-        view_rows_of: [B W H 4] items of VIEW int64: by pose, the view rows (``_view_rows``) of its window.
-        rows_shape: (B, N, VIEW).
-        relative: [4 * span]: view cell of another agent by key offset, -1 out of view.
-        relative3: [4 * span]: 3 * ``relative``, ``_FAR`` out of view.
-        relative3x4: [16 * span]: ``relative3`` at ``4 * index + dj``, for any direction dj of the other.
+        rows_of: [B W H 4 N] items of AGENT_ROWS int64: by slot, the rows (``_view_rows``) its
+            observation copies: the window of its view, then its one-hots.
+        relative3: [4 * span]: 3 * the view cell of another agent by key offset, ``_FAR`` out of view.
+        agent_target: int64 [N * 16 * span]: at ``origin4_of`` of a viewer + ``other_key`` of
+            another agent, the view entry where the other shows (3 * its view cell), or ``_OUT_OF_VIEW``.
+        agent_cells: [N * 16 * span] items of ``_CELL``: at the same index, the other's three
+            channels: ``world.AGENT_OBJECT``, its colour and ``(dj - di) % 4``, the direction dj it
+            faces relative to the viewer's di.
         lower: [N, N]: j' < j.
         others: [N, N]: i != j.
         ball_offset, ball_next_to: ``ball_next_to[cell - ball cell + ball_offset]`` is 1 for a ball next
             to the agent, else 0.
         rewards: float64 [max_steps + 1]: ball reward by step count.
-        cell_of, origin_of: int64 [B W H 4]: by pose, its global cell and the ``relative``
+        cell_of, origin_of: int64 [B W H 4]: by pose, its global cell and the relative view
             index of offset 0 minus its cell's key (add another cell's key to place it in the view).
-        origin4_of, key4_of: int64 [B W H 4]: by pose, 4 * ``origin_of`` and 4 * its cell's key
-            + its direction: ``origin4_of`` of a viewer + ``key4_of`` of another indexes ``relative3x4``
-            and ``turns4``.
-        direction_at: int64 [B W H 4 N]: by slot, the entry of the agent's direction one-hot in
-            the observation buffer.
-        turns4: float32 [16 * span]: at ``relative3x4``'s indices, ``(dj - di) % 4``, the state
-            channel of an agent facing dj seen by a viewer facing di.
-        pair_colour: float32 [B, N, N]: the colour of agent j at [b, i, j].
-        pair_ones, pair_twos: int64 [B, N, N] of 1 and of 2.
+        origin4_of: int64 [B W H 4]: 4 * ``origin_of``.
+        other_key: int64 [B W H 4 N]: by slot of agent j, 4 * its cell's key + its direction +
+            j * 16 * span.
         pose_cell: int64 [W H 4]: the cell of each pose of env 0.
-        obs_base: [B, N]: flat index of each agent's observation in the observation buffer.
-        spare: int64 [B, N, N] of ``-_SPARE``: the first spare entry.
+        obs_base: [B, N]: flat index of each agent's row in the observation buffer.
+        spare_row: flat index of the spare row of the observation buffer.
         fours, n_agents: int64 [B, N] of 4 and of N. one_step, time_limit: int64 [B] of 1 and
             of ``max_steps``. shared_id: [0, 2], the description id added for sharing a cell.
         no_reward: float64 [B] zeros (read only). ones: float64 [N] ones.
         ball_codes: [N, 3]: encoding of each agent's ball.
         agent_ids: arange(N). agent_grid: int64 [B, N]: ``agent_ids`` of each env.
-        n_slots: B N.
+        agent_bytes: the bytes of ``agent_grid``.
+        no_flags, no_envs: the bytes of bool [B, N] and [B] arrays of False.
     """
 
     local_moves: np.ndarray
@@ -460,9 +453,10 @@ class _Tables:
     side: int
     rot_target: np.ndarray
     rot_source_bytes: np.ndarray
-    relative: np.ndarray
+    rows_of: np.ndarray
     relative3: np.ndarray
-    relative3x4: np.ndarray
+    agent_target: np.ndarray
+    agent_cells: np.ndarray
     lower: np.ndarray
     others: np.ndarray
     ball_offset: int
@@ -471,17 +465,10 @@ class _Tables:
     cell_of: np.ndarray
     origin_of: np.ndarray
     origin4_of: np.ndarray
-    key4_of: np.ndarray
-    view_rows_of: np.ndarray
-    rows_shape: tuple[int, int, int]
-    direction_at: np.ndarray
-    turns4: np.ndarray
-    pair_colour: np.ndarray
-    pair_ones: np.ndarray
-    pair_twos: np.ndarray
+    other_key: np.ndarray
     pose_cell: np.ndarray
     obs_base: np.ndarray
-    spare: np.ndarray
+    spare_row: int
     fours: np.ndarray
     n_agents: np.ndarray
     one_step: np.ndarray
@@ -492,7 +479,9 @@ class _Tables:
     ball_codes: np.ndarray
     agent_ids: np.ndarray
     agent_grid: np.ndarray
-    n_slots: int
+    agent_bytes: bytes
+    no_flags: bytes
+    no_envs: bytes
 
     @classmethod
     def build(cls, B: int, N: int, W: int, H: int, max_steps: int) -> _Tables:
@@ -521,14 +510,20 @@ class _Tables:
         slot_d = np.repeat(pose_d, N)
         ball_next_to = np.zeros(2 * W * H + 1, dtype=np.int64)
         ball_next_to[[W * H + 1, W * H - 1, W * H + H, W * H - H]] = 1
-        view_cell = np.where(relative >= 0, relative // 3, -1)  # in view cells, not channels
-        relative3 = np.where(view_cell >= 0, view_cell * 3, _FAR)
+        view3 = np.where(relative >= 0, relative // 3 * 3, -1)  # the view cell's first channel
         span = len(relative) // 4
-        index4 = np.arange(4 * len(relative))
+        index4 = np.arange(4 * len(relative))  # 4 * relative index + dj, relative index = di * span + offset
         origin_of = pose_d * span + rel_centre - pose_key
         view_start = (env_of_pose * 4 + pose_d) * side * side + start_cell
         view_rows = view_start[:, None] + np.arange(world.VIEW) * side  # [poses, VIEW]
+        one_hots_row = B * 4 * side * side + (slot_d * N + slot_agent) * world.VIEW  # see _view_buffer
+        slot_rows = np.concatenate([np.repeat(view_rows, N, axis=0), one_hots_row[:, None]], axis=1)
+        agent_cells = np.empty((N, len(index4), 3), dtype=np.float32)
+        agent_cells[:, :, 0] = world.AGENT_OBJECT
+        agent_cells[:, :, 1] = world.AGENT_COLOUR_IDX[:N, None]
+        agent_cells[:, :, 2] = (index4 % 4 - index4 // 4 // span) % 4
         row = _AGENT_ROWS * world.VIEW * 3  # floats per agent in the observation buffer
+        agent_grid = np.tile(np.arange(N), (B, 1))
         return cls(
             local_moves=local_moves,
             ahead_of=np.clip(cells[:, None] + step_offset[None, :], 0, W * H - 1),
@@ -540,9 +535,10 @@ class _Tables:
             side=side,
             rot_target=rot_target,
             rot_source_bytes=(rot_source[:, :, None] * 3 + np.arange(3)).ravel(),
-            relative=view_cell,
-            relative3=relative3,
-            relative3x4=np.repeat(relative3, 4),
+            rows_of=np.ndarray((len(slot_rows),), dtype=np.dtype((np.void, 8 * _AGENT_ROWS)), buffer=slot_rows),
+            relative3=np.where(view3 >= 0, view3, _FAR),
+            agent_target=np.tile(np.repeat(np.where(view3 >= 0, view3, _OUT_OF_VIEW), 4), N),
+            agent_cells=agent_cells.view(_CELL).reshape(-1),
             lower=np.triu(np.ones((N, N), dtype=bool), k=1),
             others=~np.eye(N, dtype=bool),
             ball_offset=W * H,
@@ -551,20 +547,10 @@ class _Tables:
             cell_of=pose_cell,
             origin_of=origin_of,
             origin4_of=origin_of * 4,
-            key4_of=pose_key * 4 + pose_d,
-            view_rows_of=np.ndarray((len(poses),), dtype=np.dtype((np.void, 8 * world.VIEW)), buffer=view_rows),
-            rows_shape=(B, N, world.VIEW),
-            direction_at=np.repeat(np.arange(B * W * H * 4) // (W * H * 4), N) * N * row
-            + slot_agent * row
-            + world.OBS_VIEW
-            + slot_d,
-            turns4=((index4 % 4 - index4 // 4 // span) % 4).astype(np.float32),
-            pair_colour=np.broadcast_to(world.AGENT_COLOUR_IDX[:N].astype(np.float32), (B, N, N)).copy(),
-            pair_ones=np.ones((B, N, N), dtype=np.int64),
-            pair_twos=np.full((B, N, N), 2, dtype=np.int64),
+            other_key=np.repeat(pose_key * 4 + pose_d, N) + slot_agent * len(index4),
             pose_cell=np.arange(W * H * 4) // 4,
             obs_base=np.arange(B * N).reshape(B, N) * row,
-            spare=np.full((B, N, N), -_SPARE, dtype=np.int64),
+            spare_row=B * N * row,
             fours=np.full((B, N), 4, dtype=np.int64),
             n_agents=np.full((B, N), N, dtype=np.int64),
             one_step=np.ones(B, dtype=np.int64),
@@ -576,9 +562,30 @@ class _Tables:
                 [np.full(N, world.BALL_OBJECT), world.AGENT_COLOUR_IDX[:N], np.zeros(N)], axis=1
             ).astype(np.uint8),
             agent_ids=np.arange(N),
-            agent_grid=np.tile(np.arange(N), (B, 1)),
-            n_slots=B * N,
+            agent_grid=agent_grid,
+            agent_bytes=agent_grid.tobytes(),
+            no_flags=np.zeros((B, N), dtype=bool).tobytes(),
+            no_envs=np.zeros(B, dtype=bool).tobytes(),
         )
+
+
+def _view_buffer(shape: tuple[int, ...], n_agents: int) -> tuple[np.ndarray, np.ndarray]:
+    """The float32 copy of views of ``shape`` [B, 4, side, side, 3], and the rows that
+    observations are copied from.
+
+    The copy lies in a buffer of cells (3 float32 channels each) that goes on with one row of
+    VIEW cells per direction d and agent i, at cell ``B 4 side side + (d N + i) VIEW``: the
+    direction and ball-colour one-hots, then zeros. Returns the copy (filled from ``_views``)
+    and the read-only void array whose item k is the VIEW cells from cell k of the buffer, so
+    that both a row of a view's window and a row of one-hots are one item.
+    """
+    cells = int(np.prod(shape)) // 3
+    buffer = np.zeros((cells + 4 * n_agents * world.VIEW) * 3, dtype=np.float32)
+    one_hots = buffer[cells * 3 :].reshape(4, n_agents, world.VIEW * 3)
+    one_hots[:, :, : 4 + world.N_COLOURS] = world.obs_extras(n_agents)
+    rows = np.ndarray((buffer.size // 3 - world.VIEW + 1,), dtype=_ROW, buffer=buffer, strides=(_CELL.itemsize,))
+    rows.setflags(write=False)
+    return buffer[: cells * 3].reshape(shape), rows
 
 
 def _read_only(array: np.ndarray) -> np.ndarray:
