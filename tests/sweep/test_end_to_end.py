@@ -2,6 +2,7 @@
 grid-onepath, two tiny runs)."""
 
 import json
+import shutil
 import sys
 from pathlib import Path
 
@@ -83,7 +84,18 @@ def test_a_real_sweep_then_its_report(tmp_path, capsys, cost_tables):
         state["runs"][1]["key"]: "again",
     }
 
-    # A run trained by other code, and one trained on another cost table, are rerun afresh; the old folders stay aside.
+    # A stale run whose fresh copy another sweep has is set aside and replaced by that copy, not trained again.
+    code, out, err = run([*ws, "sweep", "--name", "again", *GRID], capsys)
+    said = " ".join(out.split())
+    assert code == 0 and "starting" not in said, out + err
+    assert f"replaced {tampered.name}: the training code changed since it was trained" in said
+    assert f"reused {tampered.name}: complete in sweep" in said
+    assert (tampered.parent / f"{tampered.name}.stale-1").is_dir() and (tampered / "config.json").is_file()
+
+    # With no fresh copy elsewhere, a run trained by other code, and one trained on another cost table, are rerun
+    # afresh; the old folders stay aside.
+    for other in ("again", "third"):
+        shutil.rmtree(tmp_path / "sweeps" / other)
     first, second = (folder / "runs" / r["key"] for r in state["runs"])
     for run_dir, field, value in ((first, "code", "other code"), (second, "cost_model", {"digest": "another table"})):
         saved = json.loads((run_dir / "config.json").read_text())

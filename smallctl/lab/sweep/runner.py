@@ -1,12 +1,13 @@
 """The ``sweep`` stage: run every run of a sweep spec that is not complete yet, and record them.
 
-:func:`run_sweep` plans the spec's runs (:mod:`smallctl.lab.sweep.plan`), copies in every run it
-lacks that another sweep of the workspace has complete and fresh (:func:`adopt_runs`: a run's
-key is a digest of its whole config, so the same key is the same run), reconciles the
-sweep's state with its run folders, sets aside every run folder that is *stale* (see
-:func:`staleness`: trained on another cost table or by other training code) so that run
-starts afresh, builds the cost table of every (env, variant) the remaining runs use (once,
-here, before any worker starts, so parallel workers never build the same table), then
+:func:`run_sweep` plans the spec's runs (:mod:`smallctl.lab.sweep.plan`), sets aside every
+run folder that is *stale* (see :func:`staleness`: trained on another cost table or by other
+training code), copies in every run it then lacks that another sweep of the workspace has
+complete and fresh (:func:`adopt_runs`: a run's key is a digest of its whole config, so the
+same key is the same run), so that only the stale runs without such a copy start afresh,
+reconciles the sweep's state with its run folders, builds the cost table of every (env,
+variant) the remaining runs use (once, here, before any worker starts, so parallel workers
+never build the same table), then
 schedules the runs on the executor (:mod:`smallctl.lab.sweep.scheduler`). Its summary is
 ``workspace/sweeps/<name>/sweep.json`` and ``sweep.parquet``.
 """
@@ -186,13 +187,17 @@ def run_sweep(
     with folder.lock():
         state = SweepState.load(folder)
         is_stale = judge(workspace, console)
+        # Stale folders go aside first, so that a fresh copy in another sweep can take their place.
+        stale = stale_runs(runs, folder, is_stale)
+        moved = {key: set_aside(folder.run_dir(key)) for key in stale}
+        for key in stale:
+            state.records.pop(key, None)  # its numbers were of the old run
         adopted = adopt_runs(runs, folder, is_stale)
         for key, source in adopted.items():
             on_event(f"[green]reused[/] {key}: complete in sweep {source} (the same config, hence the same key)")
-        for key, why in stale_runs(runs, folder, is_stale).items():
-            moved = set_aside(folder.run_dir(key))
-            state.records.pop(key, None)  # its numbers were of the old run
-            on_event(f"[yellow]rerun[/] {key}: {why} (its old folder is now {moved.name})")
+        for key, why in stale.items():
+            action = "replaced" if key in adopted else "rerun"
+            on_event(f"[yellow]{action}[/] {key}: {why} (its old folder is now {moved[key].name})")
         state.reconcile(folder, runs)
         started = time.monotonic()
         todo = [r for r in runs if state.records[r.key].status != COMPLETE]
