@@ -5,7 +5,7 @@
                                                   [--budget quick] [--max-steps N] [--workspace DIR]
 
 For each env, in one process: the scripted reference's mean reward on the test constraints
-(:func:`~smallctl.lab.reference.scripted_reference`), the raw batched env's steps per second with
+(:func:`~smallctl.lab.reference.play_reference`), the raw batched env's steps per second with
 random actions (the baseline), then MAPPO trained with the options of
 ``experiments/learners.toml``'s budget for that env (its ``train`` and ``per_env`` tables), on
 training-split constraints. Every ``--eval-every`` env steps it plays ``--eval-episodes``
@@ -33,7 +33,7 @@ from rich.console import Console
 
 from smallctl.core.workspace import Workspace
 from smallctl.envs.registry import env_spec, load_entry_point
-from smallctl.lab.reference import scripted_reference, split_constraints
+from smallctl.lab.reference import play_reference, split_constraints
 from smallctl.lab.sweep.spec import load_spec
 from smallctl.rl.algos.config import TrainConfig
 from smallctl.rl.train.evaluate import summarize
@@ -85,7 +85,7 @@ def budget_config(env: str, seed: int, budget: str, eval_episodes: int, max_step
 
 def time_to_competence(config: TrainConfig, workspace: Workspace, eval_every: int, console: Console) -> None:
     """Train ``config`` and print the reference, the baseline and each fraction's time and steps."""
-    reference = scripted_reference(
+    reference = play_reference(
         config.env, split_constraints(config.env, config.eval_split), episodes=config.eval_episodes, seed=0
     )
     trainer = Trainer(config, resolve_cost_model(config, workspace, console))

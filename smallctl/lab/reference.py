@@ -138,7 +138,7 @@ def summarise(
     )
 
 
-def scripted_reference(
+def play_reference(
     env_id: str,
     constraints: Sequence[Constraint | ConstraintRecord] | None = None,
     *,

@@ -124,9 +124,9 @@ def test_a_real_sweep_then_its_report(tmp_path, capsys, cost_tables):
         and "| grid-onepath | full | test (eval) | mappo | 1.000 |" in report
     )
     assert (tmp_path / "out" / "curves.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    from smallctl.lab.reference import scripted_reference
+    from smallctl.lab.reference import play_reference
 
-    yardstick = scripted_reference("grid-onepath", episodes=20, seed=0, n_agents=2)  # beside the learners, as computed
+    yardstick = play_reference("grid-onepath", episodes=20, seed=0, n_agents=2)  # beside the learners, as computed
     assert (
         "## Scripted reference" in report
         and f"| grid-onepath | 2 | {yardstick.reward:.3f} | {yardstick.cost:.3f} |" in report

@@ -11,7 +11,7 @@ from rich.progress import Progress
 from rich.table import Table
 
 from smallctl.core.constraint import COST_PARTS, cost_part_name
-from smallctl.lab.reference import scripted_reference, split_constraints
+from smallctl.lab.reference import play_reference, split_constraints
 
 
 def reference(
@@ -40,7 +40,7 @@ def reference(
     constraints = split_constraints(env, split)
     with Progress(console=console, transient=True) as progress:
         task = progress.add_task(f"{policy} policy on {env}", total=episodes)
-        result = scripted_reference(
+        result = play_reference(
             env,
             constraints,
             episodes=episodes,

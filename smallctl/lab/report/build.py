@@ -33,7 +33,7 @@ from smallctl.lab.report.episodes import episode_gifs
 from smallctl.lab.report.figures import learning_curves
 from smallctl.lab.report.markdown import ReportContent, render_report
 from smallctl.lab.report.runs import collect
-from smallctl.lab.report.tables import ablation_tables, reference_table, results_table, scripted_references
+from smallctl.lab.report.tables import ablation_tables, panel_references, reference_table, results_table
 
 CLAIM_NAMES = ("cost", "reward", "oracles", "ablations")
 
@@ -98,7 +98,7 @@ def make_report(
     if any(np.count_nonzero(~np.isnan(r.curve["reward"])) >= 2 for r in runs):
         files.append(learning_curves(runs, out / "curves.png", title=heading))
         figure = "curves.png"
-    references = scripted_references(runs)
+    references = panel_references(runs)
     results = results_table(runs, references)
     files.append(results.write_csv(out / "results.csv"))
     ablations = ablation_tables(runs)
@@ -108,7 +108,7 @@ def make_report(
     cost_table = cost_model_table(scores) if scores else None
     if cost_table is not None:
         files.append(cost_table.write_csv(out / "costmodel.csv"))
-    reference = reference_table(references, scripted_references(runs, policy="random"))
+    reference = reference_table(references, panel_references(runs, policy="random"))
     if reference is not None:
         files.append(reference.write_csv(out / "reference.csv"))
     claims = evaluate_claims(runs, {panel: result.reward for panel, result in references.items()})

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 from smallctl.core.atomic import atomic_path
 from smallctl.core.constraint import COST_PARTS, cost_part_name
 from smallctl.envs.policies import Policy
-from smallctl.lab.reference import scripted_reference
+from smallctl.lab.reference import play_reference
 from smallctl.lab.report.runs import Panel, RunData, final_stat, group
 
 if TYPE_CHECKING:
@@ -179,16 +179,16 @@ def ablation_tables(runs: Sequence[RunData]) -> list[TextTable]:
     return tables
 
 
-def scripted_references(
+def panel_references(
     runs: Sequence[RunData], episodes: int = 20, seed: int = 0, policy: Policy = "scripted"
 ) -> dict[Panel, ReferenceResult]:
-    """The scripted reference (:func:`smallctl.lab.reference.scripted_reference`) of every panel of
-    ``runs`` on a registered grid or goal env (``module:factory`` envs have none): the
-    yardstick beside the learners' numbers; with ``policy="random"``, the floor under them.
+    """``policy`` played (:func:`smallctl.lab.reference.play_reference`) on every panel of ``runs``
+    on a registered grid or goal env (``module:factory`` envs have none): with ``scripted``,
+    the yardstick beside the learners' numbers; with ``random``, the floor under them.
     Its episodes draw the test-split constraints, as the runs' final evaluations do."""
 
     return {
-        panel: scripted_reference(panel.env, episodes=episodes, seed=seed, n_agents=panel.n_agents, policy=policy)
+        panel: play_reference(panel.env, episodes=episodes, seed=seed, n_agents=panel.n_agents, policy=policy)
         for panel in dict.fromkeys(run.panel for run in runs)
         if ":" not in panel.env
     }
