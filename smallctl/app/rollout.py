@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from collections import defaultdict
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -13,6 +12,7 @@ import numpy as np
 from smallctl.core.config import at_least, one_of, setting, validate
 from smallctl.core.gif import Caption, EpisodeCaptions, gif_timing, write_gif
 from smallctl.envs import make
+from smallctl.envs.episode import StepHook, play_to_end
 from smallctl.envs.policies import POLICIES, Policy, joint_policy
 
 
@@ -72,29 +72,34 @@ def run_episode(
     costs only: a rollout has no cost table).
     """
     env.reset(seed=seed)
-    constraint = getattr(env, "constraint", None)
-    summary = EpisodeSummary(seed=seed, constraint=getattr(constraint, "text", ""))
-    costs: dict[str, float] = defaultdict(float)
-    episode = EpisodeCaptions(summary.constraint, list(env.possible_agents))
-    if frames is not None:
+    text = getattr(getattr(env, "constraint", None), "text", "")
+    on_step = None if frames is None else frame_recorder(env, text, frames, frame_every, captions)
+    totals = play_to_end(env, act, on_step)
+    return EpisodeSummary(seed=seed, constraint=text, reward=totals.reward, costs=totals.costs, length=totals.length)
+
+
+def frame_recorder(
+    env: Any, constraint: str, frames: list[np.ndarray], frame_every: int, captions: list[Caption] | None
+) -> StepHook:
+    """Append ``env``'s frame now (just reset) and then after every ``frame_every``-th step, and
+    each frame's caption to ``captions`` if it is a list; the hook to give :func:`play_to_end`."""
+    episode = EpisodeCaptions(constraint, list(env.possible_agents))
+    steps = 0
+
+    def keep_frame() -> None:
         frames.append(env.render())
         if captions is not None:
             captions.append(episode.caption())
-    while env.agents:
-        _, rewards, _, _, infos = env.step(act())
+
+    def after_step(infos: dict[str, dict[str, Any]]) -> None:
+        nonlocal steps
         episode.step(infos)
-        summary.reward += float(np.mean(list(rewards.values()))) if rewards else 0.0
-        for info in infos.values():
-            for key, value in info.items():
-                if key == "cost" or key.startswith("cost_"):
-                    costs[key] += float(value)
-        summary.length += 1
-        if frames is not None and summary.length % frame_every == 0:
-            frames.append(env.render())
-            if captions is not None:
-                captions.append(episode.caption())
-    summary.costs = dict(costs)
-    return summary
+        steps += 1
+        if steps % frame_every == 0:
+            keep_frame()
+
+    keep_frame()
+    return after_step
 
 
 def run_rollout(

@@ -42,6 +42,7 @@ from smallctl.core.constraint import COST_PARTS, Constraint
 from smallctl.core.constraint_sets import ConstraintRecord, constraint_set
 from smallctl.core.errors import ConfigError
 from smallctl.envs import env_spec, make
+from smallctl.envs.episode import play_to_end
 from smallctl.envs.policies import JointPolicy, Policy, joint_policy
 
 
@@ -102,19 +103,14 @@ def play_episode(env: Any, seed: int, constraint: Constraint, act: JointPolicy) 
     """One episode of ``env`` from ``reset(seed=seed)`` under ``constraint``, ``act`` giving
     the joint action of each step."""
     env.reset(seed=seed, options={"constraint": constraint})
-    reward, cost, length = 0.0, 0.0, 0
-    parts: dict[str, float] = {}
-    while env.agents:
-        _, rewards, _, _, infos = env.step(act())
-        reward += float(np.mean(list(rewards.values()))) if rewards else 0.0
-        for info in infos.values():
-            cost += float(info["cost"])
-            for part in COST_PARTS:
-                if part in info:
-                    parts[part] = parts.get(part, 0.0) + float(info[part])
-        length += 1
+    totals = play_to_end(env, act)
     return ReferenceEpisode(
-        seed=seed, constraint_id=constraint.id, reward=reward, cost=cost, parts=parts, length=length
+        seed=seed,
+        constraint_id=constraint.id,
+        reward=totals.reward,
+        cost=totals.cost,
+        parts=totals.parts,
+        length=totals.length,
     )
 
 
