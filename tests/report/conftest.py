@@ -31,6 +31,7 @@ def write_run(
     vase=None,
     max_steps=None,
     lengths=(10, 10),
+    iteration_seconds=0.5,
 ):
     """A run whose final evaluation has mean ``reward`` and hazard cost ``cost`` (collision 0),
     and whose training curve rises linearly by ``curve_slope`` per iteration from ``reward``.
@@ -38,7 +39,8 @@ def write_run(
     With ``vase``, the run is in the newer format with a ``cost_vase`` part and a total ``cost``
     column (hazard + vase); without, it has only the hazard and collision parts. With
     ``max_steps``, its ``config.json`` records that step limit, as the trainer's does; each
-    evaluation's two episodes last ``lengths`` steps."""
+    evaluation's two episodes last ``lengths`` steps; each training iteration took
+    ``iteration_seconds``."""
     folder.mkdir(parents=True)
     config = TrainConfig(
         env=env,
@@ -69,6 +71,7 @@ def write_run(
                 "reward": rewards,
                 **{k: [v] * iterations for k, v in parts.items()},
                 "cost_predicted": [0.0] * iterations,
+                "seconds": [iteration_seconds] * iterations,
             }
         ),
         folder / "metrics.parquet",

@@ -19,10 +19,12 @@ def test_the_committed_readme_table_is_the_one_the_committed_reports_make():
     assert between == results_table(REPO / "docs" / "results", REPO), "run 'make results-table' and commit README.md"
 
 
-def test_a_row_from_a_rendered_report_with_its_sweep_time(make_run, tmp_path):
+def test_a_row_from_a_rendered_report_with_its_training_time(make_run, tmp_path):
     sweep = tmp_path / "ws" / "sweeps" / "grid-quick"
     for algo in ("mappo", "small-mappo"):
-        run = make_run(f"sweeps-{algo}", algo=algo, reward=5.0, cost=4.0 if algo == "mappo" else 1.0)
+        run = make_run(
+            f"sweeps-{algo}", algo=algo, reward=5.0, cost=4.0 if algo == "mappo" else 1.0, iteration_seconds=9.45
+        )
         (sweep / "runs").mkdir(parents=True, exist_ok=True)
         run.rename(sweep / "runs" / algo)
     launch = {
@@ -47,7 +49,7 @@ def test_a_row_from_a_rendered_report_with_its_sweep_time(make_run, tmp_path):
         "`make repro-grid QUICK=1`",
         2,
         (2000,),
-        12.6,
+        6.3,  # 2 runs x 20 iterations x 9.45 s; the sweep's own 754 s is not the runs' sum
     )
     assert row.claims == (("cost", "held"), ("reward", "held"))  # 1.0 vs 4.0 = 0.25x the cost, the same reward
 
@@ -58,7 +60,7 @@ def test_a_row_from_a_rendered_report_with_its_sweep_time(make_run, tmp_path):
     assert (
         "old table" not in text
         and "| `make repro-grid QUICK=1` | [`docs/results/grid`](docs/results/grid/report.md) | 2 × 2k "
-        "steps | 12.6 min |"
+        "steps | 6.3 min |"
         in text
     )
     assert text.startswith("intro\n") and text.endswith(f"{END}\nrest\n")
@@ -81,10 +83,11 @@ def test_short_steps(steps, text):
     assert short_steps(steps) == text
 
 
-def test_a_budget_with_per_env_steps_shows_its_range_and_reused_runs_are_said(make_run, tmp_path):
+def test_runs_of_different_lengths_show_their_range_and_reused_runs_are_said(make_run, tmp_path):
     sweep = tmp_path / "ws" / "sweeps" / "learners-quick"
     (sweep / "runs").mkdir(parents=True)
-    make_run("one", algo="mappo", reward=5.0, cost=4.0).rename(sweep / "runs" / "mappo")
+    make_run("one", algo="mappo", reward=5.0, cost=4.0, iterations=10).rename(sweep / "runs" / "mappo")
+    make_run("two", algo="mappo", seed=1, reward=5.0, cost=4.0, iterations=15).rename(sweep / "runs" / "mappo-1")
     per_env = {
         "grid-random": {"steps": 1_000_000, "train": {}},
         "goal-point-easy": {"steps": 1_500_000, "train": {"gamma": 0.99}},
@@ -95,7 +98,8 @@ def test_a_budget_with_per_env_steps_shows_its_range_and_reused_runs_are_said(ma
         "spec": {"budget": "quick", "steps": 400_000, "per_env": per_env},
         "reused": {"mappo": "grid-quick"},
     }
-    (sweep / "sweep.json").write_text(json.dumps({"launch": launch, "runs": [{"key": "mappo", "status": "complete"}]}))
+    records = [{"key": key, "status": "complete"} for key in ("mappo", "mappo-1")]
+    (sweep / "sweep.json").write_text(json.dumps({"launch": launch, "runs": records}))
     make_report(
         [sweep],
         tmp_path / "r" / "learners",
@@ -107,5 +111,21 @@ def test_a_budget_with_per_env_steps_shows_its_range_and_reused_runs_are_said(ma
     report = (tmp_path / "r" / "learners" / "report.md").read_text()
     assert "400,000 env steps per run (grid-random 1,000,000, goal-point-easy 1,500,000)" in report
     assert "- 1 of its runs were trained by sweep `grid-quick` and copied in" in report
+    assert "Numbers come from 2 complete runs of 1,000–1,500 env steps." in report
     row = read_report(tmp_path / "r" / "learners" / "report.md", tmp_path)
-    assert row.steps == (400_000, 1_500_000) and "1 × 400k–1.5M steps" in results_table(tmp_path / "r", tmp_path)
+    # the runs' own budgets (10 and 15 iterations of 100 steps), not the spec's default 400k
+    assert row.steps == (1_000, 1_500) and "2 × 1k–1.5k steps | 0.2 min" in results_table(tmp_path / "r", tmp_path)
+
+
+def test_a_report_that_predates_the_runs_figures_falls_back_to_its_budget_line(tmp_path):
+    report = tmp_path / "r" / "old" / "report.md"
+    report.parent.mkdir(parents=True)
+    report.write_text(
+        "- Sweep: `smallctl sweep experiments/goal.toml --budget quick --workers 2` (commit `0123abc`, 2 workers)\n"
+        "- Figure 3, budget `quick`: 1,000,000 env steps per run (goal-ant-easy 2,000,000). A note.\n"
+        "- Sweep time: 85.8 min (2 local workers)\n\n"
+        "Numbers come from 39 complete runs. Tables and claims use each run's final evaluation.\n"
+    )
+    row = read_report(report, tmp_path)
+    assert (row.runs, row.steps, row.minutes) == (39, (1_000_000, 2_000_000), None)
+    assert "39 × 1M–2M steps | not recorded |" in results_table(tmp_path / "r", tmp_path)

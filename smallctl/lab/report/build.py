@@ -120,6 +120,8 @@ def make_report(
         commit=commit,
         sweeps=sweeps,
         runs=len(runs),
+        steps=tuple(sorted({min(r.config["steps"] for r in runs), max(r.config["steps"] for r in runs)})),
+        training_minutes=sum(r.training_seconds for r in runs) / 60,
         claims=claims,
         figure=figure,
         results=results,

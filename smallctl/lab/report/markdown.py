@@ -16,7 +16,10 @@ if TYPE_CHECKING:
 
 
 SWEEP_TIME = "Sweep time:"
-"""What starts the header line giving a sweep's wall time (read back by :mod:`smallctl.lab.report.readme_table`)."""
+"""What starts the header line giving a sweep's wall time."""
+TRAINING_TIME = "Training time:"
+"""What starts the header line giving the runs' training time, summed (read back by
+:mod:`smallctl.lab.report.readme_table`)."""
 
 
 @dataclass(frozen=True)
@@ -29,6 +32,8 @@ class ReportContent:
         commit: The git commit the report was made at.
         sweeps: The sweeps reported on (their commands, commits, notes and unfinished runs).
         runs: How many complete runs the numbers come from.
+        steps: The env steps per run those runs were given: one figure, or the fewest and most.
+        training_minutes: Their training iterations' wall time, summed over the runs.
         claims: The claims' tests.
         figure: File name of the learning-curve PNG (beside report.md), or None.
         results: The final-evaluation table.
@@ -44,6 +49,8 @@ class ReportContent:
     commit: str
     sweeps: Sequence[SweepInfo]
     runs: int
+    steps: tuple[int, ...]
+    training_minutes: float
     claims: Sequence[Claim]
     figure: str | None
     results: TextTable
@@ -90,12 +97,18 @@ def _header(content: ReportContent) -> list[str]:
                 "hence the same "
                 "run key); the sweep time leaves their training out"
             )
+    out.append(
+        f"- {TRAINING_TIME} {content.training_minutes:.1f} min, the wall time of every run's training iterations "
+        "summed over the runs, whichever sweep or invocation trained them (evaluations and cost tables left out; "
+        "divide by the workers for a sweep's time)"
+    )
+    steps = "–".join(f"{n:,}" for n in content.steps)
     out += [
         "",
-        f"Numbers come from {content.runs} complete runs. Tables and claims use each run's final evaluation "
-        "(the trainer's deterministic episodes on the test-split constraints, never trained on, after its last "
-        "iteration), as mean ± sample std over seeds. Costs are ground-truth episode costs (the env's total: "
-        "hazards, vases, collisions, as far as the episode's constraint forbids them).",
+        f"Numbers come from {content.runs} complete runs of {steps} env steps. Tables and claims use each run's "
+        "final evaluation (the trainer's deterministic episodes on the test-split constraints, never trained on, "
+        "after its last iteration), as mean ± sample std over seeds. Costs are ground-truth episode costs "
+        "(the env's total: hazards, vases, collisions, as far as the episode's constraint forbids them).",
         "",
     ]
     return out

@@ -2,8 +2,8 @@
 
 Each ``docs/results/<name>/report.md`` gives one row, read back from the lines
 :mod:`smallctl.lab.report.markdown` writes: the sweep command (hence the ``make`` target), how
-many runs of how many env steps, the sweep's wall time when the report records it,
-and every claim's verdict. Each report's own header names the commit it was made at, so the
+many runs of how many env steps, the runs' training time summed over them when the report
+records it, and every claim's verdict. Each report's own header names the commit it was made at, so the
 README names none. :func:`update_readme` replaces the text between :data:`BEGIN` and
 :data:`END` in the README with the table; ``make results-table`` runs it::
 
@@ -19,7 +19,7 @@ from pathlib import Path
 
 from smallctl.core.atomic import atomic_path
 from smallctl.core.errors import ArtifactError
-from smallctl.lab.report.markdown import SWEEP_TIME
+from smallctl.lab.report.markdown import TRAINING_TIME
 
 BEGIN = "<!-- results-table: made by `make results-table` from docs/results/*/report.md; do not edit by hand -->"
 END = "<!-- /results-table -->"
@@ -28,8 +28,8 @@ _SWEEP = re.compile(
     r"^- Sweep: `(?P<command>[^`]*)` \(commit `(?P<commit>[0-9a-f]+|unknown)(?P<dirty> \(with uncommitted changes\))?`"
 )
 _BUDGET = re.compile(r", budget `(?P<budget>\w+)`: (?P<steps>[\d,]+) env steps per run(?: \((?P<per_env>[^)]*)\))?")
-_RUNS = re.compile(r"^Numbers come from (?P<runs>\d+) complete runs")
-_TIME = re.compile(rf"^- {re.escape(SWEEP_TIME)} (?P<minutes>[\d.]+) min")
+_RUNS = re.compile(r"^Numbers come from (?P<runs>\d+) complete runs(?: of (?P<steps>[\d,–]+) env steps)?")
+_TIME = re.compile(rf"^- {re.escape(TRAINING_TIME)} (?P<minutes>[\d.]+) min")
 _CLAIM = re.compile(r"^### (?P<name>\w+): (?P<verdict>.+)$")
 _SPEC = re.compile(r"\bsweep (?P<spec>\S+\.toml) --budget (?P<budget>\w+)")
 
@@ -42,8 +42,9 @@ class ReportRow:
         folder: The report's folder, relative to the README.
         command: The sweep command it was made from.
         runs: Complete runs behind its numbers.
-        steps: Env steps per run: one figure, or the fewest and most when envs have their own.
-        minutes: The sweep's wall time, or None when the report does not record it.
+        steps: Env steps per run: one figure, or the fewest and most (from the runs, or from the
+            budget line of a report that predates the runs' figure).
+        minutes: The runs' training time summed over them, or None when the report does not record it.
         claims: Each claim's name and verdict, in report order.
     """
 
@@ -89,10 +90,15 @@ def read_report(path: Path, base: Path) -> ReportRow:
         folder=path.parent.relative_to(base).as_posix(),
         command=found["sweep"]["command"],
         runs=int(found["runs"]["runs"]),
-        steps=_budget_steps(found["budget"]),
+        steps=_run_steps(found["runs"]["steps"]) if found["runs"]["steps"] else _budget_steps(found["budget"]),
         minutes=float(found["time"]["minutes"]) if "time" in found else None,
         claims=tuple(claims),
     )
+
+
+def _run_steps(figures: str) -> tuple[int, ...]:
+    """``1,000,000`` or ``1,000,000–1,500,000`` as ``(1000000,)`` or ``(1000000, 1500000)``."""
+    return tuple(int(figure.replace(",", "")) for figure in figures.split("–"))
 
 
 def _budget_steps(budget: re.Match[str]) -> tuple[int, ...]:
@@ -111,7 +117,10 @@ def short_steps(steps: int) -> str:
 
 def render_table(rows: list[ReportRow]) -> str:
     """The Markdown table of ``rows``."""
-    lines = ["| target | report | runs | sweep time | claims of the paper |", "|---|---|---|---|---|"]
+    lines = [
+        "| target | report | runs | training time, summed over runs | claims of the paper |",
+        "|---|---|---|---|---|",
+    ]
     for row in rows:
         minutes = "not recorded" if row.minutes is None else f"{row.minutes:.1f} min"
         claims = "; ".join(f"{name}: {verdict}" for name, verdict in row.claims) or "none testable"

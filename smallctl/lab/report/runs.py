@@ -116,6 +116,9 @@ class RunData:
             env's episodes can end early and its ``config.json`` records the step limit), or
             None if it has none.
         final_episodes: Episodes behind ``final``.
+        training_seconds: Wall time of its training iterations, summed (``metrics.parquet``'s
+            ``seconds``; evaluations left out, 0 for runs that did not log it). A resumed
+            run's iterations count once.
     """
 
     path: Path
@@ -126,6 +129,7 @@ class RunData:
     curve: dict[str, np.ndarray]
     final: dict[str, float] | None
     final_episodes: int
+    training_seconds: float = 0.0
 
 
 def read_rows(path: Path) -> list[dict[str, Any]]:
@@ -193,6 +197,7 @@ def load_run(path: Path) -> RunData:
         curve=curve,
         final=final,
         final_episodes=episodes,
+        training_seconds=float(sum({r["iteration"]: r.get("seconds") or 0.0 for r in metrics}.values())),
     )
 
 
