@@ -71,6 +71,13 @@ def test_a_real_sweep_then_its_report(tmp_path, capsys, cost_tables):
         r["key"]: "tiny" for r in state["runs"]
     }
 
+    # A later invocation that trains a run of its own still says which runs were copied in.
+    code, out, err = run([*ws, "sweep", "--name", "again", *GRID, "--seed", "2"], capsys)
+    assert code == 0 and "starting" in out, out + err
+    assert json.loads((tmp_path / "sweeps" / "again" / "sweep.json").read_text())["launch"]["reused"] == {
+        r["key"]: "tiny" for r in state["runs"]
+    }
+
     # A stale copy is never reused: a third sweep passes over the tampered run of "again" and copies it from "tiny".
     tampered = tmp_path / "sweeps" / "again" / "runs" / state["runs"][0]["key"]
     (tampered / "config.json").write_text(

@@ -203,13 +203,19 @@ def run_sweep(
         todo = [r for r in runs if state.records[r.key].status != COMPLETE]
         fresh = bool(todo or adopted or not state.launch)
         if fresh:  # an invocation that finds everything done keeps the launch (command, commit, time) that did it
+            planned = {run.key for run in runs}
+            copied_before = {  # runs an earlier invocation copied in stay copied in, unless set aside since
+                key: source
+                for key, source in state.launch.get("reused", {}).items()
+                if key in planned and key not in stale
+            }
             state.launch = {
                 "spec": spec.as_dict(),
                 **dict(launch or {}),
                 "executor": executor.description,
                 "workspace": str(workspace.root.resolve()),
                 "started": time.strftime("%Y-%m-%d %H:%M:%S"),
-                "reused": dict(adopted),
+                "reused": {**copied_before, **adopted},
             }
         state.save(folder, runs)
         if todo:
