@@ -5,6 +5,7 @@ import pytest
 
 from smallctl.lab.reference import ReferenceResult
 from smallctl.lab.report.claims import ablation_claim, cost_claim, evaluate_claims, oracle_claim, reward_claim
+from smallctl.lab.report.markdown import _results_caption
 from smallctl.lab.report.runs import collect, final_evaluation, load_run, read_rows
 from smallctl.lab.report.tables import ablation_tables, reference_table, results_table
 
@@ -41,6 +42,19 @@ def test_timeouts_are_the_share_of_final_episodes_at_the_step_limit_where_episod
     goal = load_run(make_run("goal", env="goal-point-easy", max_steps=1000, lengths=(1000, 1000)))
     assert "timeouts" not in goal.final  # goal episodes always run to the limit
     assert "timeouts" in results_table([grid]).headers and "timeouts" not in results_table([goal]).headers
+
+
+def test_the_results_caption_says_why_a_goal_table_has_no_timeouts(make_run):
+    grid = load_run(make_run("grid", max_steps=300, lengths=(120, 300)))
+    goal = load_run(make_run("goal", env="goal-point-easy", max_steps=1000, lengths=(1000, 1000)))
+    references = {
+        run.panel: ReferenceResult(run.panel.env, "scripted", 0, reward=5.0, cost=0.0, parts={}, episodes=())
+        for run in (grid, goal)
+    }
+    goal_caption = " ".join(_results_caption(results_table([goal], references)))
+    assert "There is no *timeouts* column" in goal_caption and "always run to the step limit" in goal_caption
+    grid_caption = " ".join(_results_caption(results_table([grid, goal], references)))
+    assert "*timeouts* is the share" in grid_caption and "There is no *timeouts* column" not in grid_caption
 
 
 def test_cost_and_reward_claims(make_run):

@@ -184,6 +184,11 @@ def _results_caption(results: TextTable) -> list[str]:
             "*timeouts* is the share of the deterministic test episodes that reach the env's step limit before "
             "every agent is done; it is n/a on envs whose episodes always run to the limit (goal)."
         )
+    elif "reward ÷ reference" in results.headers:
+        notes.append(
+            "There is no *timeouts* column: these envs' episodes always run to the step limit (a reached goal "
+            "respawns), so no episode times out."
+        )
     return [" ".join(notes), ""] if notes else []
 
 
