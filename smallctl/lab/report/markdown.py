@@ -172,7 +172,8 @@ def _unfinished(content: ReportContent) -> list[str]:
 
 
 def _results_caption(results: TextTable) -> list[str]:
-    """What the final-evaluation table's less obvious columns mean, for those it has."""
+    """What the final-evaluation table's less obvious columns mean, for those it has, and why a table
+    with rewards against the reference has no timeouts (only goal envs' runs lack them)."""
     notes = []
     if "reward ÷ reference" in results.headers:
         notes.append(
