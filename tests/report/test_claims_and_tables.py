@@ -53,6 +53,7 @@ def test_the_results_caption_says_why_a_goal_table_has_no_timeouts(make_run):
     }
     goal_caption = " ".join(_results_caption(results_table([goal], references)))
     assert "There is no *timeouts* column" in goal_caption and "always run to the step limit" in goal_caption
+    assert "There is no *timeouts* column" in " ".join(_results_caption(results_table([goal])))  # no reference
     grid_caption = " ".join(_results_caption(results_table([grid, goal], references)))
     assert "*timeouts* is the share" in grid_caption and "There is no *timeouts* column" not in grid_caption
 

@@ -173,7 +173,7 @@ def _unfinished(content: ReportContent) -> list[str]:
 
 def _results_caption(results: TextTable) -> list[str]:
     """What the final-evaluation table's less obvious columns mean, for those it has, and why a table
-    with rewards against the reference has no timeouts (only goal envs' runs lack them)."""
+    of runs has no timeouts column (only goal envs' runs lack them)."""
     notes = []
     if "reward ÷ reference" in results.headers:
         notes.append(
@@ -185,7 +185,7 @@ def _results_caption(results: TextTable) -> list[str]:
             "*timeouts* is the share of the deterministic test episodes that reach the env's step limit before "
             "every agent is done; it is n/a on envs whose episodes always run to the limit (goal)."
         )
-    elif "reward ÷ reference" in results.headers:
+    elif results.rows:
         notes.append(
             "There is no *timeouts* column: these envs' episodes always run to the step limit (a reached goal "
             "respawns), so no episode times out."
